@@ -1,0 +1,102 @@
+"""Delay models for the communication channel (MODEL.md §5).
+
+A delay model gives the delay T(t) [s] of the sample received at time t, as in
+s⁻(t) = s⁺(t − T(t)). The line turns it into whole communication steps.
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass
+class ConstantDelay:
+    """T(t) = delay [s]."""
+
+    delay: float = 0.2
+    kind = "constant"
+
+    def __post_init__(self):
+        if not (math.isfinite(self.delay) and self.delay >= 0.0):
+            raise ValueError(f"delay must be finite and non-negative, not {self.delay}")
+
+    def __call__(self, t: float) -> float:
+        return self.delay
+
+    def max_delay(self) -> float:
+        return self.delay
+
+
+@dataclass
+class ProfileDelay:
+    """T(t) interpolated linearly in a table of (time [s], delay [s]), held constant
+    before the first and after the last row."""
+
+    times: tuple[float, ...]
+    delays: tuple[float, ...]
+    kind = "profile"
+
+    def __post_init__(self):
+        self.times = tuple(float(v) for v in self.times)
+        self.delays = tuple(float(v) for v in self.delays)
+        if len(self.times) == 0 or len(self.times) != len(self.delays):
+            raise ValueError("a delay profile needs as many times as delays, at least one")
+        if not all(math.isfinite(v) for v in self.times + self.delays):
+            raise ValueError("a delay profile must hold finite numbers")
+        if any(b <= a for a, b in zip(self.times, self.times[1:])):
+            raise ValueError("the times of a delay profile must increase strictly")
+        if min(self.delays) < 0.0:
+            raise ValueError("the delays of a delay profile must be non-negative")
+
+    def __call__(self, t: float) -> float:
+        ts, ds = self.times, self.delays
+        i = bisect.bisect_right(ts, t)
+        if i == 0:
+            return ds[0]
+        if i == len(ts):
+            return ds[-1]
+        w = (t - ts[i - 1]) / (ts[i] - ts[i - 1])
+        return ds[i - 1] + w * (ds[i] - ds[i - 1])
+
+    def max_delay(self) -> float:
+        return max(self.delays)
+
+    def max_rate(self) -> float:
+        """max dT/dt over the table [s/s]: the line is passive without attenuation only
+        while dT/dt ≤ 0 (see channel.line)."""
+        rates = [(d1 - d0) / (t1 - t0) for t0, t1, d0, d1 in
+                 zip(self.times, self.times[1:], self.delays, self.delays[1:])]
+        return max(rates, default=0.0)
+
+
+@dataclass
+class JitterDelay:
+    """T(t) = base(t) + e_k with e_k ~ N(0, std²) drawn afresh at every communication
+    step from a seeded generator, clipped at zero. std [s]."""
+
+    base: object = field(default_factory=ConstantDelay)
+    std: float = 0.01
+    seed: int = 0
+    kind = "jitter"
+
+    def __post_init__(self):
+        if not (math.isfinite(self.std) and self.std >= 0.0):
+            raise ValueError(f"jitter std must be finite and non-negative, not {self.std}")
+        self.rng = np.random.default_rng(self.seed)
+
+    def __call__(self, t: float) -> float:
+        return max(0.0, self.base(t) + self.std * float(self.rng.standard_normal()))
+
+    def max_delay(self) -> float:
+        # beyond six standard deviations a sample is as good as lost
+        return self.base.max_delay() + 6.0 * self.std
+
+    def get_state(self):
+        return self.rng.bit_generator.state
+
+    def set_state(self, state):
+        self.rng.bit_generator.state = state

@@ -1,0 +1,174 @@
+"""Wave delay line and the two-way channel (MODEL.md §5; paper eq. 4).
+
+Waves are sampled once per communication step h and held over the step, so a line moves
+samples: the sample a side sends at t_i is the one the other side holds from t_j on, with
+j − i = d_j whole steps, d_j = max(1, round(T(t_j)/h)), halves rounding up. The one step
+of the minimum is the exchange latency of a fixed-step co-simulation (a component's output
+at t_k reaches another component's input at t_{k+1} in a Jacobi exchange); counting it in
+the delay keeps the end-to-end delay the configured one, not one step more.
+
+Passivity with a varying delay. In continuous time a line with s⁻(t) = s⁺(t − T(t))
+delivers ∫½|s⁺(τ)|² dτ / (1 − Ṫ): it stays passive without help only while Ṫ ≤ 0, and for
+0 < Ṫ < 1 it needs an attenuation √(1 − Ṫ) (Lozano, Chopra and Spong; Niemeyer and
+Slotine); at Ṫ ≥ 1 the output would run backwards in time. Sampled, a growing delay shows
+as the same sample delivered twice, a shrinking one as samples skipped, and Ṫ ≥ 1 as an
+older sample than one already delivered. This line therefore
+  1. never goes back: it delivers the newest sample that is due, holding the last one
+     delivered when the delay grows faster than time (Ṫ ≥ 1);
+  2. scales each delivery by √r̂, r̂ ≤ 1 a running mean of how many samples the output
+     advanced per step (the discrete 1 − Ṫ): a delay growing at Ṫ = ½ delivers every
+     sample twice at √½ of its amplitude rather than once whole and once as nothing;
+  3. keeps an energy credit, the hard guarantee: the energy h·½|s|² of every sample the
+     output has passed is credited once, each delivery is debited, and a delivery worth
+     more than the credit is scaled down to it. What skipped samples carried (a shrinking
+     delay) can pay for later repeats.
+So the energy in transit, E = Σ h·½|s_in|² − Σ h·½|s_out|², is never negative, whatever the
+delay does; with a constant delay the line is an exact shift and the credit stays zero.
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+from .delay import ConstantDelay, JitterDelay
+
+ZERO = (0.0, 0.0, 0.0)
+RATE_WEIGHT = 0.1   # of the newest step in r̂: a memory of about ten steps
+
+
+def delay_steps(delay: float, h: float) -> int:
+    """Whole communication steps for a delay [s]: the nearest, halves up, at least one."""
+    return max(1, int(math.floor(delay / h + 0.5 + 1e-9)))
+
+
+class DelayLine:
+    """One direction of the channel: samples in at t_k, delayed samples out at t_{k+1}."""
+
+    def __init__(self, delay_model=None, h: float = 1e-3, t0: float = 0.0):
+        if not (h > 0.0 and math.isfinite(h)):
+            raise ValueError(f"communication step must be positive and finite, not {h}")
+        self.delay_model = delay_model if delay_model is not None else ConstantDelay()
+        self.h = float(h)
+        self.t0 = float(t0)
+        self.steps = 0                 # samples pushed so far; the next one has this index
+        self.buffer = deque()          # (index, sample, energy) not yet passed by the output
+        self.last_index = -1           # index of the sample on the output (−1: none yet)
+        self.out = ZERO                # what the receiving side holds over the current step
+        self._current = ZERO           # the sample at last_index, before any attenuation
+        self.credit = 0.0              # energy passed by the output and not yet delivered [J]
+        self.energy_in = 0.0           # Σ h·½|s_in|² [J]
+        self.energy_out = 0.0          # Σ h·½|s_out|² [J]
+        self.delay_now = 0             # end-to-end delay of the output sample [steps]
+        self.rate = 1.0                # running mean of samples passed per step, r̂
+
+    @property
+    def energy(self) -> float:
+        """Energy in transit, ∫ (power in − power out) dt [J]; never negative."""
+        return self.energy_in - self.energy_out
+
+    def advance(self, sample) -> tuple[float, float, float]:
+        """Take the sample sent at t_k, account for the step t_k → t_{k+1}, and return the
+        sample due at the far end at t_{k+1}."""
+        h = self.h
+        s = (float(sample[0]), float(sample[1]), float(sample[2]))
+        e = 0.5 * h * (s[0] * s[0] + s[1] * s[1] + s[2] * s[2])
+        o = self.out
+        self.energy_in += e
+        self.energy_out += 0.5 * h * (o[0] * o[0] + o[1] * o[1] + o[2] * o[2])
+        k = self.steps
+        self.buffer.append((k, s, e))
+        self.steps = k + 1
+        j = k + 1
+        d = delay_steps(self.delay_model(self.t0 + j * h), h)
+        due = j - d
+        if due <= self.last_index:
+            due = self.last_index          # never go back in time
+        buf = self.buffer
+        if self.last_index >= 0:
+            # exact for a constant delay: a mean of ones stays one
+            self.rate += RATE_WEIGHT * ((due - self.last_index) - self.rate)
+        while buf and buf[0][0] <= due:
+            idx, smp, en = buf.popleft()
+            self.credit += en
+            self._current = smp
+            self.last_index = idx
+        if self.last_index < 0:
+            self.out = ZERO
+            self.delay_now = d
+            return ZERO
+        smp = self._current
+        if self.rate < 1.0:
+            g = math.sqrt(max(self.rate, 0.0))
+            smp = (g * smp[0], g * smp[1], g * smp[2])
+        en = 0.5 * h * (smp[0] * smp[0] + smp[1] * smp[1] + smp[2] * smp[2])
+        if en <= self.credit:
+            self.credit -= en
+        else:
+            g = math.sqrt(self.credit / en)
+            smp = (g * smp[0], g * smp[1], g * smp[2])
+            self.credit = 0.0
+        self.out = smp
+        self.delay_now = j - self.last_index
+        return smp
+
+    def get_state(self) -> dict:
+        state = {"steps": self.steps, "buffer": [[i, *s, e] for i, s, e in self.buffer],
+                 "last_index": self.last_index, "current": list(self._current),
+                 "out": list(self.out), "credit": self.credit, "energy_in": self.energy_in,
+                 "energy_out": self.energy_out, "delay_now": self.delay_now, "rate": self.rate}
+        if isinstance(self.delay_model, JitterDelay):
+            state["rng"] = self.delay_model.get_state()
+        return state
+
+    def set_state(self, state: dict) -> None:
+        self.steps = int(state["steps"])
+        self.buffer = deque((int(r[0]), (float(r[1]), float(r[2]), float(r[3])), float(r[4]))
+                            for r in state["buffer"])
+        self.last_index = int(state["last_index"])
+        self._current = tuple(float(v) for v in state["current"])
+        self.out = tuple(float(v) for v in state["out"])
+        self.credit = float(state["credit"])
+        self.energy_in = float(state["energy_in"])
+        self.energy_out = float(state["energy_out"])
+        self.delay_now = int(state["delay_now"])
+        self.rate = float(state["rate"])
+        if "rng" in state:
+            self.delay_model.set_state(state["rng"])
+
+
+class WaveChannel:
+    """The two-way channel: master → slave and slave → master delay lines.
+
+    Stepped like a co-simulation component: :meth:`step` takes the waves both sides sent at
+    t_k and returns the waves they receive at t_{k+1}.
+    """
+
+    def __init__(self, to_slave: DelayLine, to_master: DelayLine):
+        self.to_slave = to_slave
+        self.to_master = to_master
+
+    @classmethod
+    def constant(cls, delay: float = 0.2, h: float = 1e-3, t0: float = 0.0) -> "WaveChannel":
+        """T₁ = T₂ = delay [s]."""
+        return cls(DelayLine(ConstantDelay(delay), h, t0), DelayLine(ConstantDelay(delay), h, t0))
+
+    @property
+    def outputs(self):
+        """(wave to the slave, wave to the master) held over the current step."""
+        return self.to_slave.out, self.to_master.out
+
+    @property
+    def energy(self) -> float:
+        """Energy in transit in both directions [J] (MODEL §5)."""
+        return self.to_slave.energy + self.to_master.energy
+
+    def step(self, s_master, s_slave):
+        return self.to_slave.advance(s_master), self.to_master.advance(s_slave)
+
+    def get_state(self) -> dict:
+        return {"to_slave": self.to_slave.get_state(), "to_master": self.to_master.get_state()}
+
+    def set_state(self, state: dict) -> None:
+        self.to_slave.set_state(state["to_slave"])
+        self.to_master.set_state(state["to_master"])

@@ -1,0 +1,163 @@
+"""Operator (master side) and environment (slave side) models, MODEL.md §6.
+
+Every model gives the wrench it applies to the end effector, W_ext = (Fx [N], Fy [N],
+M [N m]), from the time t [s], the end-effector pose (x, y, θ) and twist (ẋ, ẏ, ω).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class NoContact:
+    """Free space: no wrench."""
+
+    kind = "none"
+
+    def wrench(self, t, pose, twist):
+        return 0.0, 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class ConstantWrench:
+    """Operator wrench profile: a constant wrench for t_on ≤ t < t_off [s] (MODEL §6)."""
+
+    fx: float = 0.0
+    fy: float = 0.0
+    m: float = 0.0
+    t_on: float = 0.0
+    t_off: float = 2.0
+    kind = "wrench"
+
+    def wrench(self, t, pose, twist):
+        if self.t_on <= t < self.t_off:
+            return self.fx, self.fy, self.m
+        return 0.0, 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class CircleTrajectory:
+    """Desired pose p_d(t) = (c + r(cos φ, sin φ), φ) along a circle (MODEL §8, handle).
+
+    φ(t) = φ0 + 2π·turns·s((t − t_start)/duration), s(u) = 10u³ − 15u⁴ + 6u⁵ clipped to
+    [0, 1]: at rest at both ends. cx, cy, r [m]; phi0 [rad]; duration, t_start [s].
+    """
+
+    cx: float = 1.0
+    cy: float = 0.0
+    r: float = 0.3
+    phi0: float = math.pi / 2
+    turns: float = 1.0
+    duration: float = 8.0
+    t_start: float = 0.0
+
+    def phase(self, t):
+        """φ [rad] and φ̇ [rad/s] at time t."""
+        u = (t - self.t_start) / self.duration
+        if u <= 0.0:
+            return self.phi0, 0.0
+        if u >= 1.0:
+            return self.phi0 + 2.0 * math.pi * self.turns, 0.0
+        s = u * u * u * (10.0 + u * (-15.0 + 6.0 * u))
+        ds = 30.0 * u * u * (1.0 - u) * (1.0 - u)
+        k = 2.0 * math.pi * self.turns
+        return self.phi0 + k * s, k * ds / self.duration
+
+    def pose(self, t):
+        """p_d (x, y, θ) and ṗ_d (ẋ, ẏ, ω) at time t."""
+        phi, dphi = self.phase(t)
+        c, s = math.cos(phi), math.sin(phi)
+        return ((self.cx + self.r * c, self.cy + self.r * s, phi),
+                (-self.r * s * dphi, self.r * c * dphi, dphi))
+
+
+@dataclass(frozen=True)
+class Hand:
+    """Operator's hand: an impedance pulling the end effector toward p_d(t) (MODEL §6).
+
+    W = [K_h(p_d − p) + B_h(ṗ_d − ṗ) ; K_hθ sin(θ_d − θ) + B_hθ(θ̇_d − ω)];
+    k [N/m], b [N s/m], k_theta [N m/rad], b_theta [N m s/rad].
+    """
+
+    trajectory: CircleTrajectory = CircleTrajectory()
+    k: float = 1000.0
+    b: float = 50.0
+    k_theta: float = 50.0
+    b_theta: float = 5.0
+    kind = "hand"
+
+    def wrench(self, t, pose, twist):
+        (xd, yd, thd), (vxd, vyd, wd) = self.trajectory.pose(t)
+        return (self.k * (xd - pose[0]) + self.b * (vxd - twist[0]),
+                self.k * (yd - pose[1]) + self.b * (vyd - twist[1]),
+                self.k_theta * math.sin(thd - pose[2]) + self.b_theta * (wd - twist[2]))
+
+
+@dataclass(frozen=True)
+class Wall:
+    """A wall at x = x_w that only pushes (MODEL §6): for x > x_w,
+    Fx = min(0, −(K_w (x − x_w) + B_w ẋ)). x_w [m], k [N/m], b [N s/m]."""
+
+    x_w: float = 1.3
+    k: float = 1.0e4
+    b: float = 50.0
+    kind = "wall"
+
+    def wrench(self, t, pose, twist):
+        d = pose[0] - self.x_w
+        if d > 0.0:
+            return min(0.0, -(self.k * d + self.b * twist[0])), 0.0, 0.0
+        return 0.0, 0.0, 0.0
+
+
+@dataclass(frozen=True)
+class Bolt:
+    """A bolt at c holding the position, orientation free (MODEL §6):
+    F = −K_b (p − c) − B_b ṗ, M = 0. cx, cy [m], k [N/m], b [N s/m]."""
+
+    cx: float = 1.0
+    cy: float = 0.0
+    k: float = 1.0e4
+    b: float = 100.0
+    kind = "bolt"
+
+    def wrench(self, t, pose, twist):
+        return (-self.k * (pose[0] - self.cx) - self.b * twist[0],
+                -self.k * (pose[1] - self.cy) - self.b * twist[1], 0.0)
+
+
+@dataclass(frozen=True)
+class GripHandle:
+    """A massless crank about c of radius r that holds the end effector on its circle and
+    the last link along the radius, pointing out (MODEL §6).
+
+    With d = p − c, ρ = |d|, u = d/ρ, t̂ = (−u_y, u_x), φ = atan2(d_y, d_x), φ̇ = ṗ·t̂/ρ:
+    M = K_θ sin(φ − θ) + B_θ(φ̇ − ω), F = −(K_r(ρ − r) + B_r ṗ·u) u − (M/ρ) t̂.
+    The −(M/ρ) t̂ term is the crank's reaction to the moment; it keeps the model passive.
+    cx, cy, r [m]; k_r [N/m]; b_r [N s/m]; k_theta [N m/rad]; b_theta [N m s/rad].
+    """
+
+    cx: float = 1.0
+    cy: float = 0.0
+    r: float = 0.3
+    k_r: float = 1.0e4
+    b_r: float = 100.0
+    k_theta: float = 1000.0
+    b_theta: float = 20.0
+    kind = "handle"
+
+    def wrench(self, t, pose, twist):
+        dx, dy = pose[0] - self.cx, pose[1] - self.cy
+        rho = math.hypot(dx, dy)
+        if rho == 0.0:
+            # at the hub the crank angle is undefined; hold radially only
+            return -self.b_r * twist[0], -self.b_r * twist[1], 0.0
+        ux, uy = dx / rho, dy / rho
+        vr = twist[0] * ux + twist[1] * uy
+        dphi = (-twist[0] * uy + twist[1] * ux) / rho
+        m = self.k_theta * math.sin(math.atan2(dy, dx) - pose[2]) + self.b_theta * (dphi - twist[2])
+        fr = -(self.k_r * (rho - self.r) + self.b_r * vr)
+        ft = -m / rho
+        return fr * ux - ft * uy, fr * uy + ft * ux, m

@@ -1,0 +1,51 @@
+"""The four scenarios of the paper's §4, as data (MODEL.md §8)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from master_slave import Bolt, CircleTrajectory, ConstantWrench, GripHandle, Hand, NoContact, PlanarArm, Wall
+
+Q0 = (-2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0, math.pi / 3.0)   # end effector at (1, 0, π/3)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """A teleoperation task: initial joint angles q0 [rad] (both arms), the operator model
+    on the master, the environment model on the slave, and the default stop time [s]."""
+
+    name: str
+    description: str
+    q0: tuple[float, float, float]
+    operator: object
+    environment: object
+    stop_time: float
+
+
+def _handle_q0():
+    return tuple(PlanarArm().inverse_kinematics((1.0, 0.3, math.pi / 2)))
+
+
+SCENARIOS = {
+    "free_space": Scenario(
+        "free_space", "push of (10 N, 0, 0) for 2 s, no environment (Fig. 4)",
+        Q0, ConstantWrench(10.0, 0.0, 0.0, 0.0, 2.0), NoContact(), 6.0),
+    "obstacle": Scenario(
+        "obstacle", "push of (10 N, 0, 0) for 2 s against a wall at x = 1.3 m (Fig. 5)",
+        Q0, ConstantWrench(10.0, 0.0, 0.0, 0.0, 2.0), Wall(1.3), 6.0),
+    "bolt": Scenario(
+        "bolt", "torque of 10 N m for 2 s on a bolt at (1, 0) (Fig. 6 left)",
+        Q0, ConstantWrench(0.0, 0.0, 10.0, 0.0, 2.0), Bolt(1.0, 0.0), 6.0),
+    "handle": Scenario(
+        "handle", "hand turning a grip handle about (1, 0), r = 0.3 m, once in 8 s (Fig. 6 right)",
+        _handle_q0(), Hand(CircleTrajectory(1.0, 0.0, 0.3, math.pi / 2, 1.0, 8.0)),
+        GripHandle(1.0, 0.0, 0.3), 10.0),
+}
+
+
+def get_scenario(name: str) -> Scenario:
+    try:
+        return SCENARIOS[name]
+    except KeyError:
+        raise KeyError(f"unknown scenario {name!r}; choose one of {', '.join(SCENARIOS)}") from None

@@ -1,0 +1,107 @@
+"""The wave delay line: exact shift for a constant delay, passivity for any delay."""
+
+import math
+import random
+
+import numpy as np
+import pytest
+
+from channel import ConstantDelay, DelayLine, JitterDelay, ProfileDelay, WaveChannel, delay_steps
+
+H = 1e-3
+
+
+def signal(count, seed=0):
+    rng = random.Random(seed)
+    return [(rng.uniform(-5, 5), rng.uniform(-5, 5), rng.uniform(-5, 5)) for _ in range(count)]
+
+
+@pytest.mark.parametrize("delay,steps", [(0.2, 200), (0.0, 1), (0.0004, 1), (0.0015, 2), (0.0024, 2),
+                                         (0.0025, 3), (0.05, 50)])
+def test_delay_rounds_to_nearest_whole_step(delay, steps):
+    assert delay_steps(delay, H) == steps
+
+
+def test_constant_delay_is_an_exact_shift_of_whole_steps():
+    """What the far side holds from t_j is what was sent at t_{j−d}, d = T/h, zero before."""
+    d = 7
+    line = DelayLine(ConstantDelay(d * H), H)
+    sent = signal(60)
+    received = [line.out] + [line.advance(s) for s in sent]   # received[j]: held over step j
+    for j, r in enumerate(received):
+        assert r == (sent[j - d] if j >= d else (0.0, 0.0, 0.0))
+    # energy in transit = the energy of the d samples in flight, h·½|s|² each
+    in_flight = sum(0.5 * H * np.dot(s, s) for s in sent[-d:])
+    assert line.energy == pytest.approx(in_flight, rel=1e-12)
+    assert line.credit == 0.0
+
+
+def profiles():
+    rng = random.Random(5)
+    yield "growing fast", ProfileDelay((0.0, 0.3, 0.6), (0.01, 0.25, 0.02))
+    yield "faster than time", ProfileDelay((0.0, 0.1, 0.101, 0.5), (0.01, 0.01, 0.2, 0.2))
+    yield "saw-tooth", ProfileDelay(tuple(0.05 * i for i in range(13)),
+                                    tuple(rng.uniform(0.0, 0.15) for _ in range(13)))
+    yield "jitter", JitterDelay(ConstantDelay(0.05), 0.02, seed=11)
+
+
+@pytest.mark.parametrize("name,model", list(profiles()), ids=[p[0] for p in profiles()])
+def test_energy_in_transit_never_negative_for_varying_delay(name, model):
+    line = DelayLine(model, H)
+    delivered = []
+    for s in signal(700, seed=2):
+        line.advance(s)
+        assert line.energy >= -1e-12
+        delivered.append(line.last_index)
+    # the output never goes back to an older sample
+    assert all(b >= a for a, b in zip(delivered, delivered[1:]))
+
+
+def test_repeated_samples_are_attenuated_when_the_delay_grows():
+    """A growing delay delivers a sample twice; handed out as it is, the line would give
+    more energy than the samples it passed carried. The line scales the repeats instead."""
+    model = ProfileDelay((0.0, 0.1), (0.001, 0.05))       # dT/dt ≈ 0.5
+    line = DelayLine(model, H)
+    sent = signal(100, seed=9)
+    out, raw = [], []
+    for s in sent:
+        out.append(line.advance(s))
+        raw.append(sent[line.last_index] if line.last_index >= 0 else (0.0, 0.0, 0.0))
+    e = lambda s: 0.5 * H * float(np.dot(s, s))
+    passed = sum(e(s) for s in sent[:line.last_index + 1])
+    assert sum(e(s) for s in raw) > 1.2 * passed              # the naive line is not passive
+    assert sum(e(s) for s in out) <= passed * (1 + 1e-12)     # this one is
+    assert any(0.0 < e(o) < e(r) for o, r in zip(out, raw))   # by scaling repeats down
+
+
+def test_jitter_is_reproducible_from_its_seed():
+    def run(seed):
+        line = DelayLine(JitterDelay(ConstantDelay(0.02), 0.005, seed=seed), H)
+        return [line.advance(s) for s in signal(300)]
+    assert run(4) == run(4)
+    assert run(4) != run(5)
+
+
+def test_profile_interpolates_and_holds():
+    p = ProfileDelay((1.0, 2.0), (0.1, 0.3))
+    assert p(0.0) == 0.1 and p(1.5) == pytest.approx(0.2) and p(9.0) == 0.3
+    assert p.max_rate() == pytest.approx(0.2)
+    with pytest.raises(ValueError):
+        ProfileDelay((0.0, 0.0), (0.1, 0.2))
+    with pytest.raises(ValueError):
+        ProfileDelay((0.0, 1.0), (0.1, -0.2))
+    with pytest.raises(ValueError):
+        ConstantDelay(float("nan"))
+
+
+@pytest.mark.parametrize("model", [ConstantDelay(0.01), JitterDelay(ConstantDelay(0.02), 0.01, seed=1)])
+def test_state_round_trip(model):
+    ch = WaveChannel(DelayLine(model, H), DelayLine(ConstantDelay(0.03), H))
+    sig = signal(120)
+    for s in sig[:50]:
+        ch.step(s, s[::-1])
+    saved = ch.get_state()
+    first = [ch.step(s, s[::-1]) for s in sig[50:]]
+    ch.set_state(saved)
+    again = [ch.step(s, s[::-1]) for s in sig[50:]]
+    assert first == again

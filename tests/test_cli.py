@@ -1,0 +1,79 @@
+"""``teleop run``: the result file, its layout, and bad input."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+from fmpy.util import read_csv
+
+from sysdesc.cli import main
+from sysdesc.engine import COLUMNS
+
+REQUIRED = ["time", "master.ee_x", "master.ee_y", "master.ee_theta", "slave.ee_x", "slave.ee_y",
+            "slave.ee_theta", "master.op_fx", "master.op_fy", "master.op_m", "slave.env_fx",
+            "slave.env_fy", "slave.env_m", "channel.energy", "master.energy_stored",
+            "master.energy_dissipated", "slave.energy_stored", "slave.energy_dissipated"]
+
+
+def test_run_writes_csv_in_cross_check_layout(tmp_path, capsys):
+    out = tmp_path / "fs.csv"
+    assert main(["run", "free_space", "--engine", "python", "--stop-time", "0.5",
+                 "--step", "0.002", "--delay", "0.1", "--out", str(out)]) == 0
+    summary = capsys.readouterr().out
+    assert "free_space" in summary and "real time" in summary
+    header = out.read_text().splitlines()[0].split(",")
+    assert [h.strip('"') for h in header] == list(COLUMNS)
+    assert set(REQUIRED) <= set(COLUMNS) and COLUMNS[0] == "time"
+    data = read_csv(out)                     # fmpy's own reader takes it back
+    np.testing.assert_allclose(data["time"], np.arange(251) * 0.002, atol=1e-12)
+    assert data["master.op_fx"][0] == 10.0
+    meta = json.loads(out.with_suffix(".json").read_text())
+    assert meta["channel"]["delay_steps"] == 50 and meta["step"] == 0.002 and meta["steps"] == 250
+
+
+BAD = [
+    (["run", "no_such_task"], "unknown scenario"),
+    (["run", "free_space", "--step", "0"], "--step"),
+    (["run", "free_space", "--step", "-1e-3"], "--step"),
+    (["run", "free_space", "--step", "nan"], "--step"),
+    (["run", "free_space", "--step", "fast"], "not a number"),
+    (["run", "free_space", "--stop-time", "-1"], "--stop-time"),
+    (["run", "free_space", "--delay", "-0.1"], "--delay"),
+    (["run", "free_space", "--delay", "nan"], "--delay"),
+    (["run", "free_space", "--out", "missing/dir/x.csv"], "does not exist"),
+    (["walk"], "invalid choice"),
+]
+
+
+@pytest.mark.parametrize("argv,words", BAD, ids=[" ".join(a[1:]) or a[0] for a, _ in BAD])
+def test_bad_input_one_line_exit_2_no_file(tmp_path, monkeypatch, capsys, argv, words):
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("teleop: error:") and words in err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_no_traceback_from_the_console(tmp_path):
+    proc = subprocess.run([sys.executable, "-m", "sysdesc.cli", "run", "free_space", "--step", "nan"],
+                          cwd=tmp_path, capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "Traceback" not in proc.stderr and proc.stderr.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_failed_run_leaves_nothing(tmp_path, monkeypatch, capsys):
+    """A run that fails after it started (here: a result that cannot be renamed into place)
+    exits 1 and leaves neither the result nor a temporary file behind."""
+    import sysdesc.results as results
+
+    def broken(src, dst):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(results.os, "replace", broken)
+    out = tmp_path / "r.csv"
+    assert main(["run", "free_space", "--stop-time", "0.01", "--out", str(out)]) == 1
+    assert "disk full" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
