@@ -100,3 +100,13 @@ class JitterDelay:
 
     def set_state(self, state):
         self.rng.bit_generator.state = state
+
+
+def make_delay_model(delay: float = 0.2, profile=None, jitter: float = 0.0, seed: int = 0, stream: int = 0):
+    """The delay model of one direction of the channel: a constant ``delay`` [s] or a
+    ``profile`` of (time, delay) rows, plus Gaussian ``jitter`` [s] drawn from the random
+    stream (seed, stream) when jitter > 0, so the two directions draw independently."""
+    base = ProfileDelay(*zip(*profile)) if profile else ConstantDelay(delay)
+    if jitter > 0.0:
+        return JitterDelay(base, jitter, (int(seed), int(stream)))
+    return base

@@ -103,7 +103,8 @@ class Side:
         self.w_in = (0.0, 0.0, 0.0)
         q = [float(v) for v in q0]
         pose = self.arm.forward_kinematics(q)
-        self.y = q + [0.0] * n + list(pose) + [0.0] * 3 + list(pose) + [0.0] * 3 + [0.0] * self.N_ENERGY
+        # q, q̇, p_M, v_M, p_n (the port node is massless: no velocity state), energy flows
+        self.y = q + [0.0] * n + list(pose) + [0.0] * 3 + list(pose) + [0.0] * self.N_ENERGY
         self.stored0 = self.stored_energy()
 
     # -- time ---------------------------------------------------------------------------

@@ -46,7 +46,26 @@ def build_parser() -> argparse.ArgumentParser:
                      help="stop time [s] (default: the scenario's)")
     run.add_argument("--out", default=None, metavar="FILE.csv",
                      help="result file (default: SCENARIO.csv here); metadata goes beside it as .json")
+    build = sub.add_parser("build", help="build MasterSide.fmu, SlaveSide.fmu and Channel.fmu")
+    build.add_argument("--out", default=None, metavar="DIR",
+                       help="folder for the FMUs (default: build/fmus here)")
+    build.add_argument("--force", action="store_true", help="rebuild even if the FMUs are current")
     return parser
+
+
+def cmd_build(args) -> int:
+    from fmus.build import DEFAULT_DIR, build_fmus, is_current
+
+    out = Path(args.out) if args.out else DEFAULT_DIR
+    parent = out.parent if str(out.parent) else Path(".")
+    if args.out and not parent.is_dir():
+        raise UsageError(f"--out: folder {str(parent)!r} does not exist")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} is a file, not a folder")
+    current = not args.force and is_current(out)
+    paths = build_fmus(out, force=args.force)
+    print(("up to date: " if current else "built: ") + ", ".join(str(p) for p in paths.values()))
+    return 0
 
 
 def _check_run_args(args) -> None:
@@ -101,7 +120,7 @@ def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return {"run": cmd_run}[args.command](args)
+        return {"run": cmd_run, "build": cmd_build}[args.command](args)
     except UsageError as e:
         print(f"teleop: error: {e}", file=sys.stderr)
         return 2

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from channel import ConstantDelay, DelayLine, JitterDelay, ProfileDelay, WaveChannel, delay_steps
+from channel import DelayLine, WaveChannel, delay_steps, make_delay_model
 from master_slave import Side
 
 from .scenarios import Scenario, get_scenario
@@ -66,10 +66,7 @@ class ChannelConfig:
         check_non_negative("jitter", self.jitter)
 
     def model(self, direction: int):
-        base = ProfileDelay(*zip(*self.profile)) if self.profile else ConstantDelay(self.delay)
-        if self.jitter > 0.0:
-            return JitterDelay(base, self.jitter, (int(self.seed), direction))
-        return base
+        return make_delay_model(self.delay, self.profile, self.jitter, self.seed, direction)
 
     def build(self, h: float, t0: float = 0.0) -> WaveChannel:
         return WaveChannel(DelayLine(self.model(0), h, t0), DelayLine(self.model(1), h, t0))

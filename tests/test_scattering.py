@@ -71,6 +71,14 @@ def test_side_wave_out_feedthrough(role):
         assert (changed > 1e-3) == feeds, (ipc, changed)
 
 
+def test_side_state_layout():
+    """q, q̇ (3 each), p_M, v_M, p_n (3 each) and three energy flows: 18 numbers that a step keeps."""
+    side = Side("master", q0=(0.1, 0.2, 0.3))
+    assert len(side.y) == 18 and len(side.derivatives(0.0, side.y)) == 18
+    side.step((1.0, 0.0, 0.0))
+    assert len(side.y) == 18
+
+
 def test_spring_and_damper_wrenches_restore():
     """Eq. (7), (8) in the restoring form: the wrench on b pulls b toward a, and the spring's
     wrench is minus the gradient of its potential with respect to b's pose."""

@@ -1,0 +1,109 @@
+"""Build MasterSide.fmu, SlaveSide.fmu and Channel.fmu with PythonFMU.
+
+Each FMU carries a private copy of the physics (``master_slave``, ``channel`` and
+``fmus/support.py``) as one package named after the digest of the sources,
+``teleop_physics_<digest>``, and its script is told that name. So an FMU runs on its own in
+another Python host, two builds of different sources can run in one process, and an FMU
+never imports, nor replaces, the ``master_slave`` of an installed copy of the project.
+A build is skipped when the folder already holds the FMUs of the same digest.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import shutil
+import sys
+import tempfile
+from pathlib import Path
+
+import pythonfmu
+
+HERE = Path(__file__).resolve().parent
+SCRIPTS = {"MasterSide": "teleop_master_side.py", "SlaveSide": "teleop_slave_side.py",
+           "Channel": "teleop_channel.py"}
+DEFAULT_DIR = Path("build") / "fmus"
+INFO = "build-info.json"
+OPTIONS = {"canGetAndSetFMUstate": True, "canSerializeFMUstate": True,
+           "canHandleVariableCommunicationStepSize": False}
+
+
+def _physics_dirs() -> list[Path]:
+    import channel
+    import master_slave
+    return [Path(master_slave.__file__).parent, Path(channel.__file__).parent]
+
+
+def _sources() -> list[tuple[str, Path]]:
+    files = [(f"fmus/{p.name}", p) for p in [HERE / "support.py"] + [HERE / s for s in SCRIPTS.values()]]
+    for d in _physics_dirs():
+        files += [(f"{d.name}/{p.name}", p) for p in sorted(d.glob("*.py"))]
+    return files
+
+
+def source_digest() -> str:
+    """SHA-256 of everything an FMU is built from, PythonFMU's version included."""
+    h = hashlib.sha256(f"pythonfmu {pythonfmu.__version__}\n".encode())
+    for name, path in _sources():
+        h.update(name.encode() + b"\0" + path.read_bytes() + b"\0")
+    return h.hexdigest()
+
+
+def fmu_paths(out_dir: str | os.PathLike = DEFAULT_DIR) -> dict[str, Path]:
+    return {name: Path(out_dir) / f"{name}.fmu" for name in SCRIPTS}
+
+
+def is_current(out_dir: str | os.PathLike = DEFAULT_DIR) -> bool:
+    out = Path(out_dir)
+    try:
+        info = json.loads((out / INFO).read_text())
+    except (OSError, ValueError):
+        return False
+    return info.get("digest") == source_digest() and all(p.is_file() for p in fmu_paths(out).values())
+
+
+def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> dict[str, Path]:
+    """Build the three FMUs into ``out_dir`` unless they are current; return their paths."""
+    out = Path(out_dir)
+    paths = fmu_paths(out)
+    if not force and is_current(out):
+        return paths
+    out.mkdir(parents=True, exist_ok=True)
+    digest = source_digest()
+    bundle = f"teleop_physics_{digest[:16]}"
+    known = set(sys.modules)
+    path_before = list(sys.path)
+    with tempfile.TemporaryDirectory(prefix="teleop_build_") as tmp:
+        src = Path(tmp) / "src"
+        pkg = src / bundle
+        pkg.mkdir(parents=True)
+        for d in _physics_dirs():
+            shutil.copytree(d, pkg / d.name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+        shutil.copy2(HERE / "support.py", pkg / "support.py")
+        (pkg / "__init__.py").write_text(
+            f'"""Physics of ipc-teleop bundled into an FMU (sources {digest[:16]})."""\n'
+            "from . import channel, master_slave, support\n")
+        staged = Path(tmp) / "fmus"
+        staged.mkdir()
+        for name, script in SCRIPTS.items():
+            text = (HERE / script).read_text()
+            if text.count("\nBUNDLE = None\n") != 1:
+                raise RuntimeError(f"{script} must set BUNDLE = None exactly once")
+            (src / script).write_text(text.replace("\nBUNDLE = None\n", f"\nBUNDLE = {bundle!r}\n"))
+            pythonfmu.FmuBuilder.build_FMU(src / script, dest=staged / f"{name}.fmu",
+                                           project_files=[pkg], **OPTIONS)
+        for name, path in paths.items():
+            tmp_target = out / f".{name}.fmu.tmp"
+            shutil.copyfile(staged / f"{name}.fmu", tmp_target)
+            os.replace(tmp_target, path)
+    # PythonFMU's builder imports the scripts in this process and leaves them, and their
+    # folder, behind; an FMU loaded later in this process must import its own copy.
+    for mod in set(sys.modules) - known:
+        if mod.startswith(bundle) or mod in {Path(s).stem for s in SCRIPTS.values()}:
+            del sys.modules[mod]
+    sys.path[:] = path_before
+    info = {"digest": digest, "pythonfmu": pythonfmu.__version__, "bundle": bundle,
+            "fmus": {name: p.name for name, p in paths.items()}}
+    (out / INFO).write_text(json.dumps(info, indent=2) + "\n")
+    return paths

@@ -1,0 +1,23 @@
+"""FMU slave class Channel: the wave delay lines between the two sides.
+
+Thin: variables, parameters and stepping come from fmus.support.ChannelComponent around
+channel.WaveChannel. Its file name is unique among the project's FMUs (see
+teleop_master_side.py).
+"""
+
+import importlib
+
+# `teleop build` sets BUNDLE to the name of the private copy of the physics packed in the FMU.
+BUNDLE = None
+
+if BUNDLE:
+    _bundle = importlib.import_module(BUNDLE)
+    support, physics = _bundle.support, _bundle.channel
+else:
+    from fmus import support
+    import channel as physics
+
+
+class Channel(support.ChannelComponent):
+    def __init__(self, **kwargs):
+        super().__init__(physics, **kwargs)

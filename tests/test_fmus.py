@@ -1,0 +1,253 @@
+"""The three FMUs: standard conformance, their model structure, alone and wired, state,
+isolation, and in libcosim."""
+
+import json
+import math
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import extract, read_model_description, simulate_fmu
+from fmpy.fmi2 import FMU2Slave
+from fmpy.validation import validate_fmu
+
+from channel import ConstantDelay, DelayLine, delay_steps
+from fmus.build import build_fmus, is_current, source_digest
+from master_slave import NoContact, Side
+from sysdesc.engine import ChannelConfig, run_python
+from sysdesc.orchestrator import simulate
+from sysdesc.scenarios import SCENARIOS
+from sysdesc.system import teleop_system
+
+Q0 = (-2 * math.pi / 3, 2 * math.pi / 3, math.pi / 3)
+
+
+@pytest.mark.parametrize("name", ["MasterSide", "SlaveSide", "Channel"])
+def test_fmpy_validates_each_fmu(fmus, name):
+    assert validate_fmu(str(fmus[name])) == []
+
+
+@pytest.mark.parametrize("name", ["MasterSide", "SlaveSide", "Channel"])
+def test_model_structure_declares_no_feedthrough(fmus, name):
+    """Every output is listed, each with an empty dependency list: in particular the wave a
+    side sends does not depend on the wave it receives, so wiring the sides through the
+    channel makes no algebraic loop."""
+    md = read_model_description(fmus[name])
+    outputs = [v for v in md.modelVariables if v.causality == "output"]
+    assert [u.variable for u in md.outputs] == outputs
+    assert all(u.dependencies == [] for u in md.outputs)
+    text = zipfile.ZipFile(fmus[name]).read("modelDescription.xml").decode()
+    assert text.count('dependencies=""') == len(outputs)
+    assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    units = {u.name for u in md.unitDefinitions}
+    assert all(v.unit in units for v in md.modelVariables if v.unit)
+
+
+def test_variables_cover_the_model(fmus):
+    md = {n: {v.name: v for v in read_model_description(fmus[n]).modelVariables} for n in fmus}
+    m, s, c = md["MasterSide"], md["SlaveSide"], md["Channel"]
+    for side, w in ((m, "op"), (s, "env")):
+        for name in ["ee_x", "ee_y", "ee_theta", f"{w}_fx", f"{w}_fy", f"{w}_m", "energy_stored",
+                     "energy_dissipated", "energy_port", "q1", "qd3", "mass_x", "mass_omega", "node_theta",
+                     "port_fx", "port_vx", "s_out_x", "s_out_y", "s_out_theta"]:
+            assert side[name].causality == "output", name
+        for name in ["s_in_x", "s_in_y", "s_in_theta", "ext_fx", "ext_fy", "ext_m"]:
+            assert side[name].causality == "input", name
+        for name in ["arm_a1", "arm_m2", "arm_lc3", "arm_I1", "ipc_mass", "ipc_inertia", "kc_t", "kc_o", "kv_t",
+                     "kv_o", "bc_t", "bc_o", "bv_t", "bv_o", "b", "q0_1", "max_internal_step"]:
+            assert side[name].causality == "parameter", name
+        assert side["kc_t"].unit == "N/m" and side["ee_x"].unit == "m" and side["s_out_x"].unit == "sqrt(W)"
+        assert side["ee_x"].description
+    assert m["operator_model"].type == "Integer" and s["environment_model"].type == "Integer"
+    for name in ["wall_x", "bolt_k", "handle_r", "handle_k_theta"]:
+        assert s[name].causality == "parameter"
+    for name in ["hand_k", "op_wrench_fx", "op_t_off", "path_r"]:
+        assert m[name].causality == "parameter"
+    for name in ["delay", "delay_profile", "jitter", "seed"]:
+        assert c[name].causality == "parameter"
+    assert c["energy"].causality == "output" and c["s_out_slave_theta"].causality == "output"
+    assert c["s_in_master_x"].causality == "input"
+
+
+def test_build_is_skipped_when_current(fmus, tmp_path):
+    out = fmus["MasterSide"].parent
+    stamp = {p: p.stat().st_mtime_ns for p in fmus.values()}
+    assert is_current(out)
+    assert build_fmus(out) == fmus
+    assert {p: p.stat().st_mtime_ns for p in fmus.values()} == stamp
+    info = json.loads((out / "build-info.json").read_text())
+    assert info["digest"] == source_digest()
+    # a stale digest means a rebuild
+    stale = tmp_path / "stale"
+    stale.mkdir()
+    for p in fmus.values():
+        (stale / p.name).write_bytes(p.read_bytes())
+    (stale / "build-info.json").write_text(json.dumps({**info, "digest": "0" * 64}))
+    assert not is_current(stale)
+
+
+def test_master_alone_under_an_external_wrench(fmus):
+    """The master side in fmpy's own simulate_fmu, no operator model, pushed through its
+    external-wrench input into a line that returns nothing: the same motion as
+    master_slave.Side stepped directly with that wrench."""
+    h, n = 1e-3, 800
+    t = np.arange(n + 1) * h
+    fx, m = 8.0 * np.sin(2 * np.pi * t), 2.0 * np.cos(3 * t)
+    signal = np.array(list(zip(t, fx, m)), dtype=[("time", float), ("ext_fx", float), ("ext_m", float)])
+    res = simulate_fmu(fmus["MasterSide"], step_size=h, stop_time=n * h, output_interval=h,
+                       start_values={"operator_model": 0}, input=signal,
+                       output=["ee_x", "ee_y", "ee_theta", "s_out_x", "energy_stored", "op_fx"])
+    side = Side("master", NoContact(), Q0, h)
+    rows = [side.ee_pose() + (side.wave_out()[0], side.stored_energy())]
+    for k in range(n):
+        side.step((0.0, 0.0, 0.0), (fx[k], 0.0, m[k]))
+        rows.append(side.ee_pose() + (side.wave_out()[0], side.stored_energy()))
+    rows = np.array(rows)
+    for j, name in enumerate(["ee_x", "ee_y", "ee_theta", "s_out_x", "energy_stored"]):
+        np.testing.assert_allclose(res[name], rows[:, j], rtol=0, atol=1e-12, err_msg=name)
+    assert np.ptp(res["ee_x"]) > 0.01                # it moved
+
+
+@pytest.mark.parametrize("delay", [0.0104, 0.0105, 0.0004, 0.0])
+def test_channel_alone_delays_by_whole_steps(fmus, delay):
+    """A delay that is not a whole number of steps is rounded to the nearest step, halves
+    up, and never below one step (the exchange latency): an impulse sent at t_5 comes out
+    at t_{5+d}."""
+    h = 1e-3
+    d = {0.0104: 10, 0.0105: 11, 0.0004: 1, 0.0: 1}[delay]     # by hand
+    assert delay_steps(delay, h) == d
+    t = np.arange(41) * h
+    pulse = np.where(np.arange(41) == 5, 1.0, 0.0)
+    signal = np.array(list(zip(t, pulse)), dtype=[("time", float), ("s_in_master_y", float)])
+    res = simulate_fmu(fmus["Channel"], step_size=h, stop_time=0.04, output_interval=h, input=signal,
+                       start_values={"delay": delay}, output=["s_out_slave_y", "s_out_master_y", "delay_to_slave"])
+    assert np.flatnonzero(res["s_out_slave_y"]).tolist() == [5 + d]
+    assert res["s_out_slave_y"][5 + d] == 1.0
+    assert not res["s_out_master_y"].any()
+    assert res["delay_to_slave"][-1] == pytest.approx(d * h)
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_three_fmus_reproduce_the_in_process_engine(fmus, name):
+    r = simulate(teleop_system(name, fmus))
+    e = run_python(name)
+    assert r.names == e.names and r.data.shape == e.data.shape
+    np.testing.assert_allclose(r.data, e.data, rtol=0, atol=1e-9)
+
+
+def test_three_fmus_reproduce_a_varying_delay(fmus):
+    config = ChannelConfig(profile=((0.0, 0.05), (0.5, 0.3), (1.0, 0.02)), jitter=0.01, seed=4)
+    r = simulate(teleop_system("obstacle", fmus, config), stop_time=1.5)
+    e = run_python("obstacle", stop_time=1.5, channel=config)
+    np.testing.assert_allclose(r.data, e.data, rtol=0, atol=1e-9)
+    assert len(set(r["channel.delay_to_slave"])) > 10
+
+
+def _instance(path, name, unzipdir=None):
+    md = read_model_description(path)
+    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir or extract(path), modelIdentifier=md.coSimulation.modelIdentifier,
+                    instanceName=name)
+    fmu.instantiate()
+    fmu.setupExperiment(startTime=0.0)
+    vr = {v.name: v.valueReference for v in md.modelVariables}
+    return fmu, vr
+
+
+def test_two_instances_keep_separate_state(fmus):
+    unzip = extract(fmus["MasterSide"])
+    a, vr = _instance(fmus["MasterSide"], "a", unzip)
+    b, _ = _instance(fmus["MasterSide"], "b", unzip)
+    a.setInteger([vr["operator_model"]], [0])
+    b.setInteger([vr["operator_model"]], [1])          # b is pushed by the default wrench
+    for f in (a, b):
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+    a.setReal([vr["ext_fy"]], [5.0])
+    for k in range(300):
+        a.doStep(k * 1e-3, 1e-3)
+        b.doStep(k * 1e-3, 1e-3)
+    got_a = a.getReal([vr["ee_x"], vr["ee_y"]])
+    got_b = b.getReal([vr["ee_x"], vr["ee_y"]])
+    from master_slave import ConstantWrench
+    ref_a, ref_b = Side("master", NoContact(), Q0), Side("master", ConstantWrench(10.0, 0, 0, 0, 2.0), Q0)
+    for _ in range(300):
+        ref_a.step((0, 0, 0), (0.0, 5.0, 0.0))
+        ref_b.step((0, 0, 0))
+    np.testing.assert_allclose(got_a, ref_a.ee_pose()[:2], atol=1e-12)
+    np.testing.assert_allclose(got_b, ref_b.ee_pose()[:2], atol=1e-12)
+    for f in (a, b):
+        f.terminate()
+        f.freeInstance()
+
+
+@pytest.mark.parametrize("name,params", [("MasterSide", {}), ("Channel", {"jitter": 0.004, "delay": 0.01, "seed": 3})])
+def test_state_get_set_and_serialize(fmus, name, params):
+    """Run, save, run on, restore, run again: the same outputs, bit for bit; and the same
+    from the serialized bytes in a fresh instance."""
+    fmu, vr = _instance(fmus[name], "x")
+    md = read_model_description(fmus[name])
+    for k, v in params.items():
+        (fmu.setInteger if isinstance(v, int) else fmu.setReal)([vr[k]], [v])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    ins = [v.valueReference for v in md.modelVariables if v.causality == "input"]
+    rng = np.random.default_rng(0)
+    drive = rng.normal(size=(200, len(ins)))
+
+    def run(f, k0):
+        rows = []
+        for k in range(k0, k0 + 100):
+            f.setReal(ins, list(drive[k]))
+            f.doStep(k * 1e-3, 1e-3)
+            rows.append(f.getReal(outs))
+        return rows
+
+    run(fmu, 0)
+    state = fmu.getFMUstate()
+    blob = fmu.serializeFMUstate(state)
+    first = run(fmu, 100)
+    fmu.setFMUstate(state)
+    again = run(fmu, 100)
+    assert first == again
+    fresh, _ = _instance(fmus[name], "y")
+    for k, v in params.items():
+        (fresh.setInteger if isinstance(v, int) else fresh.setReal)([vr[k]], [v])
+    fresh.enterInitializationMode()
+    fresh.exitInitializationMode()
+    fresh.setFMUstate(fresh.deSerializeFMUstate(blob))
+    assert run(fresh, 100) == first
+    assert np.ptp(np.array(first), axis=0).max() > 0
+
+
+def test_fmus_do_not_shadow_an_installed_project(fmus, tmp_path):
+    """In a process that has the project's own master_slave imported, an FMU uses its
+    bundled copy and leaves the project's module where it was."""
+    code = f"""
+import sys, master_slave
+mine = master_slave
+from fmpy import simulate_fmu
+r = simulate_fmu({str(fmus['MasterSide'])!r}, stop_time=0.05, step_size=1e-3, output=['ee_x'])
+assert sys.modules['master_slave'] is mine, 'project module replaced'
+bundled = [m for m in sys.modules if m.startswith('teleop_physics_') and m.endswith('.master_slave')]
+assert len(bundled) == 1, bundled
+assert sys.modules[bundled[0]] is not mine
+assert sys.modules[bundled[0]].__file__ != mine.__file__
+print(r['ee_x'][-1])
+"""
+    proc = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parents[1], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr
+    assert float(proc.stdout.split()[-1]) > 1.0
+
+
+@pytest.mark.parametrize("name", list(SCENARIOS))
+def test_libcosim_runs_the_same_fmus_and_agrees(fmus, name):
+    pytest.importorskip("libcosimpy")
+    from engines import run_libcosim
+    got = run_libcosim(teleop_system(name, fmus))
+    ref = run_python(name)
+    for column, values in got.items():
+        np.testing.assert_allclose(values, ref[column][1:], rtol=0, atol=1e-9, err_msg=column)
