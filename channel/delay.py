@@ -8,9 +8,8 @@ from __future__ import annotations
 
 import bisect
 import math
+import random
 from dataclasses import dataclass, field
-
-import numpy as np
 
 
 @dataclass
@@ -76,31 +75,38 @@ class ProfileDelay:
 @dataclass
 class JitterDelay:
     """T(t) = base(t) + e_k with e_k ~ N(0, std²) drawn afresh at every communication
-    step from a seeded generator, clipped at zero. std [s]."""
+    step, clipped at zero. std [s]; seed: an int, or (int, stream) for independent streams.
+
+    The generator is the standard library's (Mersenne Twister, seeded from the text of the
+    seed), so the FMUs that carry this module need nothing beyond Python itself.
+    """
 
     base: object = field(default_factory=ConstantDelay)
     std: float = 0.01
-    seed: int = 0
+    seed: object = 0
     kind = "jitter"
 
     def __post_init__(self):
         if not (math.isfinite(self.std) and self.std >= 0.0):
             raise ValueError(f"jitter std must be finite and non-negative, not {self.std}")
-        self.rng = np.random.default_rng(self.seed)
+        key = ":".join(str(int(v)) for v in self.seed) if isinstance(self.seed, (tuple, list)) else str(int(self.seed))
+        self.rng = random.Random(key)
 
     def __call__(self, t: float) -> float:
-        return max(0.0, self.base(t) + self.std * float(self.rng.standard_normal()))
+        return max(0.0, self.base(t) + self.std * self.rng.normalvariate(0.0, 1.0))
 
     def max_delay(self) -> float:
         # beyond six standard deviations a sample is as good as lost
         return self.base.max_delay() + 6.0 * self.std
 
     def get_state(self):
-        return self.rng.bit_generator.state
+        """The generator's state as JSON-ready lists."""
+        version, internal, gauss = self.rng.getstate()
+        return [version, list(internal), gauss]
 
     def set_state(self, state):
-        self.rng.bit_generator.state = state
-
+        version, internal, gauss = state
+        self.rng.setstate((version, tuple(internal), gauss))
 
 def make_delay_model(delay: float = 0.2, profile=None, jitter: float = 0.0, seed: int = 0, stream: int = 0):
     """The delay model of one direction of the channel: a constant ``delay`` [s] or a
