@@ -301,6 +301,9 @@ class SideComponent(TeleopSlave):
             self._build(step_size)          # the first step fixes the communication step
             s = self.side
         s.step((self.s_in_x, self.s_in_y, self.s_in_theta), (self.ext_fx, self.ext_fy, self.ext_m))
+        if not all(map(math.isfinite, s.y)):
+            return self.fail(f"the {self.ROLE} side's state is no longer finite at t = {s.time:g} s "
+                             "(unstable parameters or too long a step?)")
         self._publish()
         return True
 

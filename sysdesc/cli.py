@@ -1,13 +1,15 @@
 """The ``teleop`` command line.
 
-Errors are one line on stderr, ``teleop: error: …``, with exit code 2 for bad usage and 1
-for a run that failed; no traceback and no result file.
+Errors are one line on stderr, ``teleop: error: …``, with exit code 2 for bad input (usage,
+files, system descriptions) and 1 for a run that failed; no traceback and no result file.
 """
 
 from __future__ import annotations
 
 import argparse
+import csv
 import math
+import os
 import sys
 from pathlib import Path
 
@@ -15,7 +17,7 @@ from .scenarios import SCENARIOS
 
 
 class UsageError(Exception):
-    """Bad input on the command line: exit 2."""
+    """Bad input: exit 2."""
 
 
 class _Parser(argparse.ArgumentParser):
@@ -30,32 +32,284 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
+def _whole(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+
+
+def _add_system_options(p, step_default_text="0.001, or the archive's"):
+    p.add_argument("--step", type=_number, default=None, metavar="H",
+                   help=f"communication step [s] (default {step_default_text})")
+    p.add_argument("--delay", type=_number, default=None, metavar="T",
+                   help="one-way delay of the channel [s] (default 0.2)")
+    p.add_argument("--delay-profile", default=None, metavar="FILE.csv",
+                   help="a varying delay: CSV of (time [s], delay [s]) rows, linear in between")
+    p.add_argument("--jitter", type=_number, default=None, metavar="STD",
+                   help="Gaussian jitter of the delay, standard deviation [s]")
+    p.add_argument("--seed", type=_whole, default=None, metavar="N", help="seed of the jitter (default 0)")
+    p.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
+                   help="override a parameter of a component (FMU engine); repeatable")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = _Parser(prog="teleop", description="Bilateral teleoperation with intrinsically "
-                     "passive controllers and wave variables (MODEL.md).")
+                     "passive controllers and wave variables, as an FMI co-simulation.")
     sub = parser.add_subparsers(dest="command", required=True, parser_class=_Parser)
-    run = sub.add_parser("run", help="run a scenario and write a result CSV")
-    run.add_argument("scenario", help=f"one of: {', '.join(SCENARIOS)}")
-    run.add_argument("--engine", choices=("python",), default="python",
-                     help="python: the in-process engine (default)")
-    run.add_argument("--step", type=_number, default=1e-3, metavar="H",
-                     help="communication step [s] (default 0.001)")
-    run.add_argument("--delay", type=_number, default=0.2, metavar="T",
-                     help="one-way delay of the channel [s] (default 0.2)")
+
+    run = sub.add_parser("run", help="run a scenario or an .ssp archive and write a result CSV")
+    run.add_argument("target", metavar="SCENARIO|FILE.ssp", help=f"one of {', '.join(SCENARIOS)}, or an .ssp file")
+    run.add_argument("--engine", choices=("fmu", "python"), default="fmu",
+                     help="fmu: the three FMUs on the orchestrator (default); python: the in-process engine")
+    _add_system_options(run)
+    run.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi",
+                     help="co-simulation master algorithm (FMU engine; default jacobi)")
     run.add_argument("--stop-time", type=_number, default=None, metavar="S",
-                     help="stop time [s] (default: the scenario's)")
+                     help="stop time [s] (default: the scenario's or the archive's)")
+    run.add_argument("--output-interval", type=_number, default=None, metavar="DT",
+                     help="time between recorded rows [s], a whole number of steps (default: every step)")
     run.add_argument("--out", default=None, metavar="FILE.csv",
-                     help="result file (default: SCENARIO.csv here); metadata goes beside it as .json")
+                     help="result file (default: NAME.csv here); metadata goes beside it as .json")
+
+    ssp = sub.add_parser("ssp", help="write a scenario as a self-contained SSP 1.0 archive")
+    ssp.add_argument("scenario", help=f"one of {', '.join(SCENARIOS)}")
+    _add_system_options(ssp, "0.001")
+    ssp.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write")
+
     build = sub.add_parser("build", help="build MasterSide.fmu, SlaveSide.fmu and Channel.fmu")
-    build.add_argument("--out", default=None, metavar="DIR",
-                       help="folder for the FMUs (default: build/fmus here)")
+    build.add_argument("--out", default=None, metavar="DIR", help="folder for the FMUs (default: build/fmus here)")
     build.add_argument("--force", action="store_true", help="rebuild even if the FMUs are current")
+
+    cmp_ = sub.add_parser("compare", help="compare a result with a reference (fmpy's validate_result)")
+    cmp_.add_argument("result", metavar="RESULT.csv")
+    cmp_.add_argument("reference", metavar="REFERENCE.csv")
+    cmp_.add_argument("--columns", nargs="+", default=None, metavar="COLUMN",
+                      help="columns to compare (default: all the two files share)")
+
+    plot = sub.add_parser("plot", help="the paper's figures from a result")
+    plot.add_argument("result", metavar="RESULT.csv")
+    plot.add_argument("--out", default=None, metavar="FIG.png", help="picture to write (default: RESULT.png)")
     return parser
+
+
+# -- checks --------------------------------------------------------------------------------------
+
+def _check_time(name, value, positive=False):
+    if value is None:
+        return None
+    ok = value > 0.0 if positive else value >= 0.0
+    if not (ok and math.isfinite(value)):
+        raise UsageError(f"{name} must be a {'positive' if positive else 'non-negative'} number of seconds, not {value}")
+    return value
+
+
+def _check_out(path_text, default):
+    out = Path(path_text if path_text else default)
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise UsageError(f"--out: folder {str(folder)!r} does not exist")
+    if out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} is a folder, not a file")
+    return out
+
+
+def read_delay_profile(path) -> list[tuple[float, float]]:
+    """Rows of (time [s], delay [s]) from a CSV file; a header line is allowed."""
+    p = Path(path)
+    if not p.is_file():
+        raise UsageError(f"--delay-profile: no such file {str(p)!r}")
+    rows = []
+    with open(p, newline="") as f:
+        for line_no, rec in enumerate(csv.reader(f), 1):
+            if not rec or all(not c.strip() for c in rec):
+                continue
+            try:
+                t, d = (float(c) for c in rec[:2])
+                if len(rec) < 2:
+                    raise ValueError
+            except ValueError:
+                if line_no == 1 and not rows:
+                    continue        # a header
+                raise UsageError(f"--delay-profile: {p}:{line_no}: expected two numbers, time and delay") from None
+            rows.append((t, d))
+    if not rows:
+        raise UsageError(f"--delay-profile: {p} holds no (time, delay) rows")
+    from channel import ProfileDelay
+    try:
+        ProfileDelay(*zip(*rows))
+    except ValueError as e:
+        raise UsageError(f"--delay-profile: {p}: {e}") from None
+    return rows
+
+
+def _channel_config(args):
+    from .engine import ChannelConfig
+    _check_time("--delay", args.delay)
+    _check_time("--jitter", args.jitter)
+    profile = read_delay_profile(args.delay_profile) if args.delay_profile else None
+    return ChannelConfig(delay=0.2 if args.delay is None else args.delay, profile=profile,
+                         jitter=args.jitter or 0.0, seed=args.seed or 0)
+
+
+def _parse_set(text):
+    name, eq, value = text.partition("=")
+    comp, dot, param = name.partition(".")
+    if not (eq and dot and comp and param):
+        raise UsageError(f"--set {text!r}: expected COMPONENT.PARAMETER=VALUE")
+    return comp.strip(), param.strip(), value.strip()
+
+
+def apply_sets(system, sets) -> None:
+    """Check each --set against the component's modelDescription and bind it."""
+    from fmpy import read_model_description
+    described = {}
+    for text in sets:
+        comp_name, param, value = _parse_set(text)
+        try:
+            comp = system.component(comp_name)
+        except KeyError:
+            raise UsageError(f"--set {text!r}: the system has no component {comp_name!r} "
+                             f"(it has {', '.join(c.name for c in system.components)})") from None
+        if comp.fmu not in described:
+            described[comp.fmu] = {v.name: v for v in read_model_description(comp.fmu).modelVariables}
+        v = described[comp.fmu].get(param)
+        if v is None or v.causality != "parameter":
+            raise UsageError(f"--set {text!r}: component {comp_name!r} has no parameter {param!r}")
+        try:
+            if v.type == "Real":
+                typed = float(value)
+                if not math.isfinite(typed):
+                    raise ValueError
+            elif v.type in ("Integer", "Enumeration"):
+                typed = int(value)
+            elif v.type == "Boolean":
+                if value.lower() not in ("true", "false", "1", "0"):
+                    raise ValueError
+                typed = value.lower() in ("true", "1")
+            else:
+                typed = value
+        except ValueError:
+            raise UsageError(f"--set {text!r}: {comp_name}.{param} is {v.type}; {value!r} is not one") from None
+        comp.parameters[param] = typed
+
+
+def _channel_overrides(system, config, args):
+    """--delay, --delay-profile, --jitter, --seed as parameters of the component 'channel'."""
+    given = [(option, key) for option, key in (("--delay", "delay"), ("--delay-profile", "delay_profile"),
+                                               ("--jitter", "jitter"), ("--seed", "seed"))
+             if getattr(args, key) is not None]
+    if not given:
+        return
+    try:
+        comp = system.component("channel")
+    except KeyError:
+        raise UsageError(f"{given[0][0]}: the system has no component 'channel'") from None
+    from .system import channel_parameters
+    params = channel_parameters(config)
+    for _, key in given:
+        comp.parameters[key] = params[key]
+
+
+def fmu_dir() -> Path:
+    """Where the FMU engine keeps the FMUs it builds on first use."""
+    from fmus.build import source_digest
+    base = os.environ.get("TELEOP_FMU_CACHE")
+    if base:
+        return Path(base)
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
+    return cache / "ipc-teleop" / "fmus" / source_digest()[:16]
+
+
+def _scenario_or_ssp(text):
+    if text in SCENARIOS:
+        return SCENARIOS[text], None
+    p = Path(text)
+    if p.suffix.lower() == ".ssp" or os.sep in text or p.exists():
+        if not p.is_file():
+            raise UsageError(f"no such file {text!r}")
+        return None, p
+    raise UsageError(f"unknown scenario {text!r}; choose one of {', '.join(SCENARIOS)}, or give an .ssp file")
+
+
+# -- commands ------------------------------------------------------------------------------------
+
+def _summary(result, out: Path, label: str) -> str:
+    m = result.meta
+    rtf = m.get("real_time_factor")
+    return (f"{label}: {m['stop_time']:g} s simulated in {m['wall_time']:.2f} s"
+            + (f" ({rtf:.1f}x real time)" if rtf else "")
+            + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({result.data.shape[0]} rows) and "
+            f"{out.with_suffix('.json').name}")
+
+
+def cmd_run(args) -> int:
+    from .results import write_result
+    scenario, ssp_path = _scenario_or_ssp(args.target)
+    _check_time("--step", args.step, positive=True)
+    _check_time("--stop-time", args.stop_time)
+    _check_time("--output-interval", args.output_interval, positive=True)
+    config = _channel_config(args)
+    out = _check_out(args.out, f"{scenario.name if scenario else ssp_path.stem}.csv")
+    if args.engine == "python":
+        if ssp_path is not None:
+            raise UsageError("--engine python runs the built-in scenarios; an .ssp file needs --engine fmu")
+        if args.set:
+            raise UsageError("--set sets FMU parameters; it needs --engine fmu")
+        from .engine import run_python
+        result = run_python(scenario, step=args.step or 1e-3, stop_time=args.stop_time, channel=config,
+                            output_interval=args.output_interval, progress=True)
+        write_result(out, result)
+        print(_summary(result, out, scenario.name))
+        return 0
+    from .orchestrator import simulate
+    from .system import teleop_system
+    if ssp_path is not None:
+        from .ssp import Package, SSPError
+        try:
+            pkg = Package(ssp_path)
+        except SSPError as e:
+            raise UsageError(str(e)) from None
+        with pkg:
+            system = pkg.system
+            _channel_overrides(system, config, args)
+            apply_sets(system, args.set)
+            result = simulate(system, step=args.step or pkg.step or 1e-3, stop_time=args.stop_time,
+                              algorithm=args.algorithm, output_interval=args.output_interval, progress=True)
+            result.meta["source"] = str(ssp_path)
+            write_result(out, result)
+        label = ssp_path.name
+    else:
+        from fmus.build import build_fmus
+        system = teleop_system(scenario, build_fmus(fmu_dir()), config)
+        apply_sets(system, args.set)
+        result = simulate(system, step=args.step or 1e-3, stop_time=args.stop_time, algorithm=args.algorithm,
+                          output_interval=args.output_interval, progress=True)
+        result.meta.update(scenario=scenario.name, channel=config.describe(args.step or 1e-3))
+        write_result(out, result)
+        label = scenario.name
+    print(_summary(result, out, label))
+    return 0
+
+
+def cmd_ssp(args) -> int:
+    from fmus.build import build_fmus
+    from .ssp import write_ssp
+    from .system import teleop_system
+    if args.scenario not in SCENARIOS:
+        raise UsageError(f"unknown scenario {args.scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    _check_time("--step", args.step, positive=True)
+    out = _check_out(args.out, None)
+    system = teleop_system(args.scenario, build_fmus(fmu_dir()), _channel_config(args))
+    apply_sets(system, args.set)
+    write_ssp(system, out, step=args.step or 1e-3)
+    print(f"wrote {out}: {args.scenario}, {len(system.components)} components, "
+          f"{len(system.connections)} connections, parameters bound")
+    return 0
 
 
 def cmd_build(args) -> int:
     from fmus.build import DEFAULT_DIR, build_fmus, is_current
-
     out = Path(args.out) if args.out else DEFAULT_DIR
     parent = out.parent if str(out.parent) else Path(".")
     if args.out and not parent.is_dir():
@@ -68,59 +322,34 @@ def cmd_build(args) -> int:
     return 0
 
 
-def _check_run_args(args) -> None:
-    if args.scenario not in SCENARIOS:
-        raise UsageError(f"unknown scenario {args.scenario!r}; choose one of {', '.join(SCENARIOS)}")
-    if not (args.step > 0.0 and math.isfinite(args.step)):
-        raise UsageError(f"--step must be a positive number of seconds, not {args.step}")
-    if not (args.delay >= 0.0 and math.isfinite(args.delay)):
-        raise UsageError(f"--delay must be a non-negative number of seconds, not {args.delay}")
-    if args.stop_time is not None and not (args.stop_time >= 0.0 and math.isfinite(args.stop_time)):
-        raise UsageError(f"--stop-time must be a non-negative number of seconds, not {args.stop_time}")
-    out = Path(args.out if args.out else f"{args.scenario}.csv")
-    folder = out.parent if str(out.parent) else Path(".")
-    if not folder.is_dir():
-        raise UsageError(f"--out: folder {str(folder)!r} does not exist")
-    if out.is_dir():
-        raise UsageError(f"--out: {str(out)!r} is a folder, not a file")
-    args.out = out
+def cmd_compare(args) -> int:
+    from .compare import compare, format_table
+    for p in (args.result, args.reference):
+        if not Path(p).is_file():
+            raise UsageError(f"no such file {p!r}")
+    rows, ok = compare(args.result, args.reference, args.columns)
+    print(format_table(rows))
+    return 0 if ok else 1
 
 
-def _summary(result, out: Path) -> str:
-    m = result.meta
-    ch = m["channel"]
-    x = {c: result[c][-1] for c in ("master.ee_x", "master.ee_y", "master.ee_theta",
-                                   "slave.ee_x", "slave.ee_y", "slave.ee_theta")}
-    env = max(math.hypot(a, b) for a, b in zip(result["slave.env_fx"], result["slave.env_fy"]))
-    delay = (f"delay {ch['delay']:g} s = {ch['delay_steps']} steps" if ch["kind"] == "constant"
-             else "delay profile")
-    rtf = m["real_time_factor"]
-    return (f"{m['scenario']} (engine {m['engine']}, h = {m['step']:g} s, {delay}): "
-            f"{m['stop_time']:g} s simulated in {m['wall_time']:.2f} s"
-            + (f" ({rtf:.1f}x real time)" if rtf else "") + "\n"
-            f"  end pose  master ({x['master.ee_x']:.4f}, {x['master.ee_y']:.4f}, {x['master.ee_theta']:.4f})"
-            f"  slave ({x['slave.ee_x']:.4f}, {x['slave.ee_y']:.4f}, {x['slave.ee_theta']:.4f})\n"
-            f"  peak contact force {env:.2f} N; channel energy min {result['channel.energy'].min():.3g} J\n"
-            f"  wrote {out} ({result.data.shape[0]} rows x {result.data.shape[1]} columns) and {out.with_suffix('.json')}")
-
-
-def cmd_run(args) -> int:
-    from .engine import ChannelConfig, run_python
-    from .results import write_result
-
-    _check_run_args(args)
-    result = run_python(args.scenario, step=args.step, stop_time=args.stop_time,
-                        channel=ChannelConfig(delay=args.delay))
-    write_result(args.out, result)
-    print(_summary(result, args.out))
+def cmd_plot(args) -> int:
+    from .plot import plot_result
+    if not Path(args.result).is_file():
+        raise UsageError(f"no such file {args.result!r}")
+    out = _check_out(args.out, Path(args.result).with_suffix(".png"))
+    plot_result(args.result, out)
+    print(f"wrote {out}")
     return 0
+
+
+COMMANDS = {"run": cmd_run, "ssp": cmd_ssp, "build": cmd_build, "compare": cmd_compare, "plot": cmd_plot}
 
 
 def main(argv=None) -> int:
     parser = build_parser()
     try:
         args = parser.parse_args(argv)
-        return {"run": cmd_run, "build": cmd_build}[args.command](args)
+        return COMMANDS[args.command](args)
     except UsageError as e:
         print(f"teleop: error: {e}", file=sys.stderr)
         return 2
@@ -128,7 +357,14 @@ def main(argv=None) -> int:
         print("teleop: interrupted", file=sys.stderr)
         return 130
     except Exception as e:  # a failed run: one line, no traceback
-        print(f"teleop: error: {type(e).__name__}: {e}", file=sys.stderr)
+        from .compare import CompareError
+        from .orchestrator import SystemError_
+        from .ssp import SSPError
+        if isinstance(e, (SSPError, SystemError_, CompareError)):
+            print(f"teleop: error: {e}", file=sys.stderr)
+            return 2
+        text = str(e).splitlines()[0] if str(e) else type(e).__name__
+        print(f"teleop: error: {text}", file=sys.stderr)
         return 1
 
 

@@ -10,6 +10,7 @@ delay counts the one step of exchange latency (channel.line).
 from __future__ import annotations
 
 import math
+import sys
 import time as _time
 from dataclasses import dataclass, field
 
@@ -107,10 +108,57 @@ def build_system(scenario: Scenario, h: float = 1e-3, channel: ChannelConfig | N
     return master, (channel or ChannelConfig()).build(h), slave
 
 
+class Progress:
+    """A one-line progress bar on stderr, drawn only when stderr is a terminal."""
+
+    def __init__(self, total: int, enabled: bool = True):
+        self.total, self.last = total, -1
+        self.enabled = enabled and total > 0 and sys.stderr.isatty()
+
+    def update(self, k: int) -> None:
+        if self.enabled:
+            pct = 100 * k // self.total
+            if pct != self.last:
+                self.last = pct
+                sys.stderr.write(f"\r[{'#' * (pct // 4):<25}] {pct:3d}%")
+                sys.stderr.flush()
+
+    def close(self) -> None:
+        if self.enabled:
+            sys.stderr.write("\r" + " " * 34 + "\r")
+            sys.stderr.flush()
+
+
+def whole_steps(duration: float, h: float) -> int:
+    """A duration [s] in whole steps of h: the nearest, halves up."""
+    return int(math.floor(duration / h + 0.5 + 1e-9))
+
+
+def recording_stride(output_interval: float | None, h: float) -> int:
+    """Steps between recorded rows: output_interval [s] rounded to whole steps, at least one."""
+    if output_interval is None:
+        return 1
+    return max(1, whole_steps(check_positive("output interval", output_interval), h))
+
+
+def versions() -> dict:
+    """Versions of Python and of the packages a result depends on."""
+    from importlib.metadata import PackageNotFoundError, version
+    out = {"python": sys.version.split()[0]}
+    for pkg in ("ipc-teleop", "numpy", "fmpy", "pythonfmu"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = None
+    return out
+
+
 def run_python(scenario: Scenario | str, step: float = 1e-3, stop_time: float | None = None,
-               channel: ChannelConfig | None = None) -> Result:
+               channel: ChannelConfig | None = None, output_interval: float | None = None,
+               progress: bool = False) -> Result:
     """Run a scenario in process with communication step ``step`` [s] up to ``stop_time`` [s]
-    (the scenario's own by default) and return every communication point."""
+    (the scenario's own by default), recording every ``output_interval`` [s] (every step by
+    default, and always the last point)."""
     if isinstance(scenario, str):
         scenario = get_scenario(scenario)
     h = check_positive("step", step)
@@ -118,24 +166,32 @@ def run_python(scenario: Scenario | str, step: float = 1e-3, stop_time: float | 
     channel = channel or ChannelConfig()
     master, line, slave = build_system(scenario, h, channel)
     n = number_of_steps(stop, h)
-    data = np.empty((n + 1, len(COLUMNS)))
+    every = recording_stride(output_interval, h)
+    data = np.empty((n // every + 1 + (1 if n % every else 0), len(COLUMNS)))
+    bar = Progress(n, progress)
     wall = _time.perf_counter()
+    row = 0
 
-    def record(k):
-        data[k] = ((master.time,) + master.observe() + slave.observe()
-                   + (line.energy, line.to_slave.delay_now * h, line.to_master.delay_now * h))
+    def record(row):
+        data[row] = ((master.time,) + master.observe() + slave.observe()
+                     + (line.energy, line.to_slave.delay_now * h, line.to_master.delay_now * h))
+        return row + 1
 
     s_m, s_s = master.wave_out(), slave.wave_out()
     to_slave, to_master = line.outputs
-    record(0)
+    row = record(row)
     for k in range(n):
         next_m = master.step(to_master)
         next_s = slave.step(to_slave)
         to_slave, to_master = line.step(s_m, s_s)
         s_m, s_s = next_m, next_s
-        record(k + 1)
+        if (k + 1) % every == 0 or k + 1 == n:
+            row = record(row)
+            bar.update(k + 1)
+    bar.close()
     wall = _time.perf_counter() - wall
     meta = {"scenario": scenario.name, "engine": "python", "step": h, "steps": n,
-            "stop_time": n * h, "channel": channel.describe(h), "wall_time": wall,
-            "real_time_factor": (n * h / wall) if wall > 0 else None}
-    return Result(COLUMNS, data, meta)
+            "stop_time": n * h, "output_interval": every * h, "channel": channel.describe(h),
+            "wall_time": wall, "real_time_factor": (n * h / wall) if wall > 0 else None,
+            "versions": versions()}
+    return Result(COLUMNS, data[:row], meta)

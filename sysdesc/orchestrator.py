@@ -1,9 +1,18 @@
 """The fixed-step orchestrator on fmpy's FMU2Slave.
 
-Jacobi exchange: at every communication point t_k = t0 + k·h the outputs of every component
-are read (one getReal per component), the inputs of every component are set from them (one
-setReal per component), then every component steps from t_k to t_{k+1}. This is the order
-of operations of the in-process engine (sysdesc.engine), so both compute the same numbers.
+Base communication step h; time t_k = t0 + k·h from the step counter. A component with step
+multiple m steps every m base steps, by m·h, and holds its outputs in between (multi-rate).
+
+- Jacobi (default): at t_k the outputs of every component are read (one getReal each), the
+  inputs of every component about to step are set (one setReal each), then they all step.
+  A connection has no exchange latency of its own: the input held over [t_k, t_k+m·h) is
+  the output read at t_k. This is the order of the in-process engine (sysdesc.engine).
+- Gauss–Seidel: the components step one after another in the system's order, each reading
+  the outputs of those before it after their step: a connection from an earlier to a later
+  component delivers the output of t_{k+1} to the step [t_k, t_{k+1}) (latency −1 step).
+
+A connection may carry a transport delay, realised as a FIFO of whole base steps,
+round(delay/h) (halves up); the delays a run really had go into its metadata.
 """
 
 from __future__ import annotations
@@ -11,17 +20,25 @@ from __future__ import annotations
 import shutil
 import tempfile
 import time as _time
+from collections import deque
 
 import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
-from .engine import Result, check_non_negative, check_positive, number_of_steps
+from .engine import Progress, Result, check_non_negative, check_positive, number_of_steps, recording_stride, versions, whole_steps
 from .system import System
+
+ALGORITHMS = ("jacobi", "gauss-seidel")
 
 
 class ComponentFailure(RuntimeError):
     """An FMU call failed: says which component, in which call, at what time."""
+
+
+class SystemError_(ValueError):
+    """The system cannot be run as described (a variable that does not exist, a type
+    mismatch): says where."""
 
 
 class _Instance:
@@ -31,41 +48,99 @@ class _Instance:
         self.name = component.name
         self.md = md
         self.vars = {v.name: v for v in md.modelVariables}
+        self.multiple = int(getattr(component, "step_multiple", 1) or 1)
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
                              modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+        self.messages = _MESSAGES.setdefault(component.name, [])
+        self.messages.clear()
+        self.callbacks = _callbacks()
+        self.reads, self.read_vrs = [], []
+        self.inputs, self.input_vrs = [], []      # (connection index), value reference
+        self.values = []
 
-    def variable(self, name):
-        try:
-            return self.vars[name]
-        except KeyError:
-            raise KeyError(f"component {self.name!r} has no variable {name!r}") from None
+    def variable(self, name, causality=None):
+        v = self.vars.get(name)
+        if v is None:
+            raise SystemError_(f"component {self.name!r} has no variable {name!r}")
+        if causality and v.causality not in causality:
+            raise SystemError_(f"{self.name}.{name} is {v.causality}, not {' or '.join(causality)}")
+        return v
+
+    def read_slot(self, name):
+        if name not in self.reads:
+            v = self.variable(name, ("output", "local", "parameter", "calculatedParameter", "input"))
+            if v.type != "Real":
+                raise SystemError_(f"{self.name}.{name} is {v.type}; only Real variables are exchanged")
+            self.reads.append(name)
+            self.read_vrs.append(v.valueReference)
+        return self.reads.index(name)
 
     def set_parameters(self, parameters: dict):
         for name, value in parameters.items():
-            v = self.variable(name)
-            if v.type == "Real":
-                self.fmu.setReal([v.valueReference], [float(value)])
-            elif v.type in ("Integer", "Enumeration"):
-                self.fmu.setInteger([v.valueReference], [int(value)])
-            elif v.type == "Boolean":
-                self.fmu.setBoolean([v.valueReference], [bool(value)])
-            else:
-                self.fmu.setString([v.valueReference], [str(value)])
+            v = self.variable(name, ("parameter", "input"))
+            try:
+                if v.type == "Real":
+                    self.fmu.setReal([v.valueReference], [float(value)])
+                elif v.type in ("Integer", "Enumeration"):
+                    self.fmu.setInteger([v.valueReference], [int(value)])
+                elif v.type == "Boolean":
+                    self.fmu.setBoolean([v.valueReference], [str(value).lower() in ("1", "true")])
+                else:
+                    self.fmu.setString([v.valueReference], [str(value)])
+            except ValueError:
+                raise SystemError_(f"{self.name}.{name} is {v.type}: cannot take {value!r}") from None
+
+
+_MESSAGES: dict[str, list] = {}     # instance name -> what it logged: (status, text)
+_CALLBACKS = None
+
+
+def _callbacks():
+    """FMI callbacks whose logger keeps each instance's messages, so a failure can say why.
+
+    fmpy's logger proxy holds one Python logger for the whole process, so there is one set
+    of callbacks, and messages are told apart by the instance name the FMU passes."""
+    global _CALLBACKS
+    if _CALLBACKS is None:
+        from ctypes import byref
+
+        from fmpy.fmi2 import defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+        from fmpy.logging import addLoggerProxy
+
+        def log(env, name, status, category, message):
+            box = _MESSAGES.setdefault(name.decode("utf-8", "replace") if name else "", [])
+            box.append((status, message.decode("utf-8", "replace") if message else ""))
+            del box[:-20]
+
+        cb = fmi2CallbackFunctions()
+        cb.logger = fmi2CallbackLoggerTYPE(log)
+        cb.allocateMemory = defaultCallbacks.allocateMemory
+        cb.freeMemory = defaultCallbacks.freeMemory
+        addLoggerProxy(byref(cb))
+        _CALLBACKS = cb
+    return _CALLBACKS
 
 
 def _call(instance, what, t, fn, *args):
     try:
         return fn(*args)
     except Exception as e:
-        raise ComponentFailure(f"component {instance.name!r} failed in {what} at t = {t:g} s: {e}") from None
+        said = [m for status, m in instance.messages if status >= 2]
+        why = f"{said[-1]} ({e})" if said else str(e)
+        raise ComponentFailure(f"component {instance.name!r} failed in {what} at t = {t:.6g} s: {why}") from None
 
 
-def simulate(system: System, step: float = 1e-3, stop_time: float | None = None) -> Result:
-    """Run ``system`` with communication step ``step`` [s] to ``stop_time`` [s]."""
+def simulate(system: System, step: float = 1e-3, stop_time: float | None = None, *,
+             algorithm: str = "jacobi", output_interval: float | None = None, progress: bool = False) -> Result:
+    """Run ``system`` with base communication step ``step`` [s] to ``stop_time`` [s],
+    recording every ``output_interval`` [s] (a whole number of steps; every step by default)."""
     h = check_positive("step", step)
+    if algorithm not in ALGORITHMS:
+        raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
     stop = system.stop_time if stop_time is None else check_non_negative("stop time", stop_time)
     t0 = system.start_time
     n = number_of_steps(stop - t0, h)
+    every = recording_stride(output_interval, h)
     work = tempfile.mkdtemp(prefix="teleop_cosim_")
     instances = []
     try:
@@ -73,56 +148,105 @@ def simulate(system: System, step: float = 1e-3, stop_time: float | None = None)
         for comp in system.components:
             key = str(comp.fmu)
             if key not in unzipped:
-                unzipped[key] = (extract(comp.fmu, unzipdir=tempfile.mkdtemp(dir=work)), read_model_description(comp.fmu))
+                md = read_model_description(comp.fmu)
+                if md.coSimulation is None:
+                    raise SystemError_(f"{comp.fmu} is not a co-simulation FMU")
+                unzipped[key] = (extract(comp.fmu, unzipdir=tempfile.mkdtemp(dir=work)), md)
             instances.append(_Instance(comp, *unzipped[key]))
         by_name = {i.name: i for i in instances}
+
+        # the wiring, checked before anything is instantiated
+        links = []          # (start instance, slot, fifo or None, delay steps)
+        for c in system.connections:
+            for end in (c.start, c.end):
+                if end not in by_name:
+                    raise SystemError_(f"connection {c.start}.{c.start_var} -> {c.end}.{c.end_var}: "
+                                       f"no component {end!r}")
+            src, dst = by_name[c.start], by_name[c.end]
+            src.variable(c.start_var, ("output",))
+            v = dst.variable(c.end_var, ("input",))
+            if src.vars[c.start_var].type != v.type:
+                raise SystemError_(f"connection {c.start}.{c.start_var} -> {c.end}.{c.end_var}: "
+                                   f"{src.vars[c.start_var].type} to {v.type}")
+            d = whole_steps(getattr(c, "delay", 0.0) or 0.0, h)
+            fifo = deque([0.0] * d) if d else None
+            links.append((src, src.read_slot(c.start_var), fifo, d))
+            dst.inputs.append(len(links) - 1)
+            dst.input_vrs.append(v.valueReference)
+        columns = []
+        for name, (comp, var) in system.outputs.items():
+            if comp not in by_name:
+                raise SystemError_(f"output {name}: no component {comp!r}")
+            columns.append((by_name[comp], by_name[comp].read_slot(var)))
+
         for inst, comp in zip(instances, system.components):
-            _call(inst, "instantiate", t0, inst.fmu.instantiate)
+            _call(inst, "instantiate", t0, inst.fmu.instantiate, False, inst.callbacks, True)
             _call(inst, "setupExperiment", t0, inst.fmu.setupExperiment, None, t0)
             _call(inst, "setting parameters", t0, inst.set_parameters, comp.parameters)
             _call(inst, "enterInitializationMode", t0, inst.fmu.enterInitializationMode)
             _call(inst, "exitInitializationMode", t0, inst.fmu.exitInitializationMode)
+            inst.values = _call(inst, "getReal", t0, inst.fmu.getReal, inst.read_vrs) if inst.read_vrs else []
 
-        # what each component must give at each point: its connected and its recorded outputs
-        reads = {i.name: [] for i in instances}
-        def slot(comp, var):
-            names = reads[comp]
-            if var not in names:
-                by_name[comp].variable(var)
-                names.append(var)
-            return names.index(var)
-        wiring = {i.name: [] for i in instances}          # end component -> [(vr, start comp, slot)]
-        for c in system.connections:
-            end = by_name[c.end].variable(c.end_var)
-            wiring[c.end].append((end.valueReference, c.start, slot(c.start, c.start_var)))
-        columns = [(name, comp, slot(comp, var)) for name, (comp, var) in system.outputs.items()]
-        read_vrs = {name: [by_name[name].variable(v).valueReference for v in vs] for name, vs in reads.items()}
-        set_vrs = {name: [w[0] for w in ws] for name, ws in wiring.items()}
-        sources = {name: [(w[1], w[2]) for w in ws] for name, ws in wiring.items()}
-
-        names = ("time",) + tuple(c[0] for c in columns)
-        data = np.empty((n + 1, len(names)))
+        names = ("time",) + tuple(system.outputs)
+        rows = n // every + 1 + (1 if n % every else 0)
+        data = np.empty((rows, len(names)))
+        link_values = [0.0] * len(links)
+        gauss_seidel = algorithm == "gauss-seidel"
+        bar = Progress(n, progress)
+        row = 0
         wall = _time.perf_counter()
+
+        def record(k, row):
+            data[row, 0] = t0 + k * h
+            data[row, 1:] = [inst.values[s] for inst, s in columns]
+
+        def pull(i):
+            src, slot, fifo, _ = links[i]
+            v = src.values[slot]
+            if fifo is not None:
+                fifo.append(v)
+                v = fifo.popleft()
+            link_values[i] = v
+
         for k in range(n + 1):
             t = t0 + k * h
-            values = {i.name: _call(i, "getReal", t, i.fmu.getReal, read_vrs[i.name]) for i in instances}
-            data[k, 0] = t
-            data[k, 1:] = [values[comp][s] for _, comp, s in columns]
+            if k % every == 0 or k == n:
+                record(k, row)
+                row += 1
             if k == n:
                 break
-            for i in instances:
-                if set_vrs[i.name]:
-                    _call(i, "setReal", t, i.fmu.setReal, set_vrs[i.name],
-                          [values[c][s] for c, s in sources[i.name]])
-            for i in instances:
-                _call(i, "doStep", t, i.fmu.doStep, t, h)
+            if not gauss_seidel:
+                for i in range(len(links)):
+                    pull(i)
+            for inst in instances:
+                if gauss_seidel:
+                    for i in inst.inputs:
+                        pull(i)
+                if k % inst.multiple:
+                    continue
+                if inst.inputs:
+                    _call(inst, "setReal", t, inst.fmu.setReal, inst.input_vrs, [link_values[i] for i in inst.inputs])
+                _call(inst, "doStep", t, inst.fmu.doStep, t, inst.multiple * h)
+                if gauss_seidel and inst.read_vrs:
+                    inst.values = _call(inst, "getReal", t, inst.fmu.getReal, inst.read_vrs)
+            if not gauss_seidel:
+                for inst in instances:
+                    if (k + 1) % inst.multiple == 0 and inst.read_vrs:
+                        inst.values = _call(inst, "getReal", t + h, inst.fmu.getReal, inst.read_vrs)
+            if (k + 1) % every == 0:
+                bar.update(k + 1)
         wall = _time.perf_counter() - wall
+        bar.close()
         for i in instances:
             _call(i, "terminate", t0 + n * h, i.fmu.terminate)
-        meta = {"system": system.name, "engine": "fmu", "step": h, "steps": n, "stop_time": t0 + n * h,
-                "wall_time": wall, "real_time_factor": (n * h / wall) if wall > 0 else None,
-                "parameters": {c.name: dict(c.parameters) for c in system.components}}
-        return Result(names, data, meta)
+        meta = {"system": system.name, "engine": "fmu", "algorithm": algorithm, "step": h, "steps": n,
+                "stop_time": t0 + n * h, "output_interval": every * h, "wall_time": wall,
+                "real_time_factor": (n * h / wall) if wall > 0 else None,
+                "step_multiples": {i.name: i.multiple for i in instances},
+                "connections": _connection_delays(system, instances, links, gauss_seidel),
+                "parameters": {c.name: dict(c.parameters) for c in system.components},
+                "versions": versions()}
+        return Result(names, data[:row], meta)
     finally:
         for i in instances:
             try:
@@ -130,3 +254,16 @@ def simulate(system: System, step: float = 1e-3, stop_time: float | None = None)
             except Exception:
                 pass
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _connection_delays(system, instances, links, gauss_seidel):
+    """Per connection: the transport delay asked for, the whole steps realised, and the
+    exchange latency of the algorithm, so that no one has to guess the delay a run had."""
+    order = {inst.name: i for i, inst in enumerate(instances)}
+    out = []
+    for c, (_, _, _, d) in zip(system.connections, links):
+        latency = -1 if gauss_seidel and order[c.start] < order[c.end] else 0
+        out.append({"from": f"{c.start}.{c.start_var}", "to": f"{c.end}.{c.end_var}",
+                    "delay": float(getattr(c, "delay", 0.0) or 0.0), "delay_steps": d,
+                    "exchange_latency_steps": latency, "total_steps": d + latency})
+    return out

@@ -23,6 +23,7 @@ class Component:
     name: str
     fmu: Path
     parameters: dict = field(default_factory=dict)
+    step_multiple: int = 1            # steps every step_multiple base steps (multi-rate)
 
 
 @dataclass(frozen=True)
@@ -33,6 +34,7 @@ class Connection:
     start_var: str
     end: str
     end_var: str
+    delay: float = 0.0                # transport delay [s], realised by the orchestrator
 
 
 @dataclass

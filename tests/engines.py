@@ -54,3 +54,32 @@ def run_libcosim(system, step: float = 1e-3, stop_time: float | None = None) -> 
         assert list(steps) == list(range(1, n + 1)), f"libcosim returned steps {steps[0]}…{steps[-1]}"
         out[column] = np.asarray(values)
     return out
+
+
+def run_libcosim_ssp(path, columns, step: float = 1e-3, stop_time: float = 6.0) -> dict[str, np.ndarray]:
+    """Run an .ssp archive as it is with libcosim's own SSP loader
+    (CosimExecution.from_ssp_file) and return the ``columns`` ("component.variable") at
+    t_1 … t_n."""
+    from libcosimpy.CosimEnums import CosimVariableType
+    from libcosimpy.CosimExecution import CosimExecution
+    from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+    from libcosimpy.CosimObserver import CosimObserver
+
+    log_output_level(CosimLogLevel.WARNING)
+    n = int(round(stop_time / step))
+    ex = CosimExecution.from_ssp_file(ssp_path=str(path), step_size=int(round(step * 1e9)))
+    ts = CosimObserver.create_time_series(buffer_size=n + 10)
+    ex.add_observer(observer=ts)
+    where = {}
+    for column in columns:
+        comp, var = column.split(".", 1)
+        index = ex.slave_index_from_instance_name(comp)
+        refs = {v.name.decode(): v.reference for v in ex.slave_variables(index)}
+        where[column] = (index, refs[var])
+        ts.start_time_series(index, refs[var], CosimVariableType.REAL)
+    assert ex.step(step_count=n), "libcosim failed to step"
+    out = {}
+    for column, (index, vr) in where.items():
+        _, steps, values = ts.time_series_real_samples(index, vr, from_step=1, sample_count=n)
+        out[column] = np.asarray(values)
+    return out

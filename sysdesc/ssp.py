@@ -1,0 +1,349 @@
+"""SSP 1.0 system descriptions: SystemStructure.ssd and .ssp archives, read and written.
+
+Written files validate against the SSP 1.0 schemas that fmpy ships, and run unchanged in
+libcosim (which needs the literal prefixes ssd:, ssc:, ssv: and takes its step from an OSP
+annotation) and in fmpy.ssp.simulate_ssp (which ignores inline parameter bindings: pass it
+the archive's ``resources/parameters.ssv``; and which miswires input connectors that have
+no connection, so only connected inputs are declared).
+
+What SSP cannot say lives in annotations of type ``org.ipc-teleop`` that other engines
+ignore: a connection's transport delay, a component's step multiple, the base step and the
+result columns.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import shutil
+import tempfile
+import zipfile
+from pathlib import Path, PurePosixPath
+
+from lxml import etree
+
+from .system import Component, Connection, System
+
+NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
+      "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
+      "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
+      "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+      "teleop": "urn:ipc-teleop:ssp:1"}
+ANNOTATION = "org.ipc-teleop"
+SSD_NAME = "SystemStructure.ssd"
+SSV_NAME = "resources/parameters.ssv"
+FMU_TYPE = "application/x-fmu-sharedlibrary"
+
+
+class SSPError(ValueError):
+    """A system description that cannot be read: one line naming the file and what is wrong."""
+
+
+def _q(prefix, tag):
+    return f"{{{NS[prefix]}}}{tag}"
+
+
+def _schema(name):
+    import fmpy.ssp
+    return etree.XMLSchema(file=str(Path(fmpy.ssp.__file__).parent / "schema" / name))
+
+
+def validate(root, schema="SystemStructureDescription.xsd", where=SSD_NAME):
+    """Raise SSPError with the first schema violation of ``root``."""
+    xsd = _schema(schema)
+    if not xsd.validate(root):
+        e = xsd.error_log[0]
+        raise SSPError(f"{where}: line {e.line}: does not follow the SSP 1.0 schema: {e.message}")
+
+
+# -- writing ----------------------------------------------------------------------------------
+
+def _value_element(parent, value):
+    if isinstance(value, bool):
+        etree.SubElement(parent, _q("ssv", "Boolean"), value=str(value).lower())
+    elif isinstance(value, int):
+        etree.SubElement(parent, _q("ssv", "Integer"), value=str(value))
+    elif isinstance(value, str):
+        etree.SubElement(parent, _q("ssv", "String"), value=value)
+    else:
+        etree.SubElement(parent, _q("ssv", "Real"), value=repr(float(value)))
+
+
+def _parameter_set(parent, name, parameters, prefix=""):
+    ps = etree.SubElement(parent, _q("ssv", "ParameterSet"), version="1.0", name=name)
+    params = etree.SubElement(ps, _q("ssv", "Parameters"))
+    for key, value in parameters.items():
+        p = etree.SubElement(params, _q("ssv", "Parameter"), name=prefix + key)
+        _value_element(p, value)
+    return ps
+
+
+def _annotation(parent, prefix, **attrs):
+    anns = etree.SubElement(parent, _q(prefix, "Annotations"))
+    ann = etree.SubElement(anns, _q("ssc", "Annotation"), type=ANNOTATION)
+    etree.SubElement(ann, _q("teleop", "Settings"), {k: str(v) for k, v in attrs.items()})
+    return anns
+
+
+def ssd_tree(system: System, sources: dict[str, str], step: float) -> etree._Element:
+    """The SystemStructure.ssd of ``system``; ``sources`` maps component names to their
+    FMU's path inside the archive; ``step`` is the base communication step [s]."""
+    root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={k: NS[k] for k in NS},
+                         name=system.name, version="1.0")
+    sysel = etree.SubElement(root, _q("ssd", "System"), name=system.name)
+    elements = etree.SubElement(sysel, _q("ssd", "Elements"))
+    inputs = {}
+    outputs = {}
+    for c in system.connections:
+        inputs.setdefault(c.end, []).append(c.end_var)
+        outputs.setdefault(c.start, []).append(c.start_var)
+    for comp, var in system.outputs.values():
+        outputs.setdefault(comp, []).append(var)
+    for comp in system.components:
+        el = etree.SubElement(elements, _q("ssd", "Component"), name=comp.name,
+                              source=sources[comp.name], type=FMU_TYPE)
+        conns = etree.SubElement(el, _q("ssd", "Connectors"))
+        # only connected inputs: fmpy.ssp wires an unconnected input to a wrong source
+        for kind, names in (("input", inputs.get(comp.name, [])), ("output", outputs.get(comp.name, []))):
+            for name in dict.fromkeys(names):
+                c = etree.SubElement(conns, _q("ssd", "Connector"), name=name, kind=kind)
+                etree.SubElement(c, _q("ssc", "Real"))
+        if comp.parameters:
+            binds = etree.SubElement(el, _q("ssd", "ParameterBindings"))
+            bind = etree.SubElement(binds, _q("ssd", "ParameterBinding"))
+            values = etree.SubElement(bind, _q("ssd", "ParameterValues"))
+            _parameter_set(values, comp.name, comp.parameters)
+        if comp.step_multiple != 1:
+            _annotation(el, "ssd", stepMultiple=int(comp.step_multiple))
+    connections = etree.SubElement(sysel, _q("ssd", "Connections"))
+    for c in system.connections:
+        el = etree.SubElement(connections, _q("ssd", "Connection"), startElement=c.start,
+                              startConnector=c.start_var, endElement=c.end, endConnector=c.end_var)
+        if c.delay:
+            _annotation(el, "ssd", transportDelay=repr(float(c.delay)))
+    _annotation(sysel, "ssd", results=" ".join(f"{k}={comp}.{var}" for k, (comp, var) in system.outputs.items()))
+    exp = etree.SubElement(root, _q("ssd", "DefaultExperiment"), startTime=repr(float(system.start_time)),
+                           stopTime=repr(float(system.stop_time)))
+    anns = _annotation(exp, "ssd", step=repr(float(step)))
+    osp = etree.SubElement(anns, _q("ssc", "Annotation"), type="com.opensimulationplatform")
+    alg = etree.SubElement(osp, _q("osp", "Algorithm"))
+    etree.SubElement(alg, _q("osp", "FixedStepAlgorithm"), baseStepSize=repr(float(step)))
+    validate(root)
+    return root
+
+
+def parameters_ssv(system: System) -> etree._Element:
+    """All parameter values in one set, named ``component.parameter``: what
+    fmpy.ssp.simulate_ssp takes as ``parameter_set`` (it supports no String values)."""
+    flat = {f"{c.name}.{k}": v for c in system.components for k, v in c.parameters.items()
+            if not isinstance(v, str)}
+    root = etree.Element(_q("ssv", "ParameterSet"), nsmap={"ssv": NS["ssv"]}, version="1.0", name=system.name)
+    params = etree.SubElement(root, _q("ssv", "Parameters"))
+    for key, value in flat.items():
+        _value_element(etree.SubElement(params, _q("ssv", "Parameter"), name=key), value)
+    validate(root, "SystemStructureParameterValues.xsd", SSV_NAME)
+    return root
+
+
+def write_ssp(system: System, path: str | os.PathLike, step: float = 1e-3) -> Path:
+    """Write a self-contained .ssp archive: the ssd, every FMU under resources/, and
+    resources/parameters.ssv. Written to a temporary file and renamed into place."""
+    path = Path(path)
+    folder = path.parent if str(path.parent) else Path(".")
+    if not folder.is_dir():
+        raise FileNotFoundError(f"output folder {str(folder)!r} does not exist")
+    sources, seen = {}, {}
+    for comp in system.components:
+        key = str(Path(comp.fmu).resolve())
+        if key not in seen:
+            seen[key] = f"resources/{Path(comp.fmu).name}"
+        sources[comp.name] = seen[key]
+    ssd = etree.tostring(ssd_tree(system, sources, step), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    ssv = etree.tostring(parameters_ssv(system), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
+    os.close(fd)
+    try:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
+            z.writestr(SSD_NAME, ssd)
+            z.writestr(SSV_NAME, ssv)
+            for fmu, arcname in seen.items():
+                z.write(fmu, arcname)
+        mask = os.umask(0)
+        os.umask(mask)
+        os.chmod(tmp, 0o666 & ~mask)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return path
+
+
+# -- reading ----------------------------------------------------------------------------------
+
+def safe_extract(archive: str | os.PathLike, target: str | os.PathLike) -> Path:
+    """Extract a zip archive into ``target``, refusing any entry that would land outside it
+    (absolute paths, ``..``, drive letters: zip slip) before writing anything."""
+    target = Path(target).resolve()
+    try:
+        zf = zipfile.ZipFile(archive)
+    except zipfile.BadZipFile:
+        raise SSPError(f"{archive}: not a zip archive (an .ssp file is one)") from None
+    with zf:
+        for info in zf.infolist():
+            name = info.filename
+            parts = PurePosixPath(name.replace("\\", "/")).parts
+            dest = (target / name).resolve()
+            if name.startswith(("/", "\\")) or ".." in parts or (parts and ":" in parts[0]) or \
+                    not (dest == target or target in dest.parents):
+                raise SSPError(f"{archive}: entry {name!r} would be extracted outside the archive's folder")
+        zf.extractall(target)
+    return target
+
+
+def _parse(data: bytes, where: str):
+    try:
+        return etree.fromstring(data)
+    except etree.XMLSyntaxError as e:
+        raise SSPError(f"{where}: not well-formed XML: {e}") from None
+
+
+def _settings(element):
+    s = element.find("ssd:Annotations/ssc:Annotation[@type='org.ipc-teleop']/teleop:Settings", NS)
+    return dict(s.attrib) if s is not None else {}
+
+
+def _read_parameter_set(ps, where):
+    out = {}
+    for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
+        name = p.get("name")
+        value = next(iter(p), None)
+        if value is None:
+            raise SSPError(f"{where}: parameter {name!r} has no value")
+        kind, text = etree.QName(value).localname, value.get("value")
+        try:
+            out[name] = (float(text) if kind == "Real" else int(text) if kind in ("Integer", "Enumeration")
+                         else text.lower() in ("true", "1") if kind == "Boolean" else text)
+        except (TypeError, ValueError):
+            raise SSPError(f"{where}: parameter {name!r}: {text!r} is not a {kind}") from None
+    return out
+
+
+def _number(text, what, where):
+    try:
+        v = float(text)
+    except (TypeError, ValueError):
+        raise SSPError(f"{where}: {what} {text!r} is not a number") from None
+    if not math.isfinite(v):
+        raise SSPError(f"{where}: {what} {text!r} is not finite")
+    return v
+
+
+class Package:
+    """An .ssp archive extracted into a temporary folder, removed by :meth:`close`."""
+
+    def __init__(self, path: str | os.PathLike):
+        self.path = Path(path)
+        if not self.path.is_file():
+            raise SSPError(f"{self.path}: no such file")
+        self.folder = Path(tempfile.mkdtemp(prefix="teleop_ssp_"))
+        try:
+            safe_extract(self.path, self.folder)
+            self.system, self.step = read_ssd(self.folder)
+        except BaseException:
+            self.close()
+            raise
+
+    def close(self):
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+
+def read_ssd(folder: str | os.PathLike) -> tuple[System, float | None]:
+    """Read ``SystemStructure.ssd`` of an extracted archive into a System and its base step
+    [s] (None when the file gives none). Checks the schema, that every component's FMU is
+    in the archive, and that connections join declared connectors of matching types."""
+    folder = Path(folder)
+    where = SSD_NAME
+    ssd_file = folder / SSD_NAME
+    if not ssd_file.is_file():
+        raise SSPError(f"the archive has no {SSD_NAME} at its root")
+    root = _parse(ssd_file.read_bytes(), where)
+    validate(root)
+    sysel = root.find("ssd:System", NS)
+    components, connectors = [], {}
+    for el in sysel.findall("ssd:Elements/ssd:Component", NS):
+        name, source = el.get("name"), el.get("source")
+        if el.get("type", FMU_TYPE) != FMU_TYPE:
+            raise SSPError(f"{where}: component {name!r} is of type {el.get('type')!r}; only FMUs run here")
+        fmu = (folder / source).resolve()
+        if folder.resolve() not in fmu.parents or not fmu.is_file():
+            raise SSPError(f"{where}: component {name!r}: {source!r} is not in the archive")
+        params = {}
+        for b in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
+            prefix = b.get("prefix", "")
+            sets = b.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
+            if b.get("source"):
+                ssv = (folder / b.get("source")).resolve()
+                if folder.resolve() not in ssv.parents or not ssv.is_file():
+                    raise SSPError(f"{where}: component {name!r}: parameter file {b.get('source')!r} is not in the archive")
+                ssv_root = _parse(ssv.read_bytes(), b.get("source"))
+                validate(ssv_root, "SystemStructureParameterValues.xsd", b.get("source"))
+                sets.append(ssv_root)
+            for ps in sets:
+                for k, v in _read_parameter_set(ps, where).items():
+                    params[k[len(prefix):] if prefix and k.startswith(prefix) else k] = v
+        multiple = int(_number(_settings(el).get("stepMultiple", "1"), "stepMultiple", where))
+        if multiple < 1:
+            raise SSPError(f"{where}: component {name!r}: stepMultiple must be a whole number ≥ 1")
+        components.append(Component(name, fmu, params, multiple))
+        for c in el.findall("ssd:Connectors/ssd:Connector", NS):
+            t = next(iter(c), None)
+            connectors[(name, c.get("name"))] = (c.get("kind"), etree.QName(t).localname if t is not None else None)
+    names = [c.name for c in components]
+    if len(set(names)) != len(names):
+        raise SSPError(f"{where}: two components share a name")
+    connections = []
+    for el in sysel.findall("ssd:Connections/ssd:Connection", NS):
+        a = (el.get("startElement"), el.get("startConnector"))
+        b = (el.get("endElement"), el.get("endConnector"))
+        for end in (a, b):
+            if end[0] is None:
+                raise SSPError(f"{where}: connection {a[1]} -> {b[1]}: connections to the system's own "
+                               "connectors are not supported")
+            if end[0] not in names:
+                raise SSPError(f"{where}: connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}: no component {end[0]!r}")
+            if end not in connectors:
+                raise SSPError(f"{where}: connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}: "
+                               f"component {end[0]!r} declares no connector {end[1]!r}")
+        (ka, ta), (kb, tb) = connectors[a], connectors[b]
+        if ta and tb and ta != tb:
+            raise SSPError(f"{where}: connection {a[0]}.{a[1]} -> {b[0]}.{b[1]} joins {ta} to {tb}")
+        delay = _number(_settings(el).get("transportDelay", "0"), "transportDelay", where)
+        if delay < 0:
+            raise SSPError(f"{where}: connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}: negative transport delay")
+        connections.append(Connection(a[0], a[1], b[0], b[1], delay))
+    results = _settings(sysel).get("results")
+    if results:
+        outputs = {}
+        for item in results.split():
+            column, _, target = item.partition("=")
+            comp, _, var = target.partition(".")
+            outputs[column] = (comp, var)
+    else:
+        outputs = {f"{comp}.{var}": (comp, var) for (comp, var), (kind, _) in connectors.items() if kind == "output"}
+    exp = root.find("ssd:DefaultExperiment", NS)
+    start, stop, step = 0.0, 1.0, None
+    if exp is not None:
+        start = _number(exp.get("startTime", "0"), "startTime", where)
+        stop = _number(exp.get("stopTime", "1"), "stopTime", where)
+        s = _settings(exp).get("step")
+        if s is None:
+            osp = exp.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
+            s = osp.get("baseStepSize") if osp is not None else None
+        step = _number(s, "step", where) if s is not None else None
+    return System(components, connections, outputs, start, stop, sysel.get("name") or root.get("name")), step
