@@ -86,6 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
     cmp_.add_argument("reference", metavar="REFERENCE.csv")
     cmp_.add_argument("--columns", nargs="+", default=None, metavar="COLUMN",
                       help="columns to compare (default: all the two files share)")
+    cmp_.add_argument("--tolerance", type=_number, default=None, metavar="TOL",
+                      help="also fail a column whose max |error| exceeds TOL (in its own units)")
 
     plot = sub.add_parser("plot", help="the paper's figures from a result")
     plot.add_argument("result", metavar="RESULT.csv")
@@ -211,6 +213,25 @@ def _channel_overrides(system, config, args):
         comp.parameters[key] = params[key]
 
 
+def _end_to_end(meta):
+    """For a teleoperator run with a constant delay: the delay each way from a side's output
+    to the other side's input, the channel's whole steps plus the exchange latencies."""
+    from channel import delay_steps
+    params = (meta.get("parameters") or {}).get("channel")
+    if not params or params.get("delay_profile") or params.get("jitter"):
+        return
+    lat = {(c["from"].split(".")[0], c["to"].split(".")[0]): c["total_steps"] for c in meta["connections"]}
+    h, d = meta["step"], delay_steps(params["delay"], meta["step"])
+    try:
+        steps = {"to_slave": d + lat[("master", "channel")] + lat[("channel", "slave")],
+                 "to_master": d + lat[("slave", "channel")] + lat[("channel", "master")]}
+    except KeyError:
+        return
+    meta["end_to_end_delay"] = {"configured": params["delay"], "channel_steps": d,
+                                **{f"{k}_steps": v for k, v in steps.items()},
+                                **{f"{k}_seconds": v * h for k, v in steps.items()}}
+
+
 def fmu_dir() -> Path:
     """Where the FMU engine keeps the FMUs it builds on first use."""
     from fmus.build import source_digest
@@ -277,6 +298,7 @@ def cmd_run(args) -> int:
             result = simulate(system, step=args.step or pkg.step or 1e-3, stop_time=args.stop_time,
                               algorithm=args.algorithm, output_interval=args.output_interval, progress=True)
             result.meta["source"] = str(ssp_path)
+            _end_to_end(result.meta)
             write_result(out, result)
         label = ssp_path.name
     else:
@@ -286,6 +308,7 @@ def cmd_run(args) -> int:
         result = simulate(system, step=args.step or 1e-3, stop_time=args.stop_time, algorithm=args.algorithm,
                           output_interval=args.output_interval, progress=True)
         result.meta.update(scenario=scenario.name, channel=config.describe(args.step or 1e-3))
+        _end_to_end(result.meta)
         write_result(out, result)
         label = scenario.name
     print(_summary(result, out, label))
@@ -327,7 +350,9 @@ def cmd_compare(args) -> int:
     for p in (args.result, args.reference):
         if not Path(p).is_file():
             raise UsageError(f"no such file {p!r}")
-    rows, ok = compare(args.result, args.reference, args.columns)
+    if args.tolerance is not None and not (args.tolerance >= 0 and math.isfinite(args.tolerance)):
+        raise UsageError(f"--tolerance must be a non-negative number, not {args.tolerance}")
+    rows, ok = compare(args.result, args.reference, args.columns, args.tolerance)
     print(format_table(rows))
     return 0 if ok else 1
 

@@ -21,11 +21,14 @@ def _read(path):
     return data
 
 
-def compare(result_path, reference_path, columns=None):
+def compare(result_path, reference_path, columns=None, tolerance=None):
     """Rows of (column, max |error|, fraction outside the band, passed) and whether all passed.
 
-    The error is taken at the result's times within the reference's time span, against the
-    reference interpolated linearly."""
+    A column passes when no point of the result leaves fmpy's band around the reference
+    and, if ``tolerance`` is given, its max |error| is at most that.
+
+    The error is taken at the reference's times within the result's time span, the result
+    interpolated linearly there."""
     res, ref = _read(result_path), _read(reference_path)
     shared = [n for n in ref.dtype.names[1:] if n in res.dtype.names]
     if columns:
@@ -36,14 +39,15 @@ def compare(result_path, reference_path, columns=None):
     if not shared:
         raise CompareError(f"{result_path} and {reference_path} share no column")
     t, t_ref = res["time"], np.array(ref["time"], dtype=float)
-    inside = (t >= t_ref[0]) & (t <= t_ref[-1])
+    inside = (t_ref >= t[0]) & (t_ref <= t[-1])
     rows = []
     for name in shared:
         y, y_ref = np.asarray(res[name], float), np.asarray(ref[name], float)
         _, _, _, outside = validate_signal(t=t, y=y, t_ref=t_ref.copy(), y_ref=y_ref)
-        err = np.abs(y[inside] - np.interp(t[inside], t_ref, y_ref)).max() if inside.any() else float("nan")
+        err = np.abs(np.interp(t_ref[inside], t, y) - y_ref[inside]).max() if inside.any() else float("nan")
         fraction = float(np.sum(outside)) / len(outside)
-        rows.append((name, float(err), fraction, fraction == 0.0))
+        ok = fraction == 0.0 and (tolerance is None or err <= tolerance)
+        rows.append((name, float(err), fraction, ok))
     overall = validate_result(res[["time"] + shared], ref)
     return rows, overall == 0 and all(r[3] for r in rows)
 
