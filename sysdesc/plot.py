@@ -3,14 +3,12 @@
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
 from fmpy.util import read_csv
 
-from .results import sidecar_path
+from .results import atomic_files, sidecar_path
 
 
 def plot_result(result_path, out_path) -> Path:
@@ -90,16 +88,9 @@ def plot_result(result_path, out_path) -> Path:
     a.grid(alpha=0.3)
     a.legend()
     out = Path(out_path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", suffix=".png", dir=out.parent if str(out.parent) else ".")
-    os.close(fd)
     try:
-        fig.savefig(tmp, dpi=110)
+        with atomic_files(out) as (tmp,):
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
         plt.close(fig)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, out)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return out

@@ -10,6 +10,7 @@ from __future__ import annotations
 import json
 import os
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
 from fmpy.util import write_csv
@@ -20,39 +21,39 @@ def sidecar_path(csv_path: str | os.PathLike) -> Path:
     return Path(csv_path).with_suffix(".json")
 
 
-def _umask() -> int:
+@contextmanager
+def atomic_files(*paths):
+    """Temporary files beside each of ``paths``, renamed onto them (last path last) only when
+    the block completes; removed otherwise. Yields their names in the same order."""
+    targets = [Path(p) for p in paths]
+    for t in targets:
+        folder = t.parent if str(t.parent) else Path(".")
+        if not folder.is_dir():
+            raise FileNotFoundError(f"output folder {str(folder)!r} does not exist")
     mask = os.umask(0)
     os.umask(mask)
-    return mask
+    temps = []
+    try:
+        for t in targets:
+            fd, tmp = tempfile.mkstemp(prefix=f".{t.name}.", suffix=".tmp", dir=t.parent if str(t.parent) else ".")
+            os.close(fd)
+            os.chmod(tmp, 0o666 & ~mask)      # mkstemp makes 0600 files; these are ordinary ones
+            temps.append(tmp)
+        yield temps
+        for tmp, t in zip(temps, targets):
+            os.replace(tmp, t)
+        temps.clear()
+    finally:
+        for tmp in temps:
+            Path(tmp).unlink(missing_ok=True)
 
 
 def write_result(path: str | os.PathLike, result) -> Path:
     """Write ``result`` (an engine Result) to ``path`` and its metadata beside it, atomically."""
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise FileNotFoundError(f"output folder {str(folder)!r} does not exist")
-    temps = []
-    mode = 0o666 & ~_umask()   # mkstemp makes 0600 files; a result is an ordinary file
-    try:
-        fd, tmp_csv = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-        os.close(fd)
-        temps.append(tmp_csv)
+    with atomic_files(sidecar_path(path), path) as (tmp_json, tmp_csv):
         write_csv(tmp_csv, result.structured())
-        fd, tmp_json = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".json.tmp", dir=folder)
-        temps.append(tmp_json)
-        with os.fdopen(fd, "w") as f:
+        with open(tmp_json, "w") as f:
             json.dump(result.meta, f, indent=2, sort_keys=True)
             f.write("\n")
-        for t in temps:
-            os.chmod(t, mode)
-        os.replace(tmp_json, sidecar_path(path))
-        os.replace(tmp_csv, path)
-        temps.clear()
-    finally:
-        for t in temps:
-            try:
-                os.unlink(t)
-            except FileNotFoundError:
-                pass
     return path

@@ -22,6 +22,7 @@ from pathlib import Path, PurePosixPath
 
 from lxml import etree
 
+from .results import atomic_files
 from .system import Component, Connection, System
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -149,9 +150,6 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = 1e-3) -> Pa
     """Write a self-contained .ssp archive: the ssd, every FMU under resources/, and
     resources/parameters.ssv. Written to a temporary file and renamed into place."""
     path = Path(path)
-    folder = path.parent if str(path.parent) else Path(".")
-    if not folder.is_dir():
-        raise FileNotFoundError(f"output folder {str(folder)!r} does not exist")
     sources, seen = {}, {}
     for comp in system.components:
         key = str(Path(comp.fmu).resolve())
@@ -160,21 +158,12 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = 1e-3) -> Pa
         sources[comp.name] = seen[key]
     ssd = etree.tostring(ssd_tree(system, sources, step), xml_declaration=True, encoding="UTF-8", pretty_print=True)
     ssv = etree.tostring(parameters_ssv(system), xml_declaration=True, encoding="UTF-8", pretty_print=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=folder)
-    os.close(fd)
-    try:
+    with atomic_files(path) as (tmp,):
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr(SSD_NAME, ssd)
             z.writestr(SSV_NAME, ssv)
             for fmu, arcname in seen.items():
                 z.write(fmu, arcname)
-        mask = os.umask(0)
-        os.umask(mask)
-        os.chmod(tmp, 0o666 & ~mask)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
     return path
 
 
