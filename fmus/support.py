@@ -40,6 +40,11 @@ class TeleopSlave(Fmi2Slave):
         self._units = {}
         self._outputs = []
         self.start_time = 0.0
+        # outputs come in groups computed at most once per communication point, and only
+        # when read: a run that records every tenth point pays for the rest only in waves
+        self._groups = {}                 # group -> function returning its values
+        self._cache = {}                  # group -> values at the current point
+        self._fast = {}                   # value reference -> (group, index) or a getter
 
     # -- declarations ---------------------------------------------------------------------
     def _declare(self, var, value, unit):
@@ -60,11 +65,63 @@ class TeleopSlave(Fmi2Slave):
         self._declare(Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,
                            description=description), 0.0, unit)
 
-    def output(self, name, unit="", description=""):
+    def output(self, name, unit="", description="", group=None, index=0):
+        """An output read from ``group``'s values at ``index`` (see :meth:`outputs_of`)."""
         # initial=exact: without it PythonFMU's model description fails fmpy validate
-        self._declare(Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
-                           initial=Fmi2Initial.exact, description=description), 0.0, unit)
+        var = Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
+                   initial=Fmi2Initial.exact, description=description,
+                   getter=lambda: self._value(group, index))
+        self.register_variable(var)
+        if unit:
+            self._units[name] = unit
         self._outputs.append(name)
+        self._fast[var.value_reference] = (group, index)
+
+    def outputs_of(self, group, compute, declarations):
+        """Declare the outputs (name, unit, description) that ``compute()`` returns, in order."""
+        self._groups[group] = compute
+        for i, (name, unit, description) in enumerate(declarations):
+            self.output(name, unit, description, group, i)
+
+    def _value(self, group, index):
+        values = self._cache.get(group)
+        if values is None:
+            values = self._cache[group] = self._groups[group]()
+        return values[index]
+
+    def invalidate(self):
+        """The physics moved on: every output group is stale."""
+        self._cache.clear()
+
+    def get_real(self, vrs):
+        # PythonFMU's own loop checks types and calls a lambda per variable; the orchestrator
+        # calls this once per component and step, so it is worth the shortcut
+        out = []
+        cache, fast = self._cache, self._fast
+        for vr in vrs:
+            where = fast.get(vr)
+            if where is None:
+                out.append(float(self.vars[vr].getter()))
+                continue
+            group, index = where
+            values = cache.get(group)
+            if values is None:
+                values = cache[group] = self._groups[group]()
+            out.append(values[index])
+        return out
+
+    def set_real(self, vrs, values):
+        # inputs and Real parameters are plain attributes of this object: set them directly
+        names = self.__dict__.get("_real_names")
+        if names is None:
+            names = self._real_names = {vr: v.local_name for vr, v in self.vars.items()
+                                        if isinstance(v, Real) and v.setter is not None}
+        d = self.__dict__
+        for vr, value in zip(vrs, values):
+            try:
+                d[names[vr]] = value
+            except KeyError:
+                raise TypeError(f"variable with valueReference={vr} is not a settable Real") from None
 
     # -- model description ------------------------------------------------------------------
     def to_xml(self, model_options=dict()):
@@ -214,32 +271,31 @@ class SideComponent(TeleopSlave):
             self.input(f"ext_{c}", unit, "external wrench on the end effector, added to the "
                        + ("operator" if master else "environment") + " model")
         w = "op" if master else "env"
-        self._observed = ("ee_x", "ee_y", "ee_theta", f"{w}_fx", f"{w}_fy", f"{w}_m",
-                          "energy_stored", "energy_dissipated", "energy_port", "work_" + w)
-        for name, unit, what in (
-                ("ee_x", "m", "end-effector x"), ("ee_y", "m", "end-effector y"),
-                ("ee_theta", "rad", "end-effector orientation, not wrapped"),
-                (f"{w}_fx", "N", f"{'operator' if master else 'environment'} wrench on the end effector, Fx"),
-                (f"{w}_fy", "N", "… Fy"), (f"{w}_m", "N.m", "… moment"),
-                ("energy_stored", "J", "kinetic energy of arm and M_c plus potentials of k_c and k_v"),
-                ("energy_dissipated", "J", "energy dissipated in b_c and b_v since the start"),
-                ("energy_port", "J", "energy delivered into the channel, integral of f·v_n"),
-                ("work_" + w, "J", "work done on the arm by the " + ("operator" if master else "environment"))):
-            self.output(name, unit, what)
-        for i in range(3):
-            self.output(f"q{i + 1}", "rad", f"joint {i + 1} angle")
-        for i in range(3):
-            self.output(f"qd{i + 1}", "rad/s", f"joint {i + 1} rate")
-        for name, unit in (("mass_x", "m"), ("mass_y", "m"), ("mass_theta", "rad"), ("mass_vx", "m/s"),
-                           ("mass_vy", "m/s"), ("mass_omega", "rad/s")):
-            self.output(name, unit, "virtual mass M_c pose and twist")
-        for name, unit in (("node_x", "m"), ("node_y", "m"), ("node_theta", "rad")):
-            self.output(name, unit, "port node pose")
-        for name, unit in (("port_fx", "N"), ("port_fy", "N"), ("port_m", "N.m"), ("port_vx", "m/s"),
-                           ("port_vy", "m/s"), ("port_omega", "rad/s")):
-            self.output(name, unit, "port force f and velocity v_n (eq. 11/12)")
-        for c in ("x", "y", "theta"):
-            self.output(f"s_out_{c}", "sqrt(W)", f"wave sent s⁺, {c} component (to the channel)")
+        who = "operator" if master else "environment"
+        self.outputs_of("observed", lambda: self.side.observe(), (
+            ("ee_x", "m", "end-effector x"), ("ee_y", "m", "end-effector y"),
+            ("ee_theta", "rad", "end-effector orientation, not wrapped"),
+            (f"{w}_fx", "N", f"{who} wrench on the end effector, Fx"),
+            (f"{w}_fy", "N", f"{who} wrench on the end effector, Fy"),
+            (f"{w}_m", "N.m", f"{who} wrench on the end effector, moment"),
+            ("energy_stored", "J", "kinetic energy of arm and M_c plus potentials of k_c and k_v"),
+            ("energy_dissipated", "J", "energy dissipated in b_c and b_v since the start"),
+            ("energy_port", "J", "energy delivered into the channel, integral of f·v_n"),
+            ("work_" + w, "J", f"work done on the arm by the {who}")))
+        self.outputs_of("state", lambda: self.side.y[:15], (
+            [(f"q{i + 1}", "rad", f"joint {i + 1} angle") for i in range(3)]
+            + [(f"qd{i + 1}", "rad/s", f"joint {i + 1} rate") for i in range(3)]
+            + [(name, unit, "virtual mass M_c pose and twist") for name, unit in (
+                ("mass_x", "m"), ("mass_y", "m"), ("mass_theta", "rad"), ("mass_vx", "m/s"),
+                ("mass_vy", "m/s"), ("mass_omega", "rad/s"))]
+            + [(name, unit, "port node pose") for name, unit in (("node_x", "m"), ("node_y", "m"),
+                                                                 ("node_theta", "rad"))]))
+        self.outputs_of("port", lambda: sum(self.side.port(), ()), [
+            (name, unit, "port force f and velocity v_n (eq. 11/12)") for name, unit in (
+                ("port_fx", "N"), ("port_fy", "N"), ("port_m", "N.m"), ("port_vx", "m/s"),
+                ("port_vy", "m/s"), ("port_omega", "rad/s"))])
+        self.outputs_of("wave", lambda: self.side.wave_out(), [
+            (f"s_out_{c}", "sqrt(W)", f"wave sent s⁺, {c} component (to the channel)") for c in ("x", "y", "theta")])
         self.side = None
         self._build(1e-3)
 
@@ -276,35 +332,25 @@ class SideComponent(TeleopSlave):
                               self.bc_t, self.bc_o, self.bv_t, self.bv_o)
         self.side = p.Side(self.ROLE, self._model(), (self.q0_1, self.q0_2, self.q0_3), h, arm=arm, ipc=ipc,
                            b=self.b, t0=self.start_time, max_internal_step=self.max_internal_step)
-        self._publish()
-
-    def _publish(self):
-        """Copy the physics' values at the current communication point into the outputs."""
-        s = self.side
-        for name, value in zip(self._observed, s.observe()):
-            setattr(self, name, value)
-        y = s.y
-        self.q1, self.q2, self.q3, self.qd1, self.qd2, self.qd3 = y[:6]
-        (self.mass_x, self.mass_y, self.mass_theta, self.mass_vx, self.mass_vy, self.mass_omega,
-         self.node_x, self.node_y, self.node_theta) = y[6:15]
-        (self.port_fx, self.port_fy, self.port_m), (self.port_vx, self.port_vy, self.port_omega) = s.port()
-        self.s_out_x, self.s_out_y, self.s_out_theta = s.wave_out()
+        self.invalidate()
 
     def exit_initialization_mode(self):
         self._build(self.side.h)
 
     def do_step(self, current_time, step_size):
         s = self.side
-        if not same_step(step_size, s.h):
+        if step_size != s.h and not same_step(step_size, s.h):
             if s.steps:
                 return self.fail(f"communication step {step_size} s differs from the first, {s.h} s")
             self._build(step_size)          # the first step fixes the communication step
             s = self.side
-        s.step((self.s_in_x, self.s_in_y, self.s_in_theta), (self.ext_fx, self.ext_fy, self.ext_m))
-        if not all(map(math.isfinite, s.y)):
+        wave = s.step((self.s_in_x, self.s_in_y, self.s_in_theta), (self.ext_fx, self.ext_fy, self.ext_m))
+        if not math.isfinite(sum(s.y)):   # a NaN or an infinity anywhere spoils the sum
             return self.fail(f"the {self.ROLE} side's state is no longer finite at t = {s.time:g} s "
                              "(unstable parameters or too long a step?)")
-        self._publish()
+        cache = self._cache
+        cache.clear()
+        cache["wave"] = wave                # step() has just computed it
         return True
 
     def physics_state(self):
@@ -313,7 +359,7 @@ class SideComponent(TeleopSlave):
     def restore_physics(self, state):
         self._build(state["h"])
         self.side.set_state(state["side"])
-        self._publish()
+        self.invalidate()
 
 
 def parse_profile(text: str):
@@ -345,12 +391,12 @@ class ChannelComponent(TeleopSlave):
         for side in ("master", "slave"):
             for c in ("x", "y", "theta"):
                 self.input(f"s_in_{side}_{c}", "sqrt(W)", f"wave sent by the {side} side, {c} component")
-        for side in ("master", "slave"):
-            for c in ("x", "y", "theta"):
-                self.output(f"s_out_{side}_{c}", "sqrt(W)", f"wave delivered to the {side} side, {c} component")
-        self.output("energy", "J", "energy in transit in both directions, never negative")
-        self.output("delay_to_slave", "s", "end-to-end delay of the wave now delivered to the slave")
-        self.output("delay_to_master", "s", "end-to-end delay of the wave now delivered to the master")
+        self.outputs_of("out", self._outputs_now, [
+            (f"s_out_{side}_{c}", "sqrt(W)", f"wave delivered to the {side} side, {c} component")
+            for side in ("master", "slave") for c in ("x", "y", "theta")] + [
+            ("energy", "J", "energy in transit in both directions, never negative"),
+            ("delay_to_slave", "s", "end-to-end delay of the wave now delivered to the slave"),
+            ("delay_to_master", "s", "end-to-end delay of the wave now delivered to the master")])
         self.line = None
         self._build(1e-3)
 
@@ -360,29 +406,27 @@ class ChannelComponent(TeleopSlave):
         models = [ch.make_delay_model(self.delay, profile, self.jitter, self.seed, k) for k in (0, 1)]
         self.line = ch.WaveChannel(ch.DelayLine(models[0], h, self.start_time),
                                    ch.DelayLine(models[1], h, self.start_time))
-        self._publish()
+        self.invalidate()
 
-    def _publish(self):
+    def _outputs_now(self):
         line = self.line
-        (self.s_out_slave_x, self.s_out_slave_y, self.s_out_slave_theta), \
-            (self.s_out_master_x, self.s_out_master_y, self.s_out_master_theta) = line.outputs
-        self.energy = line.energy
-        self.delay_to_slave = line.to_slave.delay_now * line.to_slave.h
-        self.delay_to_master = line.to_master.delay_now * line.to_master.h
+        to_slave, to_master = line.outputs
+        return to_master + to_slave + (line.energy, line.to_slave.delay_now * line.to_slave.h,
+                                       line.to_master.delay_now * line.to_master.h)
 
     def exit_initialization_mode(self):
         self._build(self.line.to_slave.h)
 
     def do_step(self, current_time, step_size):
         line = self.line
-        if not same_step(step_size, line.to_slave.h):
+        if step_size != line.to_slave.h and not same_step(step_size, line.to_slave.h):
             if line.to_slave.steps:
                 return self.fail(f"communication step {step_size} s differs from the first, {line.to_slave.h} s")
             self._build(step_size)
             line = self.line
         line.step((self.s_in_master_x, self.s_in_master_y, self.s_in_master_theta),
                   (self.s_in_slave_x, self.s_in_slave_y, self.s_in_slave_theta))
-        self._publish()
+        self.invalidate()
         return True
 
     def physics_state(self):
@@ -391,4 +435,4 @@ class ChannelComponent(TeleopSlave):
     def restore_physics(self, state):
         self._build(state["h"])
         self.line.set_state(state["line"])
-        self._publish()
+        self.invalidate()

@@ -213,25 +213,6 @@ def _channel_overrides(system, config, args):
         comp.parameters[key] = params[key]
 
 
-def _end_to_end(meta):
-    """For a teleoperator run with a constant delay: the delay each way from a side's output
-    to the other side's input, the channel's whole steps plus the exchange latencies."""
-    from channel import delay_steps
-    params = (meta.get("parameters") or {}).get("channel")
-    if not params or params.get("delay_profile") or params.get("jitter"):
-        return
-    lat = {(c["from"].split(".")[0], c["to"].split(".")[0]): c["total_steps"] for c in meta["connections"]}
-    h, d = meta["step"], delay_steps(params["delay"], meta["step"])
-    try:
-        steps = {"to_slave": d + lat[("master", "channel")] + lat[("channel", "slave")],
-                 "to_master": d + lat[("slave", "channel")] + lat[("channel", "master")]}
-    except KeyError:
-        return
-    meta["end_to_end_delay"] = {"configured": params["delay"], "channel_steps": d,
-                                **{f"{k}_steps": v for k, v in steps.items()},
-                                **{f"{k}_seconds": v * h for k, v in steps.items()}}
-
-
 def fmu_dir() -> Path:
     """Where the FMU engine keeps the FMUs it builds on first use."""
     from fmus.build import source_digest
@@ -260,12 +241,11 @@ def _summary(result, out: Path, label: str) -> str:
     rtf = m.get("real_time_factor")
     return (f"{label}: {m['stop_time']:g} s simulated in {m['wall_time']:.2f} s"
             + (f" ({rtf:.1f}x real time)" if rtf else "")
-            + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({result.data.shape[0]} rows) and "
+            + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({m['rows']} rows) and "
             f"{out.with_suffix('.json').name}")
 
 
 def cmd_run(args) -> int:
-    from .results import write_result
     scenario, ssp_path = _scenario_or_ssp(args.target)
     _check_time("--step", args.step, positive=True)
     _check_time("--stop-time", args.stop_time)
@@ -279,12 +259,13 @@ def cmd_run(args) -> int:
             raise UsageError("--set sets FMU parameters; it needs --engine fmu")
         from .engine import run_python
         result = run_python(scenario, step=args.step or 1e-3, stop_time=args.stop_time, channel=config,
-                            output_interval=args.output_interval, progress=True)
-        write_result(out, result)
+                            output_interval=args.output_interval, progress=True, out=out)
         print(_summary(result, out, scenario.name))
         return 0
     from .orchestrator import simulate
     from .system import teleop_system
+    options = dict(stop_time=args.stop_time, algorithm=args.algorithm, output_interval=args.output_interval,
+                   progress=True, out=out)
     if ssp_path is not None:
         from .ssp import Package, SSPError
         try:
@@ -295,21 +276,14 @@ def cmd_run(args) -> int:
             system = pkg.system
             _channel_overrides(system, config, args)
             apply_sets(system, args.set)
-            result = simulate(system, step=args.step or pkg.step or 1e-3, stop_time=args.stop_time,
-                              algorithm=args.algorithm, output_interval=args.output_interval, progress=True)
-            result.meta["source"] = str(ssp_path)
-            _end_to_end(result.meta)
-            write_result(out, result)
+            result = simulate(system, step=args.step or pkg.step or 1e-3, meta={"source": str(ssp_path)}, **options)
         label = ssp_path.name
     else:
         from fmus.build import build_fmus
         system = teleop_system(scenario, build_fmus(fmu_dir()), config)
         apply_sets(system, args.set)
-        result = simulate(system, step=args.step or 1e-3, stop_time=args.stop_time, algorithm=args.algorithm,
-                          output_interval=args.output_interval, progress=True)
-        result.meta.update(scenario=scenario.name, channel=config.describe(args.step or 1e-3))
-        _end_to_end(result.meta)
-        write_result(out, result)
+        result = simulate(system, step=args.step or 1e-3, **options,
+                          meta={"scenario": scenario.name, "channel": config.describe(args.step or 1e-3)})
         label = scenario.name
     print(_summary(result, out, label))
     return 0

@@ -9,6 +9,7 @@ delay counts the one step of exchange latency (channel.line).
 
 from __future__ import annotations
 
+import contextlib
 import math
 import sys
 import time as _time
@@ -19,6 +20,7 @@ import numpy as np
 from channel import DelayLine, WaveChannel, delay_steps, make_delay_model
 from master_slave import Side
 
+from .results import Recorder, ResultFile
 from .scenarios import Scenario, get_scenario
 
 SIDE_COLUMNS = {
@@ -155,10 +157,11 @@ def versions() -> dict:
 
 def run_python(scenario: Scenario | str, step: float = 1e-3, stop_time: float | None = None,
                channel: ChannelConfig | None = None, output_interval: float | None = None,
-               progress: bool = False) -> Result:
+               progress: bool = False, out=None) -> Result:
     """Run a scenario in process with communication step ``step`` [s] up to ``stop_time`` [s]
     (the scenario's own by default), recording every ``output_interval`` [s] (every step by
-    default, and always the last point)."""
+    default, and always the last point). With ``out`` (a CSV path) the rows stream to that
+    file as the run goes and the Result keeps none of them (``data`` is None)."""
     if isinstance(scenario, str):
         scenario = get_scenario(scenario)
     h = check_positive("step", step)
@@ -167,31 +170,34 @@ def run_python(scenario: Scenario | str, step: float = 1e-3, stop_time: float | 
     master, line, slave = build_system(scenario, h, channel)
     n = number_of_steps(stop, h)
     every = recording_stride(output_interval, h)
-    data = np.empty((n // every + 1 + (1 if n % every else 0), len(COLUMNS)))
-    bar = Progress(n, progress)
-    wall = _time.perf_counter()
-    row = 0
+    sink = ResultFile(out, COLUMNS) if out is not None else None
+    with sink or contextlib.nullcontext():
+        rec = Recorder(COLUMNS, n // every + 2, sink)
+        bar = Progress(n, progress)
+        wall = _time.perf_counter()
 
-    def record(row):
-        data[row] = ((master.time,) + master.observe() + slave.observe()
-                     + (line.energy, line.to_slave.delay_now * h, line.to_master.delay_now * h))
-        return row + 1
+        def record():
+            rec.add((master.time,) + master.observe() + slave.observe()
+                    + (line.energy, line.to_slave.delay_now * h, line.to_master.delay_now * h))
 
-    s_m, s_s = master.wave_out(), slave.wave_out()
-    to_slave, to_master = line.outputs
-    row = record(row)
-    for k in range(n):
-        next_m = master.step(to_master)
-        next_s = slave.step(to_slave)
-        to_slave, to_master = line.step(s_m, s_s)
-        s_m, s_s = next_m, next_s
-        if (k + 1) % every == 0 or k + 1 == n:
-            row = record(row)
-            bar.update(k + 1)
-    bar.close()
-    wall = _time.perf_counter() - wall
-    meta = {"scenario": scenario.name, "engine": "python", "step": h, "steps": n,
-            "stop_time": n * h, "output_interval": every * h, "channel": channel.describe(h),
-            "wall_time": wall, "real_time_factor": (n * h / wall) if wall > 0 else None,
-            "versions": versions()}
-    return Result(COLUMNS, data[:row], meta)
+        s_m, s_s = master.wave_out(), slave.wave_out()
+        to_slave, to_master = line.outputs
+        record()
+        for k in range(n):
+            next_m = master.step(to_master)
+            next_s = slave.step(to_slave)
+            to_slave, to_master = line.step(s_m, s_s)
+            s_m, s_s = next_m, next_s
+            if (k + 1) % every == 0 or k + 1 == n:
+                record()
+                bar.update(k + 1)
+        bar.close()
+        wall = _time.perf_counter() - wall
+        data = rec.finish()
+        meta = {"scenario": scenario.name, "engine": "python", "step": h, "steps": n,
+                "stop_time": n * h, "output_interval": every * h, "rows": rec.rows,
+                "channel": channel.describe(h), "wall_time": wall,
+                "real_time_factor": (n * h / wall) if wall > 0 else None, "versions": versions()}
+        if sink is not None:
+            sink.commit(meta)
+    return Result(COLUMNS, data, meta)

@@ -26,8 +26,10 @@ import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
+from .results import Recorder, ResultFile
 from .engine import Progress, Result, check_non_negative, check_positive, number_of_steps, recording_stride, versions, whole_steps
 from .system import System
+from channel import delay_steps
 
 ALGORITHMS = ("jacobi", "gauss-seidel")
 
@@ -75,6 +77,32 @@ class _Instance:
             self.read_vrs.append(v.valueReference)
         return self.reads.index(name)
 
+    def bind(self, exchanged: int):
+        """Prepare the arrays of the batched calls: one getReal for the first ``exchanged``
+        read slots (or for all of them), one setReal for all inputs, one doStep."""
+        from fmpy.fmi2 import fmi2Real, fmi2True, fmi2ValueReference
+        f = self.fmu
+        self._component, self._true = f.component, fmi2True
+        self._get, self._set, self._do = f.fmi2GetReal, f.fmi2SetReal, f.fmi2DoStep
+        self._n_all, self._n_exchanged = len(self.read_vrs), exchanged
+        self._read_vrs = (fmi2ValueReference * max(1, self._n_all))(*self.read_vrs)
+        self.values = (fmi2Real * max(1, self._n_all))()
+        self._n_in = len(self.input_vrs)
+        self._input_vrs = (fmi2ValueReference * max(1, self._n_in))(*self.input_vrs)
+        self._inputs = (fmi2Real * max(1, self._n_in))()
+
+    def read(self, everything: bool):
+        n = self._n_all if everything else self._n_exchanged
+        if n:
+            self._get(self._component, self._read_vrs, n, self.values)
+
+    def write(self, values):
+        self._inputs[:self._n_in] = values
+        self._set(self._component, self._input_vrs, self._n_in, self._inputs)
+
+    def step(self, t, h):
+        self._do(self._component, t, h, self._true)
+
     def set_parameters(self, parameters: dict):
         for name, value in parameters.items():
             v = self.variable(name, ("parameter", "input"))
@@ -121,6 +149,10 @@ def _callbacks():
     return _CALLBACKS
 
 
+def _raise(e):
+    raise e
+
+
 def _call(instance, what, t, fn, *args):
     try:
         return fn(*args)
@@ -131,9 +163,12 @@ def _call(instance, what, t, fn, *args):
 
 
 def simulate(system: System, step: float = 1e-3, stop_time: float | None = None, *,
-             algorithm: str = "jacobi", output_interval: float | None = None, progress: bool = False) -> Result:
+             algorithm: str = "jacobi", output_interval: float | None = None, progress: bool = False,
+             out=None, meta: dict | None = None) -> Result:
     """Run ``system`` with base communication step ``step`` [s] to ``stop_time`` [s],
-    recording every ``output_interval`` [s] (a whole number of steps; every step by default)."""
+    recording every ``output_interval`` [s] (a whole number of steps; every step by default).
+    With ``out`` (a CSV path) the rows stream to that file, with ``meta`` added to its JSON,
+    and the Result keeps none of them (``data`` is None)."""
     h = check_positive("step", step)
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
@@ -143,6 +178,7 @@ def simulate(system: System, step: float = 1e-3, stop_time: float | None = None,
     every = recording_stride(output_interval, h)
     work = tempfile.mkdtemp(prefix="teleop_cosim_")
     instances = []
+    sink = None
     try:
         unzipped = {}
         for comp in system.components:
@@ -173,6 +209,7 @@ def simulate(system: System, step: float = 1e-3, stop_time: float | None = None,
             links.append((src, src.read_slot(c.start_var), fifo, d))
             dst.inputs.append(len(links) - 1)
             dst.input_vrs.append(v.valueReference)
+        exchanged = {i.name: len(i.reads) for i in instances}     # slots read at every point
         columns = []
         for name, (comp, var) in system.outputs.items():
             if comp not in by_name:
@@ -185,56 +222,72 @@ def simulate(system: System, step: float = 1e-3, stop_time: float | None = None,
             _call(inst, "setting parameters", t0, inst.set_parameters, comp.parameters)
             _call(inst, "enterInitializationMode", t0, inst.fmu.enterInitializationMode)
             _call(inst, "exitInitializationMode", t0, inst.fmu.exitInitializationMode)
-            inst.values = _call(inst, "getReal", t0, inst.fmu.getReal, inst.read_vrs) if inst.read_vrs else []
+            inst.bind(exchanged[inst.name])
 
         names = ("time",) + tuple(system.outputs)
-        rows = n // every + 1 + (1 if n % every else 0)
-        data = np.empty((rows, len(names)))
+        sink = ResultFile(out, names) if out is not None else None
+        rec = Recorder(names, n // every + 2, sink)
         link_values = [0.0] * len(links)
         gauss_seidel = algorithm == "gauss-seidel"
         bar = Progress(n, progress)
-        row = 0
+        inst, what, t = instances[0], "getReal", t0
         wall = _time.perf_counter()
-
-        def record(k, row):
-            data[row, 0] = t0 + k * h
-            data[row, 1:] = [inst.values[s] for inst, s in columns]
-
-        def pull(i):
-            src, slot, fifo, _ = links[i]
-            v = src.values[slot]
-            if fifo is not None:
-                fifo.append(v)
-                v = fifo.popleft()
-            link_values[i] = v
-
-        for k in range(n + 1):
-            t = t0 + k * h
-            if k % every == 0 or k == n:
-                record(k, row)
-                row += 1
-            if k == n:
-                break
-            if not gauss_seidel:
-                for i in range(len(links)):
-                    pull(i)
+        try:
             for inst in instances:
-                if gauss_seidel:
-                    for i in inst.inputs:
-                        pull(i)
-                if k % inst.multiple:
-                    continue
-                if inst.inputs:
-                    _call(inst, "setReal", t, inst.fmu.setReal, inst.input_vrs, [link_values[i] for i in inst.inputs])
-                _call(inst, "doStep", t, inst.fmu.doStep, t, inst.multiple * h)
-                if gauss_seidel and inst.read_vrs:
-                    inst.values = _call(inst, "getReal", t, inst.fmu.getReal, inst.read_vrs)
-            if not gauss_seidel:
+                inst.read(True)
+
+            def pull(i):
+                src, slot, fifo, _ = links[i]
+                v = src.values[slot]
+                if fifo is not None:
+                    fifo.append(v)
+                    v = fifo.popleft()
+                link_values[i] = v
+
+            wires = [(i, src.values, slot, fifo) for i, (src, slot, fifo, _) in enumerate(links)]
+            for k in range(n + 1):
+                t = t0 + k * h
+                if k % every == 0 or k == n:
+                    rec.add([t] + [i.values[s] for i, s in columns])
+                if k == n:
+                    break
+                # read everything at the next recording point, only what is exchanged otherwise
+                full = (k + 1) % every == 0 or k + 1 == n
+                if not gauss_seidel:
+                    for i, values, slot, fifo in wires:
+                        v = values[slot]
+                        if fifo is not None:
+                            fifo.append(v)
+                            v = fifo.popleft()
+                        link_values[i] = v
                 for inst in instances:
-                    if (k + 1) % inst.multiple == 0 and inst.read_vrs:
-                        inst.values = _call(inst, "getReal", t + h, inst.fmu.getReal, inst.read_vrs)
-            if (k + 1) % every == 0:
-                bar.update(k + 1)
+                    if gauss_seidel:
+                        for i in inst.inputs:
+                            pull(i)
+                    if k % inst.multiple:
+                        continue
+                    if inst.inputs:
+                        what = "setReal"
+                        inst.write([link_values[i] for i in inst.inputs])
+                    what = "doStep"
+                    inst.step(t, inst.multiple * h)
+                    if gauss_seidel:
+                        what = "getReal"
+                        inst.read(full or inst.multiple > 1)
+                if not gauss_seidel:
+                    what = "getReal"
+                    for inst in instances:
+                        # a slower component is read only at its own points: in between, its
+                        # outputs would already be those of the end of its current step
+                        if (k + 1) % inst.multiple == 0:
+                            inst.read(full or inst.multiple > 1)
+                if full:
+                    bar.update(k + 1)
+        except Exception as e:
+            bar.close()
+            if sink is not None:
+                sink.abort()
+            _call(inst, what, t, _raise, e)
         wall = _time.perf_counter() - wall
         bar.close()
         for i in instances:
@@ -245,15 +298,39 @@ def simulate(system: System, step: float = 1e-3, stop_time: float | None = None,
                 "step_multiples": {i.name: i.multiple for i in instances},
                 "connections": _connection_delays(system, instances, links, gauss_seidel),
                 "parameters": {c.name: dict(c.parameters) for c in system.components},
-                "versions": versions()}
-        return Result(names, data[:row], meta)
+                "versions": versions(), "rows": rec.rows, **(meta or {})}
+        _end_to_end(meta)
+        data = rec.finish()
+        if sink is not None:
+            sink.commit(meta)
+        return Result(names, data, meta)
     finally:
+        if sink is not None:
+            sink.abort()              # nothing, once committed
         for i in instances:
             try:
                 i.fmu.freeInstance()
             except Exception:
                 pass
         shutil.rmtree(work, ignore_errors=True)
+
+
+def _end_to_end(meta):
+    """For a teleoperator run with a constant delay: the delay each way from a side's output
+    to the other side's input, the channel's whole steps plus the exchange latencies."""
+    params = (meta.get("parameters") or {}).get("channel")
+    if not params or params.get("delay_profile") or params.get("jitter"):
+        return
+    lat = {(c["from"].split(".")[0], c["to"].split(".")[0]): c["total_steps"] for c in meta["connections"]}
+    h, d = meta["step"], delay_steps(params["delay"], meta["step"])
+    try:
+        steps = {"to_slave": d + lat[("master", "channel")] + lat[("channel", "slave")],
+                 "to_master": d + lat[("slave", "channel")] + lat[("channel", "master")]}
+    except KeyError:
+        return
+    meta["end_to_end_delay"] = {"configured": params["delay"], "channel_steps": d,
+                                **{f"{k}_steps": v for k, v in steps.items()},
+                                **{f"{k}_seconds": v * h for k, v in steps.items()}}
 
 
 def _connection_delays(system, instances, links, gauss_seidel):

@@ -77,3 +77,36 @@ def test_failed_run_leaves_nothing(tmp_path, monkeypatch, capsys):
     assert main(["run", "free_space", "--stop-time", "0.01", "--out", str(out)]) == 1
     assert "disk full" in capsys.readouterr().err
     assert list(tmp_path.iterdir()) == []
+
+
+def test_result_file_is_byte_for_byte_fmpys_layout(tmp_path):
+    """The streaming writer writes what fmpy.util.write_csv writes, byte for byte, including
+    numbers that need exponents and all 17 digits."""
+    from fmpy.util import write_csv
+
+    from sysdesc.engine import run_python
+    from sysdesc.results import write_result
+    r = run_python("handle", stop_time=0.05)
+    r.data[3, 5] = 1.2345678901234567e-300
+    r.data[4, 6] = -6.02e23
+    write_result(tmp_path / "ours.csv", r)
+    write_csv(tmp_path / "fmpy.csv", r.structured())
+    assert (tmp_path / "ours.csv").read_bytes() == (tmp_path / "fmpy.csv").read_bytes()
+
+
+def test_streamed_rows_equal_the_rows_in_memory(tmp_path):
+    from sysdesc import results
+    from sysdesc.engine import run_python
+    kept = run_python("obstacle", stop_time=0.3)
+    streamed = run_python("obstacle", stop_time=0.3, out=tmp_path / "s.csv")
+    assert streamed.data is None and streamed.meta["rows"] == 301
+    back = read_csv(tmp_path / "s.csv")
+    np.testing.assert_array_equal(np.column_stack([back[n] for n in kept.names]), kept.data)
+    # blocks smaller than the run: the rows arrive in several writes, in order
+    sink = results.ResultFile(tmp_path / "b.csv", kept.names)
+    rec = results.Recorder(kept.names, len(kept.data), sink, block=7)
+    for row in kept.data:
+        rec.add(row)
+    assert rec.finish() is None
+    sink.commit({})
+    assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "s.csv").read_bytes()
