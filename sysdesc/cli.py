@@ -77,6 +77,22 @@ def build_parser() -> argparse.ArgumentParser:
     _add_system_options(ssp, "0.001")
     ssp.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write")
 
+    sweep = sub.add_parser("sweep", help="run a parameter sweep on Dask (a local cluster by default)")
+    sweep.add_argument("spec", metavar="SPEC.toml")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster)")
+    sweep.add_argument("--workers", type=_whole, default=2, metavar="N",
+                       help="worker processes of the LocalCluster (default 2)")
+    sweep.add_argument("--out", default=None, metavar="RESULTS.parquet",
+                       help="the table of results, .parquet or .csv (default: SPEC.parquet here)")
+
+    splot = sub.add_parser("sweep-plot", help="a heat map of a metric over two swept parameters")
+    splot.add_argument("results", metavar="RESULTS.parquet")
+    splot.add_argument("--x", required=True, help="parameter along x")
+    splot.add_argument("--y", required=True, help="parameter along y")
+    splot.add_argument("--metric", required=True, help="metric to colour, e.g. pos_rmse")
+    splot.add_argument("--out", default=None, metavar="FIG.png", help="picture (default: RESULTS-METRIC.png)")
+
     build = sub.add_parser("build", help="build MasterSide.fmu, SlaveSide.fmu and Channel.fmu")
     build.add_argument("--out", default=None, metavar="DIR", help="folder for the FMUs (default: build/fmus here)")
     build.add_argument("--force", action="store_true", help="rebuild even if the FMUs are current")
@@ -282,7 +298,7 @@ def cmd_run(args) -> int:
         from fmus.build import build_fmus
         system = teleop_system(scenario, build_fmus(fmu_dir()), config)
         apply_sets(system, args.set)
-        result = simulate(system, step=args.step or 1e-3, **options,
+        result = simulate(system, step=args.step or 1e-3, extract_cache=fmu_dir() / "unzipped", **options,
                           meta={"scenario": scenario.name, "channel": config.describe(args.step or 1e-3)})
         label = scenario.name
     print(_summary(result, out, label))
@@ -341,7 +357,39 @@ def cmd_plot(args) -> int:
     return 0
 
 
-COMMANDS = {"run": cmd_run, "ssp": cmd_ssp, "build": cmd_build, "compare": cmd_compare, "plot": cmd_plot}
+def cmd_sweep(args) -> int:
+    from .sweep import SpecError, run_sweep
+    if args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, not {args.workers}")
+    spec = Path(args.spec)
+    out = Path(args.out) if args.out else Path(f"{spec.stem}.parquet")
+    if out.suffix not in (".parquet", ".csv"):
+        raise UsageError(f"--out: {str(out)!r} must end in .parquet or .csv")
+    try:
+        done = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers)
+    except SpecError as e:
+        raise UsageError(str(e)) from None
+    print(f"{spec.name}: {done['runs']} runs, {done['ran']} ran ({done['failed']} failed), "
+          f"{done['skipped']} already done; wrote {done['table']}")
+    return 0
+
+
+def cmd_sweep_plot(args) -> int:
+    from .sweep import SpecError, sweep_plot
+    results = Path(args.results)
+    if not results.is_file():
+        raise UsageError(f"no such file {args.results!r}")
+    out = _check_out(args.out, results.with_name(f"{results.stem}-{args.metric}.png"))
+    try:
+        sweep_plot(results, args.x, args.y, args.metric, out)
+    except SpecError as e:
+        raise UsageError(str(e)) from None
+    print(f"wrote {out}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "ssp": cmd_ssp, "build": cmd_build, "compare": cmd_compare, "plot": cmd_plot,
+            "sweep": cmd_sweep, "sweep-plot": cmd_sweep_plot}
 
 
 def main(argv=None) -> int:

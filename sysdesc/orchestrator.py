@@ -17,10 +17,13 @@ round(delay/h) (halves up); the delays a run really had go into its metadata.
 
 from __future__ import annotations
 
+import hashlib
+import os
 import shutil
 import tempfile
 import time as _time
 from collections import deque
+from pathlib import Path
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -149,6 +152,25 @@ def _callbacks():
     return _CALLBACKS
 
 
+def _unzip(fmu, work, cache) -> str:
+    """The folder an FMU is unpacked in: a new one under ``work``, or one under ``cache``
+    named after the file's path, size and time, unpacked by whichever run needs it first."""
+    if cache is None:
+        return extract(fmu, unzipdir=tempfile.mkdtemp(dir=work))
+    st = os.stat(fmu)
+    key = hashlib.sha256(f"{os.path.abspath(fmu)}:{st.st_size}:{st.st_mtime_ns}".encode()).hexdigest()[:16]
+    target = Path(cache) / f"{Path(fmu).stem}-{key}"
+    if not (target / "modelDescription.xml").is_file():
+        Path(cache).mkdir(parents=True, exist_ok=True)
+        tmp = tempfile.mkdtemp(prefix=".unzip-", dir=cache)
+        extract(fmu, unzipdir=tmp)
+        try:
+            os.rename(tmp, target)
+        except OSError:                 # another run got there first
+            shutil.rmtree(tmp, ignore_errors=True)
+    return str(target)
+
+
 def _raise(e):
     raise e
 
@@ -164,11 +186,13 @@ def _call(instance, what, t, fn, *args):
 
 def simulate(system: System, step: float = 1e-3, stop_time: float | None = None, *,
              algorithm: str = "jacobi", output_interval: float | None = None, progress: bool = False,
-             out=None, meta: dict | None = None) -> Result:
+             out=None, meta: dict | None = None, workdir=None, extract_cache=None) -> Result:
     """Run ``system`` with base communication step ``step`` [s] to ``stop_time`` [s],
     recording every ``output_interval`` [s] (a whole number of steps; every step by default).
     With ``out`` (a CSV path) the rows stream to that file, with ``meta`` added to its JSON,
-    and the Result keeps none of them (``data`` is None)."""
+    and the Result keeps none of them (``data`` is None). FMUs are extracted under
+    ``workdir`` (a new temporary folder by default), or once and for all into
+    ``extract_cache``, where later runs find them unpacked, their Python already compiled."""
     h = check_positive("step", step)
     if algorithm not in ALGORITHMS:
         raise ValueError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
@@ -176,7 +200,7 @@ def simulate(system: System, step: float = 1e-3, stop_time: float | None = None,
     t0 = system.start_time
     n = number_of_steps(stop - t0, h)
     every = recording_stride(output_interval, h)
-    work = tempfile.mkdtemp(prefix="teleop_cosim_")
+    work = tempfile.mkdtemp(prefix="teleop_cosim_", dir=workdir)
     instances = []
     sink = None
     try:
@@ -184,10 +208,11 @@ def simulate(system: System, step: float = 1e-3, stop_time: float | None = None,
         for comp in system.components:
             key = str(comp.fmu)
             if key not in unzipped:
-                md = read_model_description(comp.fmu)
+                folder = _unzip(comp.fmu, work, extract_cache)
+                md = read_model_description(folder)
                 if md.coSimulation is None:
                     raise SystemError_(f"{comp.fmu} is not a co-simulation FMU")
-                unzipped[key] = (extract(comp.fmu, unzipdir=tempfile.mkdtemp(dir=work)), md)
+                unzipped[key] = (folder, md)
             instances.append(_Instance(comp, *unzipped[key]))
         by_name = {i.name: i for i in instances}
 

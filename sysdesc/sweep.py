@@ -1,0 +1,385 @@
+"""Parameter sweeps on Dask: many runs of one scenario, one row of metrics a run.
+
+A sweep specification (TOML) names a scenario and the values to vary::
+
+    scenario = "obstacle"
+    engine = "fmu"                 # or "python" (varies only step and the channel's values)
+    stop_time = 6.0                # optional: the scenario's own
+    output_interval = 0.002        # the resolution the metrics are computed at [s]
+    mode = "grid"                  # every combination; "list": the i-th values of all together
+
+    [parameters]                   # optional names for parameters set together
+    T = ["channel.delay"]
+    b = ["master.b", "slave.b"]
+
+    [set]                          # optional fixed values for every run
+    "slave.wall_k" = 2e4
+
+    [grid]                         # a list, or {start, stop, num} (linear) / {start, stop, num, log = true}
+    T = {start = 0.0, stop = 1.0, num = 6}
+    b = [1, 3, 10, 30, 100]
+    step = [0.001]                 # built in: the communication step [s]
+
+Each run is a Dask task in its own temporary folder (PythonFMU FMUs share ``sys.modules``
+within a process, so workers are processes with one thread each); a failing run is recorded
+with its error and does not stop the others; each finished run is written at once as its
+own small file, and a sweep started again skips the runs it has.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import os
+import tempfile
+import time
+import tomllib
+from itertools import product
+from pathlib import Path
+
+import numpy as np
+
+BUILT_IN = {"step": None, "delay": ["channel.delay"], "jitter": ["channel.jitter"], "seed": ["channel.seed"]}
+METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_theta", "peak_force",
+           "channel_energy_min", "energy_created", "passive", "bounded", "delay_used", "wall_time")
+
+
+class SpecError(ValueError):
+    """A sweep specification that cannot be run: names the file and what is wrong."""
+
+
+# -- the specification --------------------------------------------------------------------------
+
+def _values(name, v, where):
+    if isinstance(v, list):
+        vals = v
+    elif isinstance(v, dict):
+        try:
+            start, stop, num = float(v["start"]), float(v["stop"]), int(v["num"])
+        except (KeyError, TypeError, ValueError):
+            raise SpecError(f"{where}: grid {name!r}: a range needs start, stop and num") from None
+        if num < 1:
+            raise SpecError(f"{where}: grid {name!r}: num must be at least 1")
+        if v.get("log"):
+            if start <= 0 or stop <= 0:
+                raise SpecError(f"{where}: grid {name!r}: a log range needs positive ends")
+            vals = list(np.geomspace(start, stop, num))
+        else:
+            vals = list(np.linspace(start, stop, num))
+    else:
+        raise SpecError(f"{where}: grid {name!r}: give a list or a {{start, stop, num}} range")
+    if not vals:
+        raise SpecError(f"{where}: grid {name!r} has no values")
+    for x in vals:
+        if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
+            raise SpecError(f"{where}: grid {name!r}: {x!r} is not a finite number")
+    return [float(x) if not isinstance(x, int) else x for x in vals]
+
+
+def load_spec(path) -> dict:
+    """Read and check a sweep specification; return it with the runs expanded."""
+    where = str(path)
+    try:
+        with open(path, "rb") as f:
+            spec = tomllib.load(f)
+    except FileNotFoundError:
+        raise SpecError(f"no such file {where!r}") from None
+    except tomllib.TOMLDecodeError as e:
+        raise SpecError(f"{where}: not valid TOML: {e}") from None
+    from .scenarios import SCENARIOS
+    scenario = spec.get("scenario")
+    if scenario not in SCENARIOS:
+        raise SpecError(f"{where}: scenario {scenario!r} is not one of {', '.join(SCENARIOS)}")
+    engine = spec.get("engine", "fmu")
+    if engine not in ("fmu", "python"):
+        raise SpecError(f"{where}: engine must be 'fmu' or 'python', not {engine!r}")
+    mode = spec.get("mode", "grid")
+    if mode not in ("grid", "list"):
+        raise SpecError(f"{where}: mode must be 'grid' or 'list', not {mode!r}")
+    aliases = dict(BUILT_IN)
+    for name, targets in (spec.get("parameters") or {}).items():
+        targets = [targets] if isinstance(targets, str) else targets
+        if not targets or not all(isinstance(t, str) and "." in t for t in targets):
+            raise SpecError(f"{where}: parameters.{name} must name COMPONENT.PARAMETER targets")
+        aliases[name] = list(targets)
+    grid = spec.get("grid")
+    if not grid:
+        raise SpecError(f"{where}: no [grid] of values to sweep")
+    axes = {}
+    for name, v in grid.items():
+        if name not in aliases and "." not in name:
+            raise SpecError(f"{where}: grid {name!r} is neither a [parameters] name, a built-in "
+                            f"({', '.join(BUILT_IN)}) nor COMPONENT.PARAMETER")
+        axes[name] = _values(name, v, where)
+    if mode == "list":
+        lengths = {len(v) for v in axes.values()}
+        if len(lengths) != 1:
+            raise SpecError(f"{where}: mode 'list' needs the same number of values for every name")
+        combos = list(zip(*axes.values()))
+    else:
+        combos = list(product(*axes.values()))
+    fixed = dict(spec.get("set") or {})
+    for k in fixed:
+        if "." not in k:
+            raise SpecError(f"{where}: set {k!r} must be COMPONENT.PARAMETER")
+    stop = spec.get("stop_time")
+    interval = spec.get("output_interval", 0.002)
+    for label, v in (("stop_time", stop), ("output_interval", interval)):
+        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
+            raise SpecError(f"{where}: {label} must be a positive number")
+    runs = []
+    for combo in combos:
+        values = dict(zip(axes, combo))
+        params, step = dict(fixed), 1e-3
+        for name, value in values.items():
+            if name == "step":
+                if not value > 0:
+                    raise SpecError(f"{where}: step must be positive, not {value}")
+                step = float(value)
+                continue
+            for target in aliases.get(name) or [name]:
+                params[target] = value
+        if engine == "python":
+            bad = [k for k in params if not k.startswith("channel.")]
+            if bad:
+                raise SpecError(f"{where}: engine 'python' varies only step and channel.*; {bad[0]!r} needs engine 'fmu'")
+        case = {"scenario": scenario, "engine": engine, "stop_time": stop, "output_interval": interval,
+                "step": step, "parameters": params}
+        case["id"] = hashlib.sha256(json.dumps(case, sort_keys=True).encode()).hexdigest()[:16]
+        case["values"] = values
+        runs.append(case)
+    return {"path": where, "scenario": scenario, "engine": engine, "names": list(axes), "runs": runs}
+
+
+# -- one run ------------------------------------------------------------------------------------
+
+def metrics(r) -> dict:
+    """The metrics teleoperation papers report, from a result with the columns of MODEL §10.
+
+    With T the end-to-end delay the run had (the median of channel.delay_to_slave):
+    pos_rmse / pos_max: |p_slave(t) − p_master(t − T)| in the plane [m], RMS and maximum over
+    t ≥ T; theta_rmse: the same for the orientation [rad]; force_rmse: RMS of
+    |F_env(t) + F_op(t − T)| [N], the environment's force against the operator's, delayed;
+    drift / drift_theta: |p_master − p_slave| and |θ_master − θ_slave| at the end [m, rad];
+    peak_force: max |F_env| [N]; channel_energy_min: the least energy in transit [J];
+    energy_created: max over t of stored + in transit − work of operator and environment [J]
+    (≤ 0 for a passive system, to the sampling of one step); passive: both within tolerance;
+    bounded: everything finite and the stored energy within 1000 × (1 J + the work done).
+    """
+    t = r["time"]
+    d = r["channel.delay_to_slave"]
+    T = float(np.median(d[d > 0])) if np.any(d > 0) else 0.0
+    late = t >= t[0] + T
+    if not late.any():
+        late = np.ones_like(t, dtype=bool)
+    back = t[late] - T
+
+    def delayed(col):
+        return np.interp(back, t, r[col])
+
+    pos = np.hypot(r["slave.ee_x"][late] - delayed("master.ee_x"), r["slave.ee_y"][late] - delayed("master.ee_y"))
+    theta = r["slave.ee_theta"][late] - delayed("master.ee_theta")
+    force = np.hypot(r["slave.env_fx"][late] + delayed("master.op_fx"), r["slave.env_fy"][late] + delayed("master.op_fy"))
+    stored = r["master.energy_stored"] + r["slave.energy_stored"]
+    work = r["master.work_op"] + r["slave.work_env"]
+    created = stored + r["channel.energy"] - work - (stored[0] + r["channel.energy"][0])
+    scale = 1.0 + float(np.max(np.abs(r["master.work_op"])) + np.max(np.abs(r["slave.work_env"])))
+    ch_min = float(np.min(r["channel.energy"]))
+    finite = bool(np.all(np.isfinite(r.data)))
+    return {
+        "pos_rmse": float(np.sqrt(np.mean(pos ** 2))), "pos_max": float(np.max(pos)),
+        "theta_rmse": float(np.sqrt(np.mean(theta ** 2))), "force_rmse": float(np.sqrt(np.mean(force ** 2))),
+        "drift": float(np.hypot(r["master.ee_x"][-1] - r["slave.ee_x"][-1], r["master.ee_y"][-1] - r["slave.ee_y"][-1])),
+        "drift_theta": float(abs(r["master.ee_theta"][-1] - r["slave.ee_theta"][-1])),
+        "peak_force": float(np.max(np.hypot(r["slave.env_fx"], r["slave.env_fy"]))),
+        "channel_energy_min": ch_min, "energy_created": float(np.max(created)),
+        "passive": bool(ch_min >= -1e-12 * scale and np.max(created) <= 1e-2 * scale),
+        "bounded": bool(finite and np.max(stored) <= 1e3 * scale),
+        "delay_used": T,
+    }
+
+
+def run_case(case: dict) -> dict:
+    """Run one case of a sweep in its own temporary folder and return its row: the values
+    swept, the metrics, the wall time, and the error if it failed."""
+    row = {"id": case["id"], **case["values"], "error": ""}
+    start = time.perf_counter()
+    try:
+        with tempfile.TemporaryDirectory(prefix="teleop_run_") as work:
+            result = _simulate_case(case, work)
+        row.update(metrics(result))
+    except Exception as e:      # recorded, not raised: one failing run must not stop a sweep
+        row.update({m: None for m in METRICS})
+        row["error"] = (str(e).splitlines() or [type(e).__name__])[0]
+        row["bounded"] = False if "finite" in row["error"] else None
+    row["wall_time"] = time.perf_counter() - start
+    return row
+
+
+def _simulate_case(case, work):
+    from .engine import ChannelConfig, run_python
+    params = case["parameters"]
+    if case["engine"] == "python":
+        ch = {k.split(".", 1)[1]: v for k, v in params.items()}
+        unknown = set(ch) - {"delay", "jitter", "seed"}
+        if unknown:
+            raise ValueError(f"engine python cannot set channel.{sorted(unknown)[0]}")
+        config = ChannelConfig(delay=ch.get("delay", 0.2), jitter=ch.get("jitter", 0.0), seed=int(ch.get("seed", 0)))
+        return run_python(case["scenario"], step=case["step"], stop_time=case["stop_time"], channel=config,
+                          output_interval=case["output_interval"])
+    from fmus.build import build_fmus
+
+    from .cli import fmu_dir
+    from .orchestrator import simulate
+    from .system import teleop_system
+    system = teleop_system(case["scenario"], build_fmus(fmu_dir()))
+    for key, value in params.items():
+        comp, name = key.split(".", 1)
+        try:
+            system.component(comp).parameters[name] = value
+        except KeyError:
+            raise ValueError(f"no component {comp!r} for {key}") from None
+    return simulate(system, step=case["step"], stop_time=case["stop_time"],
+                    output_interval=case["output_interval"], workdir=work)
+
+
+# -- the table ----------------------------------------------------------------------------------
+
+def _parts(out: Path) -> Path:
+    return out.with_name(out.name + ".parts")
+
+
+def load_results(out):
+    """The rows a sweep has so far: its table and the runs finished since it was written."""
+    import pandas as pd
+    out = Path(out)
+    frames = []
+    if out.is_file():
+        frames.append(pd.read_parquet(out) if out.suffix != ".csv" else pd.read_csv(out, keep_default_na=False,
+                                                                                   na_values=[""]))
+    parts = _parts(out)
+    if parts.is_dir():
+        rows = [json.loads(p.read_text()) for p in sorted(parts.glob("*.json"))]
+        if rows:
+            frames.append(pd.DataFrame(rows))
+    if not frames:
+        return pd.DataFrame()
+    table = pd.concat(frames, ignore_index=True)
+    if "error" in table:
+        table["error"] = table["error"].astype(object).where(table["error"].notna(), "").astype(str)
+    return table.drop_duplicates("id", keep="last").reset_index(drop=True)
+
+
+def _write_part(parts: Path, row: dict):
+    from .results import atomic_files
+    with atomic_files(parts / f"{row['id']}.json") as (tmp,):
+        Path(tmp).write_text(json.dumps(row, sort_keys=True))
+
+
+def _write_table(out: Path, table):
+    from .results import atomic_files
+    with atomic_files(out) as (tmp,):
+        if out.suffix == ".csv":
+            table.to_csv(tmp, index=False)
+        else:
+            table.to_parquet(tmp, index=False)
+
+
+def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, progress: bool = True) -> dict:
+    """Run every case of a specification not yet in ``out``; return counts of what ran."""
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    from .engine import Progress
+    spec = load_spec(spec_path)
+    out = Path(out)
+    folder = out.parent if str(out.parent) else Path(".")
+    if not folder.is_dir():
+        raise SpecError(f"--out: folder {str(folder)!r} does not exist")
+    done = load_results(out)
+    have = set(done["id"]) if "id" in done else set()
+    todo = [c for c in spec["runs"] if c["id"] not in have]
+    parts = _parts(out)
+    parts.mkdir(exist_ok=True)
+    if todo and spec["engine"] == "fmu":
+        from fmus.build import build_fmus
+
+        from .cli import fmu_dir
+        build_fmus(fmu_dir())           # once, before the workers look for them
+    failed = 0
+    if todo:
+        cluster = None
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                   dashboard_address=None)
+            client = Client(cluster)
+        bar = Progress(len(todo), progress)
+        try:
+            futures = client.map(run_case, todo, pure=False)
+            by_future = dict(zip(futures, todo))
+            for k, fut in enumerate(as_completed(futures), 1):
+                try:
+                    row = fut.result()
+                except Exception as e:       # the worker itself died
+                    case = by_future[fut]
+                    row = {"id": case["id"], **case["values"], **{m: None for m in METRICS},
+                           "error": f"worker failed: {e}"}
+                failed += bool(row["error"])
+                _write_part(parts, row)
+                bar.update(k)
+        finally:
+            bar.close()
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    table = load_results(out)
+    if len(table):
+        order = ["id"] + [n for n in spec["names"] if n in table] + [m for m in METRICS if m in table] + ["error"]
+        table = table[order + [c for c in table.columns if c not in order]]
+        _write_table(out, table)
+    for p in parts.glob("*.json"):
+        p.unlink()
+    parts.rmdir()
+    return {"runs": len(spec["runs"]), "ran": len(todo), "skipped": len(spec["runs"]) - len(todo),
+            "failed": failed, "table": str(out)}
+
+
+# -- the picture --------------------------------------------------------------------------------
+
+def sweep_plot(results, x, y, metric, out) -> Path:
+    """A heat map of ``metric`` over the parameters ``x`` and ``y`` (the mean over any other
+    parameter); failed runs are blank."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from .results import atomic_files
+    table = load_results(results)
+    for name in (x, y, metric):
+        if name not in table:
+            raise SpecError(f"{results}: no column {name!r} (it has {', '.join(map(str, table.columns))})")
+    data = table.copy()
+    data[metric] = data[metric].astype(float)
+    grid = data.pivot_table(index=y, columns=x, values=metric, aggfunc="mean", dropna=False)
+    fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
+    im = ax.imshow(grid.values, origin="lower", aspect="auto", cmap="viridis")
+    ax.set_xticks(range(len(grid.columns)), [f"{v:g}" for v in grid.columns])
+    ax.set_yticks(range(len(grid.index)), [f"{v:g}" for v in grid.index])
+    ax.set_xlabel(x)
+    ax.set_ylabel(y)
+    for i in range(grid.shape[0]):
+        for j in range(grid.shape[1]):
+            v = grid.values[i, j]
+            if np.isfinite(v):
+                ax.text(j, i, f"{v:.3g}", ha="center", va="center", color="white", fontsize=8)
+    fig.colorbar(im, ax=ax, label=metric)
+    ax.set_title(f"{metric} over {x} and {y}")
+    out = Path(out)
+    try:
+        with atomic_files(out) as (tmp,):
+            fig.savefig(tmp, dpi=110, format="png")
+    finally:
+        plt.close(fig)
+    return out
