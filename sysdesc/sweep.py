@@ -348,6 +348,17 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
 
 # -- the picture --------------------------------------------------------------------------------
 
+UNITS = {"T": "s", "delay": "s", "channel.delay": "s", "step": "s", "jitter": "s", "channel.jitter": "s",
+         "b": "N s/m", "master.b": "N s/m", "slave.b": "N s/m", "wall_k": "N/m", "slave.wall_k": "N/m",
+         "pos_rmse": "m", "pos_max": "m", "theta_rmse": "rad", "force_rmse": "N", "drift": "m",
+         "drift_theta": "rad", "peak_force": "N", "channel_energy_min": "J", "energy_created": "J",
+         "delay_used": "s", "wall_time": "s", "passive": "1 = passive", "bounded": "1 = bounded"}
+
+
+def _label(name):
+    return f"{name} [{UNITS[name]}]" if name in UNITS else name
+
+
 def sweep_plot(results, x, y, metric, out) -> Path:
     """A heat map of ``metric`` over the parameters ``x`` and ``y`` (the mean over any other
     parameter); failed runs are blank."""
@@ -367,14 +378,14 @@ def sweep_plot(results, x, y, metric, out) -> Path:
     im = ax.imshow(grid.values, origin="lower", aspect="auto", cmap="viridis")
     ax.set_xticks(range(len(grid.columns)), [f"{v:g}" for v in grid.columns])
     ax.set_yticks(range(len(grid.index)), [f"{v:g}" for v in grid.index])
-    ax.set_xlabel(x)
-    ax.set_ylabel(y)
+    ax.set_xlabel(_label(x))
+    ax.set_ylabel(_label(y))
     for i in range(grid.shape[0]):
         for j in range(grid.shape[1]):
             v = grid.values[i, j]
             if np.isfinite(v):
                 ax.text(j, i, f"{v:.3g}", ha="center", va="center", color="white", fontsize=8)
-    fig.colorbar(im, ax=ax, label=metric)
+    fig.colorbar(im, ax=ax, label=_label(metric))
     ax.set_title(f"{metric} over {x} and {y}")
     out = Path(out)
     try:
