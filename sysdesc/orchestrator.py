@@ -25,7 +25,6 @@ import time as _time
 from collections import deque
 from pathlib import Path
 
-import numpy as np
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 

@@ -87,6 +87,12 @@ def plot_result(result_path, out_path) -> Path:
     a.set(xlabel="time [s]", ylabel="energy [J]", title="energies")
     a.grid(alpha=0.3)
     a.legend()
+    return save_figure(fig, out_path)
+
+
+def save_figure(fig, out_path) -> Path:
+    """Write a matplotlib figure as PNG, atomically, and close it."""
+    import matplotlib.pyplot as plt
     out = Path(out_path)
     try:
         with atomic_files(out) as (tmp,):

@@ -310,6 +310,9 @@ def read_ssd(folder: str | os.PathLike) -> tuple[System, float | None]:
                 raise SSPError(f"{where}: connection {a[0]}.{a[1]} -> {b[0]}.{b[1]}: "
                                f"component {end[0]!r} declares no connector {end[1]!r}")
         (ka, ta), (kb, tb) = connectors[a], connectors[b]
+        if ka not in ("output", "calculatedParameter") or kb != "input":
+            raise SSPError(f"{where}: connection {a[0]}.{a[1]} -> {b[0]}.{b[1]} runs from a{'n' if ka[0] in 'aeiou' else ''} "
+                           f"{ka} to a{'n' if kb[0] in 'aeiou' else ''} {kb}; it must run from an output to an input")
         if ta and tb and ta != tb:
             raise SSPError(f"{where}: connection {a[0]}.{a[1]} -> {b[0]}.{b[1]} joins {ta} to {tb}")
         delay = _number(_settings(el).get("transportDelay", "0"), "transportDelay", where)

@@ -31,7 +31,6 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-import os
 import tempfile
 import time
 import tomllib
@@ -366,7 +365,7 @@ def sweep_plot(results, x, y, metric, out) -> Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from .results import atomic_files
+    from .plot import save_figure
     table = load_results(results)
     for name in (x, y, metric):
         if name not in table:
@@ -387,10 +386,4 @@ def sweep_plot(results, x, y, metric, out) -> Path:
                 ax.text(j, i, f"{v:.3g}", ha="center", va="center", color="white", fontsize=8)
     fig.colorbar(im, ax=ax, label=_label(metric))
     ax.set_title(f"{metric} over {x} and {y}")
-    out = Path(out)
-    try:
-        with atomic_files(out) as (tmp,):
-            fig.savefig(tmp, dpi=110, format="png")
-    finally:
-        plt.close(fig)
-    return out
+    return save_figure(fig, out)

@@ -1,6 +1,5 @@
 """The wave delay line: exact shift for a constant delay, passivity for any delay."""
 
-import math
 import random
 
 import numpy as np

@@ -148,6 +148,10 @@ def broken(kind, src, tmp):
     elif kind == "type mismatch":
         rewrite(src, p, edit=lambda s: s.replace('<ssd:Connector name="s_in_x" kind="input">\n            <ssc:Real/>',
                                                  '<ssd:Connector name="s_in_x" kind="input">\n            <ssc:Integer/>', 1))
+    elif kind == "reversed":
+        rewrite(src, p, edit=lambda s: s.replace(
+            'startElement="master" startConnector="s_out_x" endElement="channel" endConnector="s_in_master_x"',
+            'startElement="channel" startConnector="s_in_master_x" endElement="master" endConnector="s_out_x"', 1))
     elif kind == "zip slip":
         rewrite(src, p, add=(("../../escaped.txt", b"gotcha"),))
     return p
@@ -157,7 +161,8 @@ ARCHIVE_ERRORS = [("not a zip", "not a zip archive"), ("malformed", "not well-fo
                   ("schema", "SSP 1.0 schema"), ("fmu missing", "is not in the archive"),
                   ("no connector", "declares no connector 's_in_master_q'"),
                   ("no variable", "component 'master' has no variable 's_in_q'"),
-                  ("type mismatch", "joins Real to Integer"), ("zip slip", "outside the archive")]
+                  ("type mismatch", "joins Real to Integer"), ("reversed", "must run from an output to an input"),
+                  ("zip slip", "outside the archive")]
 
 
 @pytest.mark.parametrize("kind,words", ARCHIVE_ERRORS, ids=[k for k, _ in ARCHIVE_ERRORS])

@@ -14,7 +14,7 @@ from fmpy import extract, read_model_description, simulate_fmu
 from fmpy.fmi2 import FMU2Slave
 from fmpy.validation import validate_fmu
 
-from channel import ConstantDelay, DelayLine, delay_steps
+from channel import delay_steps
 from fmus.build import build_fmus, is_current, source_digest
 from master_slave import NoContact, Side
 from sysdesc.engine import ChannelConfig, run_python

@@ -2,7 +2,6 @@
 orchestrator's algorithms, transport delays, multi-rate and decimation."""
 
 import zipfile
-from dataclasses import replace
 
 import numpy as np
 import pytest

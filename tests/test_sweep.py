@@ -1,6 +1,5 @@
 """Sweeps: the grid, the metrics on answers known beforehand, Dask runs, resume, failures."""
 
-import math
 
 import numpy as np
 import pandas as pd
