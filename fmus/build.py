@@ -63,6 +63,20 @@ def is_current(out_dir: str | os.PathLike = DEFAULT_DIR) -> bool:
     return info.get("digest") == source_digest() and all(p.is_file() for p in fmu_paths(out).values())
 
 
+def _replace_atomically(path: Path, data: bytes) -> None:
+    """Write ``path`` through a uniquely named temporary file, so that processes building at
+    the same time (the workers of a sweep) never see, or make, a half-written file."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.chmod(tmp, 0o644)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
 def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> dict[str, Path]:
     """Build the three FMUs into ``out_dir`` unless they are current; return their paths."""
     out = Path(out_dir)
@@ -94,9 +108,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
             pythonfmu.FmuBuilder.build_FMU(src / script, dest=staged / f"{name}.fmu",
                                            project_files=[pkg], **OPTIONS)
         for name, path in paths.items():
-            tmp_target = out / f".{name}.fmu.tmp"
-            shutil.copyfile(staged / f"{name}.fmu", tmp_target)
-            os.replace(tmp_target, path)
+            _replace_atomically(path, (staged / f"{name}.fmu").read_bytes())
     # PythonFMU's builder imports the scripts in this process and leaves them, and their
     # folder, behind; an FMU loaded later in this process must import its own copy.
     for mod in set(sys.modules) - known:
@@ -105,5 +117,6 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
     sys.path[:] = path_before
     info = {"digest": digest, "pythonfmu": pythonfmu.__version__, "bundle": bundle,
             "fmus": {name: p.name for name, p in paths.items()}}
-    (out / INFO).write_text(json.dumps(info, indent=2) + "\n")
+    # written last: a build another process interrupts is never taken for current
+    _replace_atomically(out / INFO, (json.dumps(info, indent=2) + "\n").encode())
     return paths

@@ -251,3 +251,15 @@ def test_libcosim_runs_the_same_fmus_and_agrees(fmus, name):
     ref = run_python(name)
     for column, values in got.items():
         np.testing.assert_allclose(values, ref[column][1:], rtol=0, atol=1e-9, err_msg=column)
+
+
+def test_concurrent_builds_leave_valid_fmus(tmp_path):
+    """Two processes building into one folder at once (as a sweep's workers may) leave three
+    valid FMUs and a build record that says they are current."""
+    code = f"from fmus.build import build_fmus; build_fmus({str(tmp_path)!r}, force=True)"
+    procs = [subprocess.Popen([sys.executable, "-c", code], cwd=Path(__file__).parents[1]) for _ in range(2)]
+    assert [p.wait(timeout=120) for p in procs] == [0, 0]
+    assert is_current(tmp_path)
+    for path in (tmp_path / n for n in ("MasterSide.fmu", "SlaveSide.fmu", "Channel.fmu")):
+        assert validate_fmu(str(path)) == []
+    assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
