@@ -233,12 +233,17 @@ class Side:
 
     def stored_energy(self) -> float:
         """Kinetic energy of arm and M_c plus the potentials of k_c and k_v [J]."""
-        p = self.ipc
-        vM = self.mass_twist
-        return (self.arm.kinetic_energy(self.q, self.qd)
-                + 0.5 * p.mass * (vM[0] * vM[0] + vM[1] * vM[1]) + 0.5 * p.inertia * vM[2] * vM[2]
-                + spring_potential(self.mass_pose, self.ee_pose(), p.kc_t, p.kc_o)
-                + spring_potential(self.mass_pose, self.node_pose, p.kv_t, p.kv_o))
+        n = self._n
+        pose, _, ctx = self._evaluate(self.y[:n], self.y[n:2 * n])
+        return self._stored(pose, ctx)
+
+    def _stored(self, pose, ctx) -> float:
+        """stored_energy() from the arm's pose and evaluate() context at the current state."""
+        p, n, y = self.ipc, self._n, self.y
+        pM, vM, pn = y[2 * n:2 * n + 3], y[2 * n + 3:2 * n + 6], y[2 * n + 6:2 * n + 9]
+        return (self.arm.kinetic_energy_of(ctx, y[n:2 * n])
+                + 0.5 * (p.mass * (vM[0] * vM[0] + vM[1] * vM[1]) + p.inertia * vM[2] * vM[2])
+                + spring_potential(pM, pose, p.kc_t, p.kc_o) + spring_potential(pM, pn, p.kv_t, p.kv_o))
 
     def energies(self) -> dict[str, float]:
         """stored [J]; work_ext: work done on the arm by the operator or environment;
@@ -252,17 +257,11 @@ class Side:
     def observe(self) -> tuple[float, ...]:
         """The values of :attr:`OBSERVED` now: end-effector pose [m, m, rad], W_ext [N, N,
         N m], stored, dissipated and port energy and the work of W_ext [J]."""
-        n, y, p = self._n, self.y, self.ipc
-        qd = y[n:2 * n]
-        pose, tw, ctx = self._evaluate(y[:n], qd)
+        n, y = self._n, self.y
+        pose, tw, ctx = self._evaluate(y[:n], y[n:2 * n])
         w = self._wrench(self.time, pose, tw)
         wi = self.w_in
-        pMx, pMy, pMt, vMx, vMy, vMt, pnx, pny, pnt = y[2 * n:2 * n + 9]
-        dx, dy, ex, ey = pMx - pose[0], pMy - pose[1], pMx - pnx, pMy - pny
-        stored = (self.arm.kinetic_energy_of(ctx, qd)
-                  + 0.5 * (p.mass * (vMx * vMx + vMy * vMy) + p.inertia * vMt * vMt)
-                  + 0.5 * p.kc_t * (dx * dx + dy * dy) + p.kc_o * (1.0 - math.cos(pMt - pose[2]))
-                  + 0.5 * p.kv_t * (ex * ex + ey * ey) + p.kv_o * (1.0 - math.cos(pMt - pnt)))
+        stored = self._stored(pose, ctx)
         return (pose[0], pose[1], pose[2], w[0] + wi[0], w[1] + wi[1], w[2] + wi[2],
                 stored, y[-1], y[-2], y[-3])
 
