@@ -91,14 +91,14 @@ def in_process_loop(calls=None, stop=STOP, held=False):
         master, line, slave = engine.build_physics(system, run.h)
         if held:
             for side in (master, slave):
-                side.step = lambda s_in=None, w_in=None, wave=side.wave_out(): wave
-            line.step = lambda a, b, out=line.outputs: out
+                side.step = lambda s_in=None, w_in=None, wave=side.wave_out(), **_: wave
+            line.step = lambda a, b, *payloads, out=line.outputs: out
         if calls is not None:
             step = line.step
 
-            def stepped(a, b):
+            def stepped(a, b, *payloads):
                 calls()
-                return step(a, b)
+                return step(a, b, *payloads)
             line.step = stepped
         engine._loop(run, master, line, slave, False)
         run.finish({})

@@ -8,7 +8,7 @@ the end of the step, scattering, no compensation.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass, fields
 
 from .models import param
 
@@ -58,7 +58,8 @@ class DriftCompensation:
     def __post_init__(self):
         if not isinstance(self.enabled, bool):
             raise ValueError(f"enabled = {self.enabled!r} is not one of True, False")
-        for name, value in asdict(self).items():
+        for f in fields(self):
+            name, value = f.name, getattr(self, f.name)
             if name != "enabled" and not (isinstance(value, (int, float)) and not isinstance(value, bool)
                                           and math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"drift compensation {name} = {value!r} is outside its range: finite and ≥ 0")

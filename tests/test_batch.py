@@ -35,6 +35,33 @@ def test_each_case_is_the_scalar_engines_run(scenario):
     assert len(set(np.round(delays[4][50:], 4))) > 5          # the jitter moved the delay
 
 
+def test_constant_delays_settle_into_the_shift_bit_for_bit(monkeypatch):
+    """Once every line is live with a constant delay, the batch takes the shift the rules
+    reduce to (one sample a step, credit 0, r̂ 1): each case is still run_python's, to the
+    bit, and the shortcut is taken (it is never taken beside a varying delay)."""
+    from sysdesc.run import batch
+    taken = []
+    advance = batch._Lines.advance
+
+    def watched(self, s):
+        taken.append(self.steady)
+        return advance(self, s)
+    monkeypatch.setattr(batch._Lines, "advance", watched)
+    cases = [{"channel.delay": 0.0}, {"channel.delay": 0.003}, {"channel.delay": 0.05},
+             {"master.b": 3.0, "slave.b": 3.0, "channel.delay": 0.02}]
+    for scenario in ("obstacle", "handle"):
+        taken.clear()
+        for case, result in zip(cases, run_batch(scenario, cases, stop_time=0.4, output_interval=EVERY)):
+            ref = sysdesc.run_python(scenario, stop_time=0.4, output_interval=EVERY, start_values=case)
+            assert largest_difference(result, ref) == 0.0, case
+        # the longest delay is 50 steps: its first sample arrives at step 50, so from the
+        # 50th call on (index 49) one sample a step passes on every line
+        assert taken[:49] == [False] * 49 and all(taken[49:]), taken.index(True)
+    taken.clear()
+    run_batch("obstacle", cases + [{"channel.jitter": 0.01}], stop_time=0.3)
+    assert not any(taken)
+
+
 def test_side_and_model_parameters_are_the_scalar_engines_too():
     """Any parameter of the FMUs, in one call: the IPC, the line's impedance, the arm, the
     models' values, and a model switched by its selector (its own batch)."""

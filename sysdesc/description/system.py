@@ -335,9 +335,17 @@ def effective_parameters(comp: Component) -> dict:
     """Every parameter of a component with the value it runs with: the declared start
     value, or the value bound."""
     declared, _ = _parameters_of(comp)
-    starts = {name: getattr(v, "default", None) if not hasattr(v, "start") else _start(v)
-              for name, v in declared.items()}
-    return {**starts, **comp.parameters}
+    starts = _STARTS.get(id(declared))
+    if starts is None or starts[0] is not declared:
+        # the declarations are kept for the process (_BY_NAME, _DESCRIBED): their start
+        # values are read once, not once per run of a sweep
+        starts = _STARTS[id(declared)] = (declared, {
+            name: getattr(v, "default", None) if not hasattr(v, "start") else _start(v)
+            for name, v in declared.items()})
+    return {**starts[1], **comp.parameters}
+
+
+_STARTS: dict = {}          # id of a declaration table -> (the table, its start values)
 
 
 def _start(variable):

@@ -119,7 +119,9 @@ def _batched_make():
     names = make.__globals__
     if not {"sin", "cos"} <= set(names):
         raise RuntimeError("the generated step no longer takes sin and cos from its namespace")
-    return types.FunctionType(make.__code__, dict(names, sin=np.sin, cos=np.cos), "make_batched")
+    batched = types.FunctionType(make.__code__, dict(names, sin=np.sin, cos=np.cos), "make_batched")
+    batched.constants = make.constants
+    return batched
 
 
 def _fields(models):
@@ -170,7 +172,9 @@ class _Lines:
         self.varying = np.array([lane for lane, _ in lane_seq], dtype=np.int64)
         self.seq = np.array([row for _, row in lane_seq], dtype=np.int64)
         self.cap = int(max(self.fixed.max(), self.delays.max(initial=1))) + 1
-        self.ring = np.zeros((self.cap, 3, lanes))
+        self.ring = np.zeros((3, self.cap, lanes))
+        self.flat = self.ring.reshape(3, -1)                  # a view: sample m of lane l at m·lanes + l
+        self.steady = False
         self.ring_e = np.zeros((self.cap, lanes))
         self.lane = np.arange(lanes)
         self.out = np.zeros((3, lanes))
@@ -186,9 +190,16 @@ class _Lines:
         e = sample_energy(s[0], s[1], s[2], h)
         self.energy_in = self.energy_in + e
         self.energy_out = self.energy_out + sample_energy(o[0], o[1], o[2], h)
-        self.ring[k % self.cap] = s
+        self.ring[:, k % self.cap] = s
         self.ring_e[k % self.cap] = e
         j = self.k = k + 1
+        if self.steady:
+            # every lane a constant delay, live and caught up, its credit 0 and r̂ 1: the
+            # rules below then pass exactly one sample a lane, credit its energy e and debit
+            # the same e for delivering it whole (√1 and a paid delivery scale by 1.0), so
+            # the line is the shift they compute, bit for bit
+            self.out = self.current = self.flat[:, ((j - self.fixed) % self.cap) * len(self.lane) + self.lane]
+            return self.out
         d = self.fixed
         if len(self.varying):
             d = d.copy()
@@ -201,7 +212,7 @@ class _Lines:
             self.credit = np.where(m <= passed, self.credit + self.ring_e[(last + m) % self.cap, self.lane],
                                    self.credit)
         moved = passed > 0
-        self.current = np.where(moved, self.ring[due % self.cap, :, self.lane].T, self.current)
+        self.current = np.where(moved, self.ring[:, due % self.cap, self.lane], self.current)
         last = self.last = np.where(moved, due, last)
         live = last >= 0
         c = self.current
@@ -209,6 +220,8 @@ class _Lines:
         self.out = np.where(live, np.array((s0, s1, s2)), 0.0)
         self.credit = np.where(live, credit, self.credit)
         self.delay_now = np.where(live, j - last, d)
+        self.steady = (not len(self.varying) and bool(np.all(last == j - d)) and not self.credit.any()
+                       and bool(np.all(self.rate == 1.0)))
         return self.out
 
 
@@ -224,7 +237,7 @@ class _Batch:
         self.is_master = np.arange(2 * self.n) < self.n
         make = _batched_make()
         consts = [s._constants() for s in sides]
-        self.constants = {p: np.array([c[p] for c in consts]) for p in generate_3r().constants}
+        self.constants = {p: np.array([c[p] for c in consts]) for p in make.constants}
         wrench = _stacked_wrench([s.model for s in masters], [s.model for s in slaves])
         self.advance, self.observe = make(wrench, **self.constants)
         self.y = [np.array(col) for col in zip(*(s.y for s in sides))]

@@ -1,0 +1,52 @@
+"""The benchmarks still run what they claim to measure (a benchmark nobody runs rots: the
+FMI-floor measurement broke once when the channel's step took payloads). Tiny runs, no
+timing asserted."""
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def load(name):
+    spec = importlib.util.spec_from_file_location(f"benchmark_{name}", ROOT / "benchmarks" / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def test_the_fmi_floor_is_measured_once_per_communication_step():
+    """The trivial calls made among the physics: one round of 9 a step, through the
+    in-process loop, with the physics running or held."""
+    cosim = load("cosim_speed")
+    for held in (False, True):
+        made = []
+        cosim.in_process_loop(lambda: made.append(1), stop=0.05, held=held)
+        assert len(made) == 50
+
+
+def test_the_floor_makes_the_calls_the_orchestrator_makes(fmus):
+    """Per component, values read (exchanged plus recorded) and set, as the model's columns
+    give them: the master reads its 3 waves and its 10 recorded outputs (pose, operator
+    wrench, 4 energies), the channel its 6 waves, energy and 2 delays; the channel takes 6
+    waves, each side 3."""
+    cosim = load("cosim_speed")
+    assert cosim.call_sizes(fmus) == [(13, 3), (9, 6), (13, 3)]
+    cosim.fmu_loop(fmus, None, stop=0.02)
+    cosim.fmu_loop(fmus, None, stop=0.02, held=True)      # the FMUs' physics held, as measured
+
+
+def test_the_sweep_benchmark_runs_its_engines():
+    sweep = load("sweep_speed")
+    runs, steps = sweep.batch_rate(0.01, 3)
+    assert runs > 0 and steps == pytest.approx(runs * 10)
+    assert sweep.scalar_rate(0.01, 1)[0] > 0
+    assert [c["channel.delay"] for c in sweep.cases(3)] == pytest.approx([0.01, 0.105, 0.2])
+
+
+def test_the_engine_benchmark_times_both_sides():
+    engine = load("engine_speed")
+    times = engine.side_times(1)
+    assert set(times) == {"master", "slave"} and all(t > 0 for pair in times.values() for t in pair)
