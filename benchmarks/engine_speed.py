@@ -1,6 +1,6 @@
 """Real-time factor of the in-process engine on free_space (6 s simulated at h = 1 ms).
 
-    python benchmarks/engine_speed.py [--repeat 5]
+    python benchmarks/engine_speed.py [--repeat 5] [--against REV]
 
 Prints the median loop time of ``run_python`` over the repetitions (the loop with its
 recording of every communication point, not start-up or file writing), the real-time
@@ -8,18 +8,56 @@ factor and the time per communication step; the same for the whole ``run --engin
 process; and the time of one ``Side.step`` and one ``Side.observe``, the parts of a
 communication step that are physics (two of each per step). A benchmark, not a test:
 nothing fails. On shared cores the numbers vary from run to run; compare runs made one
-after the other.
+after the other. With ``--against REV`` the loop of git revision REV's engine is timed too,
+each round one process of each, interleaved (82202c1: the engine before issue 13's
+generated step).
 """
 
 import argparse
+import os
 import statistics
 import subprocess
 import sys
 import tempfile
 import time
+from pathlib import Path
 
 from sysdesc import get_scenario, run_python, teleop_system
 from sysdesc.run.engine import build_physics
+
+ROOT = Path(__file__).resolve().parents[1]
+# the loop time per step [µs] of one run of free_space, in a process of its own
+LOOP = """
+try:
+    from sysdesc import run_python
+except ImportError:                      # the layout before issue 9
+    from sysdesc.engine import run_python
+run_python("free_space", stop_time=0.1)
+r = run_python("free_space")
+print(r.meta["wall_time"] / r.meta["steps"] * 1e6)
+"""
+
+
+def revision_env(rev: str, folder: str) -> dict:
+    """An environment whose Python imports the project as it was at git revision ``rev``."""
+    archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev], check=True, capture_output=True).stdout
+    subprocess.run(["tar", "-x", "-C", folder], input=archive, check=True)
+    return dict(os.environ, PYTHONPATH=folder)
+
+
+def against(rev: str, repeat: int):
+    """Median loop time per step [µs] of this tree's engine and of revision ``rev``'s."""
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "rev"
+        folder.mkdir()
+        envs = {"here": dict(os.environ, PYTHONPATH=str(ROOT)), rev: revision_env(rev, str(folder))}
+        times = {name: [] for name in envs}
+        for _ in range(repeat):
+            for name, env in envs.items():
+                out = subprocess.run([sys.executable, "-c", LOOP], check=True, capture_output=True, text=True,
+                                     env=env, cwd=tmp).stdout
+                times[name].append(float(out.split()[-1]))
+    return {name: statistics.median(t) for name, t in times.items()}
 
 
 def per_call(func, calls: int = 2000) -> float:
@@ -56,6 +94,7 @@ def side_times(repeat: int):
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=5)
+    ap.add_argument("--against", metavar="REV", help="also time the engine of this git revision")
     args = ap.parse_args()
     run_python("free_space", stop_time=0.1)           # warm the imports and caches
     loops, wholes = [], []
@@ -77,6 +116,10 @@ def main():
           f"(start-up, imports, CSV and JSON writing included)")
     for name, (step, observe) in side_times(args.repeat).items():
         print(f"  {name:6s} Side.step {step * 1e6:6.1f} us   Side.observe {observe * 1e6:5.1f} us")
+    if args.against:
+        medians = against(args.against, args.repeat)
+        print(f"  loop per step, one process each, interleaved: here {medians['here']:.1f} us, "
+              f"at {args.against} {medians[args.against]:.1f} us: {medians[args.against] / medians['here']:.2f}x faster")
 
 
 if __name__ == "__main__":

@@ -197,6 +197,7 @@ class DelayLine:
         self.passive = bool(passive)   # attenuate and pay deliveries (waves), or not
         self.payload_out = None        # the payload of the sample on the output
         self._payloads = {}            # index → payload, of the samples that carry one
+        self._fixed = (None, 0)        # a constant delay [s] and its whole steps
 
     @property
     def energy(self) -> float:
@@ -210,14 +211,30 @@ class DelayLine:
         h = self.h
         s, e = take_in(self, sample)
         k = self.steps
-        self.buffer.append((k, s, e))
-        if payload is not None:
-            self._payloads[k] = tuple(payload)
-        self.steps = k + 1
-        j = k + 1
-        d = delay_steps(self.delay_model(self.t0 + j * h), h)
-        due = due_index(j, d, self.last_index, select)
         buf = self.buffer
+        buf.append((k, s, e))
+        self.steps = j = k + 1
+        model = self.delay_model
+        if payload is None and type(model) is ConstantDelay and not self._payloads:
+            if model.delay != self._fixed[0]:
+                self._fixed = (model.delay, delay_steps(model.delay, h))
+            d = self._fixed[1]
+            if (self.last_index == k - d and self.rate == 1.0 and self.credit == 0.0 and self.passive
+                    and buf[0][2] < math.inf):
+                # caught up on a constant delay, r̂ 1 and no credit: the rules below pass the
+                # one sample due, credit its energy and debit the same energy for handing it
+                # out whole (√1 and a paid delivery scale by 1.0), leaving r̂ 1 and the credit
+                # 0. That is this shift, bit for bit (a sample of infinite or NaN energy
+                # takes the rules, which then keep no credit).
+                idx, smp, _ = buf.popleft()
+                self._current = self.out = smp
+                self.last_index = idx
+                self.delay_now = d
+                return smp
+        elif payload is not None:
+            self._payloads[k] = tuple(payload)
+        d = delay_steps(model(self.t0 + j * h), h)
+        due = due_index(j, d, self.last_index, select)
         if self.last_index >= 0:
             self.rate = next_rate(self.rate, due - self.last_index)
         while buf and buf[0][0] <= due:

@@ -29,12 +29,13 @@ def spring_wrench(pax, pay, pat, pbx, pby, pbt, kt, ko, sin):
     return kt * (pax - pbx), kt * (pay - pby), ko * sin(pat - pbt)
 
 
-def spring_energy(pax, pay, pat, pbx, pby, pbt, kt, ko, cos):
-    """Potential [J] of the spring from a to b, eq. (7): ½ K_t |Δp_xy|² + Λo (1 − cos Δθ),
-    the scalar form of :func:`.spatial.spring_potential`."""
+def spring_energies(pax, pay, pat, pbx, pby, pbt, kt, ko, cos):
+    """The two potentials [J] of the spring from a to b, eq. (7): ½ K_t |Δp_xy|² of its
+    translation and Λo (1 − cos Δθ) of its rotation (their sum is
+    :func:`.spatial.spring_potential`)."""
     dx = pax - pbx
     dy = pay - pby
-    return 0.5 * kt * (dx * dx + dy * dy) + ko * (1.0 - cos(pat - pbt))
+    return 0.5 * kt * (dx * dx + dy * dy), ko * (1.0 - cos(pat - pbt))
 
 
 def port_node(pMx, pMy, pMt, vMx, vMy, vMt, pnx, pny, pnt, sx, sy, sm,
@@ -81,9 +82,10 @@ def stored_energy(kinetic_arm, pMx, pMy, pMt, vMx, vMy, vMt, pnx, pny, pnt, x, y
 
     ``cos`` is the module's (math.cos) here, and in the side's generated step the name the
     step is compiled with: numpy's for the batched engine."""
-    return (kinetic_arm + 0.5 * (mass * (vMx * vMx + vMy * vMy) + inertia * vMt * vMt)
-            + spring_energy(pMx, pMy, pMt, x, y, th, kct, kco, cos)
-            + spring_energy(pMx, pMy, pMt, pnx, pny, pnt, kvt, kvo, cos))
+    ct, co = spring_energies(pMx, pMy, pMt, x, y, th, kct, kco, cos)
+    vt, vo = spring_energies(pMx, pMy, pMt, pnx, pny, pnt, kvt, kvo, cos)
+    # one sum, term by term from the left: the order the reference results were made with
+    return kinetic_arm + 0.5 * (mass * (vMx * vMx + vMy * vMy) + inertia * vMt * vMt) + ct + co + vt + vo
 
 
 def rates_3r(t, q1, q2, q3, u1, u2, u3, pMx, pMy, pMt, vMx, vMy, vMt, pnx, pny, pnt,

@@ -3,6 +3,7 @@ FMI-floor measurement broke once when the channel's step took payloads). Tiny ru
 timing asserted."""
 
 import importlib.util
+import shutil
 from pathlib import Path
 
 import pytest
@@ -50,3 +51,11 @@ def test_the_engine_benchmark_times_both_sides():
     engine = load("engine_speed")
     times = engine.side_times(1)
     assert set(times) == {"master", "slave"} and all(t > 0 for pair in times.values() for t in pair)
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
+def test_instruction_counts_grow_with_the_work_done():
+    """callgrind's count of a process that also sums 2·10⁵ integers exceeds that of one that
+    does not by at least four instructions an integer (load, add, count, branch)."""
+    count = load("instructions").instructions
+    assert count("total = sum(range(200_000))") - count("total = 0") >= 4 * 200_000

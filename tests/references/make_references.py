@@ -13,9 +13,15 @@ from sysdesc import SCENARIOS
 
 HERE = Path(__file__).parent
 
+
+def reference(name: str, folder: Path = HERE) -> Path:
+    """Run scenario ``name`` as its reference is made and write it into ``folder``."""
+    result = run_python(name, step_size=2.5e-4, output_interval=0.002)
+    result.meta["purpose"] = "reference: in-process engine at h = 0.25 ms, every 2 ms"
+    write_result(folder / f"{name}.csv", result)
+    return folder / f"{name}.csv"
+
+
 if __name__ == "__main__":
     for name in SCENARIOS:
-        result = run_python(name, step_size=2.5e-4, output_interval=0.002)
-        result.meta["purpose"] = "reference: in-process engine at h = 0.25 ms, every 2 ms"
-        write_result(HERE / f"{name}.csv", result)
-        print(f"{name}: {result.data.shape[0]} rows in {result.meta['wall_time']:.1f} s")
+        print(f"{name}: {reference(name)}")
