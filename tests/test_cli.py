@@ -68,6 +68,9 @@ def test_failed_run_leaves_nothing(tmp_path, monkeypatch, capsys):
     """A run that fails after it started (here: a result that cannot be renamed into place)
     exits 1 and leaves neither the result nor a temporary file behind."""
     import sysdesc.files as results
+    from fmus.build import build_fmus, fmu_dir
+
+    build_fmus(fmu_dir())                   # the FMUs are there: the failure is the result's
 
     def broken(src, dst):
         raise OSError("disk full")
