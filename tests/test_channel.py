@@ -1,5 +1,6 @@
 """The wave delay line: exact shift for a constant delay, passivity for any delay."""
 
+import math
 import random
 
 import numpy as np
@@ -104,3 +105,34 @@ def test_state_round_trip(model):
     ch.set_state(saved)
     again = [ch.step(s, s[::-1]) for s in sig[50:]]
     assert first == again
+
+
+class RulesDelay(ConstantDelay):
+    """A constant delay the line does not recognise as one: it always takes the full rules."""
+
+
+@pytest.mark.parametrize("delay", [0.0, 0.001, 0.0105, 0.2])
+def test_a_caught_up_constant_line_is_the_full_rules_bit_for_bit(delay, monkeypatch):
+    """The shift a caught-up constant-delay line takes equals its rules (due index, r̂,
+    credit, paid delivery), output, state and energies, to the bit, also after a NaN or an
+    infinite sample and after its delay is changed in place."""
+    import channel.line
+    ruled = []
+    due_index = channel.line.due_index
+    monkeypatch.setattr(channel.line, "due_index", lambda *a: ruled.append(1) or due_index(*a))
+    rng = random.Random(3)
+    fast, full = DelayLine(ConstantDelay(delay)), DelayLine(RulesDelay(delay))
+    for k in range(600):
+        s = tuple(rng.uniform(-3.0, 3.0) for _ in range(3))
+        if k in (250, 251):
+            s = (math.nan, 0.0, 1.0) if k == 250 else (math.inf, -1.0, 0.0)
+        if k == 400:
+            fast.delay_model.delay = full.delay_model.delay = delay + 0.004
+        before = len(ruled)
+        a = fast.advance(s)
+        if k == 300:
+            assert len(ruled) == before        # the shift was taken
+        b = full.advance(s)
+        assert np.array_equal(a, b, equal_nan=True), k
+        sa, sb = fast.get_state(), full.get_state()
+        assert repr(sa) == repr(sb), k
