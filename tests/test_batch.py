@@ -49,7 +49,7 @@ def test_constant_delays_settle_into_the_shift_bit_for_bit(monkeypatch):
     monkeypatch.setattr(batch._Lines, "advance", watched)
     cases = [{"channel.delay": 0.0}, {"channel.delay": 0.003}, {"channel.delay": 0.05},
              {"master.b": 3.0, "slave.b": 3.0, "channel.delay": 0.02}]
-    for scenario in ("obstacle", "handle"):
+    for scenario in sysdesc.SCENARIOS:
         taken.clear()
         for case, result in zip(cases, run_batch(scenario, cases, stop_time=0.4, output_interval=EVERY)):
             ref = sysdesc.run_python(scenario, stop_time=0.4, output_interval=EVERY, start_values=case)
