@@ -12,6 +12,8 @@ the process (which a busy neighbour on a shared core disturbs less):
   orchestrator passes) on a trivial PythonFMU FMU (Real inputs and outputs, a do_step that
   returns True) under fmpy, built into a temporary folder: alone, and made at every step
   of the in-process loop (what 9 PythonFMU calls cost among Python physics);
+- 9 ctypes calls of the C library's labs, alone and among the physics: the share of that
+  interleaving which any foreign call pays, PythonFMU or not;
 - both loops again with the physics held (every step a no-op returning the outputs of the
   start; outputs still computed and recorded): the FMI layer without physics between calls;
 - fmpy.ssp.simulate_ssp and libcosim (from_ssp_file) on the same SSP archive;
@@ -23,6 +25,7 @@ the process (which a busy neighbour on a shared core disturbs less):
 from __future__ import annotations
 
 import argparse
+import ctypes
 import os
 import platform
 import statistics
@@ -193,6 +196,18 @@ def call_sizes(fmus):
     return sizes
 
 
+def c_calls():
+    """calls() making 9 calls of the C library's labs through ctypes (as fmpy calls an FMU,
+    releasing the GIL): what any foreign call costs, alone and among the physics."""
+    labs = ctypes.CDLL(None).labs
+    labs.argtypes, labs.restype = [ctypes.c_long], ctypes.c_long
+
+    def calls():
+        for _ in range(9):
+            labs(-3)
+    return calls
+
+
 def floor_alone(calls):
     def run():
         for _ in range(STEPS):
@@ -273,6 +288,8 @@ def measure(args, tmp):
         "in-process loop + a no-op call": lambda: loop_time(in_process_loop, lambda: None),
         "in-process loop + 9 trivial calls": lambda: loop_time(in_process_loop, calls),
         "9 trivial calls alone": lambda: floor_alone(calls),
+        "in-process loop + 9 ctypes calls of labs": lambda: loop_time(in_process_loop, c_calls()),
+        "9 ctypes calls of labs alone": lambda: floor_alone(c_calls()),
         "in-process loop, physics held": lambda: loop_time(in_process_loop, held=True),
         "FMU loop, physics held": lambda: loop_time(fmu_loop, fmus, cache, held=True),
         "fmpy.ssp": lambda: run_fmpy_ssp(ssp),
@@ -312,12 +329,17 @@ def report(med, repeat):
     among = [us("in-process loop + 9 trivial calls", i) - us("in-process loop + a no-op call", i) for i in (0, 1)]
     alone = [us("9 trivial calls alone", i) for i in (0, 1)]
     held = [us("FMU loop, physics held", i) - us("in-process loop, physics held", i) for i in (0, 1)]
+    c_among = [us("in-process loop + 9 ctypes calls of labs", i) - us("in-process loop + a no-op call", i)
+               for i in (0, 1)]
+    c_alone = [us("9 ctypes calls of labs alone", i) for i in (0, 1)]
     for label, pair in (("in-process loop", [us("in-process loop", i) for i in (0, 1)]),
                         ("FMU loop", [us("FMU loop", i) for i in (0, 1)]),
                         ("FMI layer (FMU loop - in-process loop)", layer),
                         ("  the same with the physics held", held),
                         ("floor: 9 trivial calls alone", alone),
-                        ("floor: 9 trivial calls among the physics", among)):
+                        ("floor: 9 trivial calls among the physics", among),
+                        ("9 ctypes calls of labs alone", c_alone),
+                        ("9 ctypes calls of labs among the physics", c_among)):
         print(f"  {label:38s} {pair[0]:6.1f}  {pair[1]:6.1f}")
     ratio = lambda a, b, i=0: med[a][i] / med[b][i]          # noqa: E731
     print("ratios (target), wall [CPU]:")

@@ -26,6 +26,7 @@ def test_the_fmi_floor_is_measured_once_per_communication_step():
         made = []
         cosim.in_process_loop(lambda: made.append(1), stop=0.05, held=held)
         assert len(made) == 50
+    cosim.c_calls()()                        # the 9 foreign calls of the C library run
 
 
 def test_the_floor_makes_the_calls_the_orchestrator_makes(fmus):
