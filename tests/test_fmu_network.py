@@ -277,3 +277,23 @@ def test_the_sidecar_counts_the_packets(fmus, tmp_path):
         data = sysdesc.read_result(tmp_path / f"{name}.csv")
         assert meta["packets"]["lost_to_slave"] == data["channel.lost_to_slave"][-1] > 0
         assert meta["packets"]["sent_to_master"] == 1000
+
+
+def test_gauss_seidel_with_remedies_differs_only_by_the_sample_the_slave_holds(fmus):
+    """In Gauss–Seidel order with a remedy on, every column is the same on both engines but
+    channel.energy: the in-process engine leaves out h·½|s|² of the wave the slave already
+    holds, which the channel FMU (blind to the importer's order) still books as in transit."""
+    kw = dict(wave_sampling="average", drift_compensation=True)
+    python = sysdesc.run_python("obstacle", stop_time=0.4, algorithm="gauss-seidel", **kw)
+    system = sysdesc.teleop_system("obstacle", fmus, **kw)
+    held = [f"channel.s_out_slave_{c}" for c in ("x", "y", "theta")]
+    system.outputs.update((name, tuple(name.split(".", 1))) for name in held)
+    fmu = sysdesc.simulate(system, stop_time=0.4, algorithm="gauss-seidel")
+    for name in python.names:
+        if name != "channel.energy":
+            np.testing.assert_array_equal(fmu[name], python[name], err_msg=name)
+    o = [fmu[name] for name in held]
+    h = 1e-3
+    np.testing.assert_array_equal(python["channel.energy"],
+                                  fmu["channel.energy"] - 0.5 * h * (o[0] * o[0] + o[1] * o[1] + o[2] * o[2]))
+    assert np.max(fmu["channel.energy"] - python["channel.energy"]) > 0.0
