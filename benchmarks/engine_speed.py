@@ -118,8 +118,9 @@ def main():
         print(f"  {name:6s} Side.step {step * 1e6:6.1f} us   Side.observe {observe * 1e6:5.1f} us")
     if args.against:
         medians = against(args.against, args.repeat)
-        print(f"  loop per step, one process each, interleaved: here {medians['here']:.1f} us, "
-              f"at {args.against} {medians[args.against]:.1f} us: {medians[args.against] / medians['here']:.2f}x faster")
+        here, then = medians["here"], medians[args.against]
+        print(f"  loop per step, one process each, interleaved: here {here:.1f} us, "
+              f"at {args.against} {then:.1f} us: {then / here:.2f}x faster")
 
 
 if __name__ == "__main__":

@@ -459,8 +459,8 @@ STATE_3R = ("q1", "q2", "q3", "u1", "u2", "u3", "pMx", "pMy", "pMt", "vMx", "vMy
             "pnx", "pny", "pnt")
 INLINED = (_arm.arm3_pose, _arm.arm3_twist, _arm.arm3_mass_matrix, _arm.arm3_coriolis,
            _arm.arm3_accelerations, _arm.arm3_kinetic_energy, port_component, wave_component,
-           eq.spring_wrench, eq.spring_energies, eq.port_node, eq.sent_wave, eq.ipc_rates, eq.stored_energy, eq.arm_rates_3r, eq.rates_3r,
-           eq.observables_3r)
+           eq.spring_wrench, eq.spring_energies, eq.port_node, eq.sent_wave, eq.ipc_rates, eq.stored_energy,
+           eq.arm_rates_3r, eq.rates_3r, eq.observables_3r)
 
 
 @functools.cache
