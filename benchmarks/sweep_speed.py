@@ -1,7 +1,8 @@
 """How fast sweeps run: runs per second of the scalar (in-process), FMU and batched engines,
 the batched engine's throughput against the scalar engine's at N = 1, 10, 100, 1000 cases,
-its memory per case, and a 1000-run obstacle sweep on a LocalCluster of 2 workers. A
-benchmark, not a test; every ratio is measured within this one run.
+and with the remedies and the packet network, its memory per case, and a 1000-run obstacle
+sweep on a LocalCluster of 2 workers. A benchmark, not a test; every ratio is measured
+within this one run.
 
     python benchmarks/sweep_speed.py [--stop-time 2] [--runs 4] [--repeat 3] [--no-sweep]
 
@@ -59,10 +60,35 @@ def batch_rate(stop, n):
     return n / wall, n * round(stop / H) / wall
 
 
-def memory_per_case(stop, n):
+# the remedies of issue 12 and the packet network, as start values (the names of the sweeps)
+FEATURES = {
+    "averaged waves + drift compensation": {"master.wave_sampling": 1, "slave.wave_sampling": 1,
+                                            "slave.drift_compensation": 1},
+    "network, AR(1) jitter, playout": {"channel.network": 1, "channel.jitter_model": 3, "channel.jitter_std": 0.03,
+                                       "channel.in_order": 1, "channel.receiver": 1, "channel.playout_delay": 0.35},
+    "network, 10 % loss, compensation": {"channel.network": 1, "channel.loss_model": 1,
+                                         "channel.loss_probability": 0.1, "master.wave_sampling": 1,
+                                         "slave.wave_sampling": 1, "slave.drift_compensation": 1},
+}
+
+
+def feature_rates(stop, n, runs, extra):
+    """(scalar steps/s, batch run-steps/s) of free_space with the start values ``extra`` on
+    every case: run_python over ``runs`` cases, then one batch of n."""
+    start = time.perf_counter()
+    for c in cases(runs):
+        sysdesc.run_python("free_space", stop_time=stop, output_interval=EVERY, start_values={**c, **extra})
+    scalar = runs * round(stop / H) / (time.perf_counter() - start)
+    start = time.perf_counter()
+    out = run_batch("free_space", [{**c, **extra} for c in cases(n)], stop_time=stop, output_interval=EVERY)
+    assert all(isinstance(r, sysdesc.Result) for r in out)
+    return scalar, n * round(stop / H) / (time.perf_counter() - start)
+
+
+def memory_per_case(stop, n, extra=None):
     """Peak bytes a batch of n cases allocates, per case."""
     tracemalloc.start()
-    run_batch("free_space", cases(n), stop_time=stop, output_interval=EVERY)
+    run_batch("free_space", [{**c, **(extra or {})} for c in cases(n)], stop_time=stop, output_interval=EVERY)
     peak = tracemalloc.get_traced_memory()[1]
     tracemalloc.stop()
     return peak / n
@@ -110,6 +136,14 @@ def main():
         print(f"                     {n:5d}   {steps:11.0f}   {1e6 / steps:13.2f}   {ratio:7.1f}")
     print("  memory per case (peak allocated / N, 0.5 s runs):",
           ", ".join(f"N = {n}: {memory_per_case(0.5, n) / 1024:.0f} KiB" for n in (10, 100, 1000)))
+    print("  with the remedies and the packet network (0.5 s runs, batch of N = 1000, one round):")
+    print("                                          scalar µs a step   batch µs a run-step   × scalar")
+    for name, extra in FEATURES.items():
+        scalar, steps = feature_rates(0.5, 1000, args.runs, extra)
+        print(f"    {name:36s} {1e6 / scalar:12.1f}   {1e6 / steps:19.2f}   {steps / scalar:8.1f}")
+    print("  memory per case with the network:",
+          ", ".join(f"N = {n}: {memory_per_case(0.5, n, FEATURES['network, 10 % loss, compensation']) / 1024:.0f} KiB"
+                    for n in (10, 100, 1000)))
     if not args.no_sweep:
         wall, done = sweep_time()
         print(f"obstacle sweep, {done['runs']} runs of 6 s on the batch engine, LocalCluster of 2 workers: "

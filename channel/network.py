@@ -50,7 +50,7 @@ import math
 from dataclasses import dataclass, field
 
 from .delay import DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay
-from .line import ZERO, WaveChannel, delay_steps, deliver, next_rate, restore_delivery, take_in
+from .line import ZERO, WaveChannel, delay_steps, deliver, next_rate, restore_delivery, select, take_in
 from .packets import (AR1Jitter, BernoulliLoss, ExponentialJitter, GilbertElliottLoss,
                       read_delay_trace)
 
@@ -83,6 +83,22 @@ def _choice(name, value, choices):
     if value not in choices:
         raise ValueError(f"{name} = {value!r} is not one of {', '.join(choices)}")
     return value
+
+
+def credit_packet(credit, seen, before, e, where):
+    """The credit [J] and the running total seen [J] after crediting a packet that carried e
+    [J] and followed ``before`` [J] sent in all: what the packets between the one credited
+    last and this one carried (lost, or late) passed unseen, and is credited with it.
+    ``where`` is numpy's, or :func:`~channel.line.select` for floats."""
+    credit = where(before != seen, credit + (before - seen), credit)
+    return credit + e, before + e
+
+
+def arrival_step(k, d, last_arrival, in_order, where):
+    """The step a packet sent at step k with a delay of d whole steps arrives at: k + d, and on
+    an in-order link not before the packet sent before it (``last_arrival``)."""
+    arrival = k + d
+    return where(in_order & (arrival < last_arrival), last_arrival, arrival)
 
 
 class NetworkLine:
@@ -191,10 +207,7 @@ class NetworkLine:
                 self.packets.append((k, delay, None))
             return
         d = delay_steps(delay, self.h)
-        arrival = k + d
-        if self.in_order and arrival < self.last_arrival:
-            arrival = self.last_arrival
-        self.last_arrival = arrival
+        arrival = self.last_arrival = arrival_step(k, d, self.last_arrival, self.in_order, select)
         self.newest_delay = d
         heapq.heappush(self.in_flight, (arrival, k, s, e, before))
         if payload is not None:
@@ -206,11 +219,7 @@ class NetworkLine:
         """Credit the energy sent up to packet ``index``, once; older packets add nothing."""
         if index <= self.credited_index:
             return
-        if before != self.energy_seen:
-            # packets in between were lost or are late: what they carried passed unseen
-            self.credit += before - self.energy_seen
-        self.credit += e
-        self.energy_seen = before + e
+        self.credit, self.energy_seen = credit_packet(self.credit, self.energy_seen, before, e, select)
         self.credited_index = index
 
     def _receive_newest(self, j: int):

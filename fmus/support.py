@@ -577,9 +577,6 @@ class SideComponent(TeleopSlave):
         s = self.side
         wave = s.step((self.s_in_x, self.s_in_y, self.s_in_theta), (self.ext_fx, self.ext_fy, self.ext_m),
                       payload_read(self, "payload_") if self._pays else None)
-        if not math.isfinite(sum(s.y)):   # a NaN or an infinity anywhere spoils the sum
-            return self.fail(f"the {self.ROLE} side's state is no longer finite at t = {s.time:g} s "
-                             "(unstable parameters or too long a step?)")
         cache = self._cache
         cache.clear()
         cache["wave"] = wave                # step() has just computed it

@@ -190,6 +190,33 @@ def drift_correction(pMx, pMy, pMt, pnx, pny, pnt, Fx, Fy, Fm, tank, rx, ry, rm,
     return g * cx, g * cy, g * cm, inflow - p_plus, p_diss + p_minus - inflow
 
 
+def select(condition, a, b):
+    """``a`` where ``condition`` holds, ``b`` elsewhere: numpy's ``where`` for floats."""
+    return a if condition else b
+
+
+def reduced_gain(kd, gain, where):
+    """K_d [1/s] for a step taken again because it would overdraw the tank: a quarter of the
+    one tried, and 0 once that is below 1e-3 of the gain (docs/drift_compensation.md)."""
+    return where(kd < 1e-3 * gain, 0.0, 0.25 * kd)
+
+
+def drift_reference(p_other, f_other, f_own, low, a, ib):
+    """One component of r in eq. (D5), from the payload received: r = p_other + F_other/b − L
+    with L ← L + a (Φ − L), Φ = (F_other + F_own)/b, a = min(1, h/τ) and ib = 1/b. Returns
+    the new L and r [m or rad]."""
+    phi = (f_other + f_own) * ib
+    low = low + a * (phi - low)
+    return low, p_other + f_other * ib - low
+
+
+def sampling_loss(e_port, u0, u1, u2, o0, o1, o2, h):
+    """The Jensen surplus of a step-averaged wave [J], eq. (D2): ∫½|s⁺|² dt − h½|s̄|², where
+    ∫½|s⁺|² dt = ∫ f·v_n dt + h½|s⁻|² (eq. 4, s⁻ = u held over the step h [s]); e_port is
+    the step's ∫ f·v_n dt [J] and o = s̄ the average sent."""
+    return e_port + 0.5 * h * (u0 * u0 + u1 * u1 + u2 * u2) - 0.5 * h * (o0 * o0 + o1 * o1 + o2 * o2)
+
+
 def arm_rates_3r(t, q1, q2, q3, u1, u2, u3, pMx, pMy, pMt, ix, iy, iz,
                  a1, a2, a3, k11, k12, k13, k22, k23, k33, A, B, D, kct, kco, wrench, sin, cos):
     """The arm's part of :func:`rates_3r`: end-effector twist, W_kc, W_ext + W_in and q̈."""

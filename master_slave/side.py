@@ -245,12 +245,18 @@ class Side:
             self.s_in = (float(s_in[0]), float(s_in[1]), float(s_in[2]))
         if w_in is not None:
             self.w_in = (float(w_in[0]), float(w_in[1]), float(w_in[2]))
-        if self.features:
-            wave = self._step_features(payload)
-        else:
-            self.y, wave = self._advance(self.y, self.time, self.h / self.substeps, self.substeps,
-                                         self.s_in, self.w_in)
+        try:
+            if self.features:
+                wave = self._step_features(payload)
+            else:
+                self.y, wave = self._advance(self.y, self.time, self.h / self.substeps, self.substeps,
+                                             self.s_in, self.w_in)
+        except (ValueError, OverflowError):
+            # math's sin and cos refuse an infinite angle: the state ran away within the step
+            raise not_finite(self.role, self.t0 + (self.steps + 1) * self.h) from None
         self.steps += 1
+        if not math.isfinite(sum(self.y)):      # a NaN or an infinity anywhere spoils the sum
+            raise not_finite(self.role, self.time)
         return wave
 
     # -- the remedies of issue 12 -------------------------------------------------------
@@ -276,14 +282,13 @@ class Side:
         while y[24] < 0.0 and kd > 0.0:
             # the fade of eq. (D3) is exact in continuous time only: a step that would overdraw
             # the tank is taken again with less correction, and at kd = 0 the tank only fills
-            kd = 0.0 if kd < 1e-3 * self.compensation.gain else 0.25 * kd
+            kd = eq.reduced_gain(kd, self.compensation.gain, eq.select)
             y = self._advance_ext(self.y, self.time, h / self.substeps, self.substeps, u, self.w_in, ref, kd)
         if self.wave_sampling == "average":
             out = (y[18] / h, y[19] / h, y[20] / h)
             if self.coupling == "wave":
                 # ∫½|s⁺|² dt = ∫ f·v_n dt + h½|s⁻|² (eq. 4, s⁻ held); the channel gets h½|s̄|²
-                loss = (y[16] - port0) + 0.5 * h * (u[0] * u[0] + u[1] * u[1] + u[2] * u[2]) \
-                    - 0.5 * h * (out[0] * out[0] + out[1] * out[1] + out[2] * out[2])
+                loss = eq.sampling_loss(y[16] - port0, *u, *out, h)
                 y[16] -= loss
                 y[17] += loss
                 self.sampling_loss += loss
@@ -295,13 +300,16 @@ class Side:
     def _drift_reference(self, payload):
         """r of eq. (D5), held over the step: p* = r + F_own/b with r = p_other + F_other/b − L,
         L ← L + (h/τ)(Φ − L) the low-pass of Φ = (F_other + F_own)/b at t_k (L = Φ for τ = 0)."""
-        ib, y = 1.0 / self.b, self.y
-        phi = [(payload[4 + i] + y[21 + i]) * ib for i in range(3)]
-        tau = self.compensation.drift_time
-        a = min(1.0, self.h / tau) if tau > 0.0 else 1.0
-        self.offset = tuple(low + a * (p - low) for low, p in zip(self.offset, phi))
+        ib, y, a = 1.0 / self.b, self.y, self.lowpass_factor()
+        self.offset, ref = zip(*(eq.drift_reference(payload[1 + i], payload[4 + i], y[21 + i], self.offset[i], a, ib)
+                                 for i in range(3)))
         self.payload_delay = self.time - payload[0]
-        return tuple(payload[1 + i] + payload[4 + i] * ib - self.offset[i] for i in range(3))
+        return ref
+
+    def lowpass_factor(self) -> float:
+        """a = min(1, h/τ) of the low-pass of eq. (D5), 1 for τ = 0 (the drift compensation's)."""
+        tau = self.compensation.drift_time
+        return min(1.0, self.h / tau) if tau > 0.0 else 1.0
 
     def _advance_ext_readable(self, y, t, dt, substeps, u_in, w_in, ref, kd):
         """``substeps`` RK4 steps of the 25 states of :func:`~.equations.rates_3r_ext`; the
@@ -428,6 +436,17 @@ class Side:
             self.offset = tuple(float(v) for v in r["offset"])
             self.payload_delay = float(r["payload_delay"])
             self.sampling_loss = float(r["sampling_loss"])
+
+
+class NotFinite(ValueError):
+    """A side's state is no longer finite: its parameters are unstable, or the step too long."""
+
+
+def not_finite(role: str, t: float) -> NotFinite:
+    """The error of the ``role`` side whose state stopped being finite by time t [s]: the one
+    message every engine reports (the FMUs, run_python, the batched engine)."""
+    return NotFinite(f"the {role} side's state is no longer finite at t = {t:g} s "
+                     "(unstable parameters or too long a step?)")
 
 
 def _rk4(f, y, t, dt, substeps):

@@ -1,7 +1,7 @@
 """The batched engine against the scalar engines it batches: run_python case by case on the
 four scenarios with constant, profiled and jittered delays and on parameters of every
-component; a failure that stays in its own case and is the one the FMU reports; what it
-refuses."""
+component, with the remedies of issue 12 and over packet networks; a failure that stays in
+its own case and is the one the FMU reports; what it refuses."""
 
 import numpy as np
 import pytest
@@ -43,9 +43,9 @@ def test_constant_delays_settle_into_the_shift_bit_for_bit(monkeypatch):
     taken = []
     advance = batch._Lines.advance
 
-    def watched(self, s):
+    def watched(self, s, payload=None):
         taken.append(self.steady)
-        return advance(self, s)
+        return advance(self, s, payload)
     monkeypatch.setattr(batch._Lines, "advance", watched)
     cases = [{"channel.delay": 0.0}, {"channel.delay": 0.003}, {"channel.delay": 0.05},
              {"master.b": 3.0, "slave.b": 3.0, "channel.delay": 0.02}]
@@ -60,6 +60,23 @@ def test_constant_delays_settle_into_the_shift_bit_for_bit(monkeypatch):
     taken.clear()
     run_batch("obstacle", cases + [{"channel.jitter": 0.01}], stop_time=0.3)
     assert not any(taken)
+
+
+def test_varying_delays_are_drawn_a_chunk_at_a_time(monkeypatch):
+    """The delays of varying delay models are drawn DELAY_CHUNK steps at a time, so memory does
+    not grow with the run; a delay that grows past what the rings hold in a later chunk makes
+    them grow, and each case is still run_python's, bit for bit."""
+    from sysdesc.run import batch
+    monkeypatch.setattr(batch, "DELAY_CHUNK", 100)
+    cases = [{"channel.delay_profile": "0 0.01; 0.3 0.01; 0.35 0.12; 0.5 0.02"}, {"channel.jitter": 0.03},
+             {"channel.delay": 0.05}]
+    for case, result in zip(cases, run_batch("obstacle", cases, stop_time=0.7, output_interval=EVERY)):
+        ref = sysdesc.run_python("obstacle", stop_time=0.7, output_interval=EVERY, start_values=case)
+        assert largest_difference(result, ref) == 0.0, case
+    monkeypatch.undo()
+    lines = batch._Lines([batch.case_physics("free_space", {"channel.jitter": 0.01}, 1e-3).config], 1e-3, 0.0,
+                         3_600_000)
+    assert lines.delays.shape == (2, batch.DELAY_CHUNK)     # an hour of steps, one chunk drawn
 
 
 def test_side_and_model_parameters_are_the_scalar_engines_too():
@@ -86,22 +103,112 @@ def test_a_failing_case_fails_alone(fmus):
         sysdesc.simulate(sysdesc.teleop_system("obstacle", fmus), stop_time=0.3,
                          start_values={"master.ipc_mass": 1e-9})
     assert isinstance(out[1], sysdesc.InputError) and str(out[1]) == e.value.reason
+    with pytest.raises(sysdesc.InputError) as scalar:
+        sysdesc.run_python("obstacle", stop_time=0.3, start_values=cases[1])
+    assert str(scalar.value) == e.value.reason
     for i in (0, 2):
         ref = sysdesc.run_python("obstacle", stop_time=0.3, start_values=cases[i])
         assert largest_difference(out[i], ref) == 0.0
 
 
-def test_what_it_cannot_run_it_refuses_by_name():
-    with pytest.raises(ParameterError, match="cannot set channel.loss"):
-        run_batch("obstacle", [{"channel.delay": 0.1}, {"channel.loss": 0.1}], stop_time=0.1)
+def test_what_it_cannot_run_it_refuses_by_name(monkeypatch):
     with pytest.raises(ParameterError, match="no parameter 'friction'"):
         case_physics("obstacle", {"master.friction": 1.0}, 1e-3)
-    with pytest.raises(sysdesc.InputError, match="cannot run wave_sampling='average' yet"):
-        run_batch("obstacle", [{}], stop_time=0.1, wave_sampling="average")
     with pytest.raises(sysdesc.InputError, match="Jacobi"):
         run_batch("obstacle", [{}], stop_time=0.1, algorithm="gauss-seidel")
     with pytest.raises(sysdesc.InputError, match="whole number of steps"):
         run_batch("obstacle", [{}], stop_time=0.1, output_interval=0.0015)
+    with pytest.raises(TypeError, match="unexpected keyword argument 'loss'"):
+        run_batch("obstacle", [{}], stop_time=0.1, loss=0.1)
+    # a model that has no equation on arrays (as a model added later would be) is refused by name
+    monkeypatch.delitem(models.WRENCH_EQUATIONS, models.Bolt)
+    with pytest.raises(ParameterError, match="cannot run the slave side's Bolt"):
+        run_batch("bolt", [{}], stop_time=0.1)
+
+
+# the remedies of issue 12 and the packet network, as the sweep sets them (sysdesc.tools.sweep.BUILT_IN)
+NETWORK = {"channel.network": 1}
+REMEDY_CASES = [{"channel.delay": 0.05}, {"channel.delay": 0.2, "master.b": 3.0, "slave.b": 3.0},
+                {"channel.jitter": 0.02, "channel.seed": 3}, {"channel.delay_profile": "0 0.05; 0.4 0.3; 0.8 0.1"},
+                {**NETWORK}, {**NETWORK, "channel.loss_model": 1, "channel.loss_probability": 0.2, "channel.seed": 4},
+                {**NETWORK, "channel.jitter_model": 1, "channel.jitter_std": 0.02, "channel.receiver": 1},
+                {**NETWORK, "channel.send_period": 3, "channel.missing": 1, "channel.in_order": 1}]
+REMEDIES = {"average": {"wave_sampling": "average"}, "power": {"coupling": "power"},
+            "compensation": {"drift_compensation": True},
+            "compensation, averaged": {"drift_compensation": {"gain": 5.0, "drift_time": 0.0},
+                                       "wave_sampling": "average"}}
+
+
+@pytest.mark.parametrize("remedy", list(REMEDIES))
+def test_the_remedies_and_the_network_are_the_scalar_engines_too(remedy):
+    """Each remedy on delay lines (constant, profiled, jittered) and on packet networks (loss,
+    jitter into a playout buffer, a packet every third step zeroed in between, in order):
+    each case is run_python's, bit for bit, with the remedies' columns."""
+    scenario = "handle" if remedy == "power" else "obstacle"
+    out = run_batch(scenario, REMEDY_CASES, stop_time=0.8, output_interval=EVERY, **REMEDIES[remedy])
+    for case, result in zip(REMEDY_CASES, out):
+        ref = sysdesc.run_python(scenario, stop_time=0.8, output_interval=EVERY, start_values=case,
+                                 **REMEDIES[remedy])
+        assert largest_difference(result, ref) == 0.0, case
+        assert result.meta["channel"] == ref.meta["channel"] and result.meta["parameters"] == ref.meta["parameters"]
+    assert "slave.tank_energy" in out[0].names if "compensation" in remedy else "slave.tank_energy" not in out[0].names
+    assert "channel.lost_to_slave" in out[5].names and out[5]["channel.lost_to_slave"][-1] > 0
+
+
+# every setting of the packet network, most of them more than once and mixed
+NETWORK_CASES = [
+    {**NETWORK, "channel.delay": 0.0},
+    {**NETWORK, "channel.jitter_model": 1, "channel.jitter_std": 0.03, "channel.seed": 1},            # reorders
+    {**NETWORK, "channel.jitter_model": 1, "channel.jitter_std": 0.03, "channel.seed": 1, "channel.in_order": 1},
+    {**NETWORK, "channel.jitter_model": 2, "channel.jitter_mean": 0.05, "channel.receiver": 1,
+     "channel.playout_delay": 0.25},
+    {**NETWORK, "channel.jitter_model": 3, "channel.jitter_std": 0.02, "channel.correlation_time": 0.05,
+     "channel.send_period": 2, "channel.receiver": 1, "channel.playout_delay": 0.0, "channel.missing": 1},
+    {**NETWORK, "channel.loss_model": 2, "channel.p_good_bad": 0.05, "channel.p_bad_good": 0.3,
+     "channel.loss_bad": 0.8, "channel.send_period": 5},
+    {**NETWORK, "channel.delay_profile": "0 0.01; 0.3 0.15; 0.6 0.02", "channel.loss_model": 1,
+     "channel.loss_probability": 0.5, "channel.missing": 1},
+    {**NETWORK, "channel.trace": "0 0.05; 0.1; 0.2 0.3; 0.4 0.01"},                       # lost over 0.1-0.2 s
+]
+
+
+@pytest.mark.parametrize("remedy", [None, "average", "power", "compensation"])
+def test_every_network_setting_is_the_scalar_engines_too(monkeypatch, remedy):
+    """Reordering, in-order links, playout buffers, send periods, zeros, bursts of loss, a
+    profile and a trace, in one batch: each case is run_python's, bit for bit, packet
+    counts included. Delays are drawn 50 steps at a time here, so the packets' table grows
+    while packets are on their way (the profile's delay and the jitter outgrow the first
+    chunk's)."""
+    from sysdesc.run import batch
+    monkeypatch.setattr(batch, "DELAY_CHUNK", 50)
+    options = REMEDIES.get(remedy, {})
+    out = run_batch("obstacle", NETWORK_CASES, stop_time=0.9, output_interval=0.003, **options)
+    for case, result in zip(NETWORK_CASES, out):
+        ref = sysdesc.run_python("obstacle", stop_time=0.9, output_interval=0.003, start_values=case, **options)
+        assert largest_difference(result, ref) == 0.0, case
+    # in order, no packet comes after a newer one: only those overtaken in their own step are late
+    assert 0 < out[2]["channel.late_to_slave"][-1] < out[1]["channel.late_to_slave"][-1]
+    # the trace's lost row is held from 0.1 s to its next row at 0.2 s: 100 packets of 1 ms
+    assert out[5]["channel.lost_to_master"][-1] > 0 and out[7]["channel.lost_to_slave"][-1] == 100
+
+
+def test_a_tank_that_would_be_overdrawn_takes_the_step_again_lane_by_lane(monkeypatch):
+    """A strong correction from a nearly empty tank: the steps that would overdraw it are taken
+    again with less gain on their own lanes, and each case is still run_python's."""
+    from master_slave import equations
+    calls = []
+    reduced = equations.reduced_gain
+    monkeypatch.setattr(equations, "reduced_gain", lambda *a: calls.append(a) or reduced(*a))
+    # a tank of 0.1 µJ faded over its last nJ, no inflow: a step's draw outruns the fade
+    comp = {"tank_gate": 1e-9, "tank0": 1e-7, "alpha": 0.0, "drift_time": 0.0}
+    cases = [{"slave.drift_gain": g, "channel.delay": 0.2, "master.b": 3.0, "slave.b": 3.0} for g in (1e3, 2.0, 300.0)]
+    out = run_batch("obstacle", cases, stop_time=1.0, output_interval=EVERY, drift_compensation=comp)
+    assert calls, "no step was taken again"
+    for case, result in zip(cases, out):
+        ref = sysdesc.run_python("obstacle", stop_time=1.0, output_interval=EVERY, start_values=case,
+                                 drift_compensation=comp)
+        assert largest_difference(result, ref) == 0.0, case
+        assert result["slave.tank_energy"].min() >= 0.0
 
 
 def test_wrench_equations_on_arrays_are_the_methods_on_floats():

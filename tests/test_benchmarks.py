@@ -46,6 +46,10 @@ def test_the_sweep_benchmark_runs_its_engines():
     assert runs > 0 and steps == pytest.approx(runs * 10)
     assert sweep.scalar_rate(0.01, 1)[0] > 0
     assert [c["channel.delay"] for c in sweep.cases(3)] == pytest.approx([0.01, 0.105, 0.2])
+    for extra in sweep.FEATURES.values():
+        scalar, batch = sweep.feature_rates(0.01, 2, 1, extra)
+        assert scalar > 0 and batch > 0
+    assert sweep.memory_per_case(0.01, 2, sweep.FEATURES["network, 10 % loss, compensation"]) > 0
 
 
 def test_the_engine_benchmark_times_both_sides():

@@ -303,6 +303,29 @@ def test_values_that_do_not_fit_are_refused_on_both_engines(tmp_path, capsys, ar
     assert list(tmp_path.iterdir()) == []
 
 
+# a virtual mass of 1e-9 kg; a drift correction of gain 1e4 from a tank of 1 nJ faded over its
+# last pJ, which drives the slave's state to infinity within a step (math's sin then refuses it)
+RUNAWAY = {"unstable": ["obstacle", "--stop-time", "0.3", "--set", "master.ipc_mass=1e-9"],
+           "within a step": ["bolt", "--stop-time", "0.5", "--delay", "0.2", "--set", "master.b=3",
+                             "--set", "slave.b=3", "--drift-compensation", "--set", "slave.drift_gain=1e4",
+                             "--set", "slave.drift_tank_gate=1e-12", "--set", "slave.drift_tank0=1e-9",
+                             "--set", "slave.drift_time=0", "--set", "slave.drift_alpha=0"]}
+
+
+@pytest.mark.parametrize("case", list(RUNAWAY))
+def test_a_state_that_runs_away_is_one_reason_on_both_engines(tmp_path, capsys, monkeypatch, case):
+    """The in-process engine stops where the FMU does, with the FMU's reason (it used to write
+    NaN rows, or say "math domain error"), and leaves nothing behind."""
+    monkeypatch.chdir(tmp_path)
+    reasons = []
+    for engine in ("fmu", "python"):
+        code, _, err = run(["run", *RUNAWAY[case], "--engine", engine], capsys)
+        assert code != 0 and "state is no longer finite at t = " in err and "Traceback" not in err, err
+        reasons.append(err[err.index("the "):].strip())
+    assert reasons[0] == reasons[1]
+    assert list(tmp_path.iterdir()) == []
+
+
 def test_a_nan_in_the_metadata_is_written_as_strict_json(tmp_path):
     from sysdesc import write_result
     from sysdesc.run.results import Result

@@ -227,16 +227,23 @@ T = [0.2, 0.05, 0.1]
         assert table[m].iloc[1] == pytest.approx(alone[m], abs=1e-12)
 
 
-def test_a_case_the_batch_cannot_run_goes_to_the_fmu_engine_and_says_so():
+def test_a_case_the_batch_cannot_run_goes_to_the_fmu_engine_and_says_so(monkeypatch):
+    """A model without an equation on arrays (as a model added later would be: the bolt's,
+    removed here) is handed to the FMU engine; the packet network and the remedies are not."""
+    from master_slave import models
     from sysdesc.tools.sweep import plan_tasks, run_batch_cases, run_case
-    common = {"scenario": "bolt", "engine": "batch", "step": 1e-3, "stop_time": 0.1, "output_interval": None}
+    monkeypatch.delitem(models.WRENCH_EQUATIONS, models.Bolt)
+    common = {"scenario": "obstacle", "engine": "batch", "step": 1e-3, "stop_time": 0.1, "output_interval": None}
     cases = [{**common, "id": str(i), "values": {"i": i}, "parameters": p}
-             for i, p in enumerate([{"channel.delay": 0.1}, {"channel.loss": 0.5}, {"channel.delay": 0.2}])]
+             for i, p in enumerate([{"channel.delay": 0.1}, {"slave.environment_model": 2}, {"channel.delay": 0.2},
+                                    {"channel.network": 1, "channel.loss_model": 1, "master.wave_sampling": 1,
+                                     "slave.wave_sampling": 1}])]
     tasks = plan_tasks(cases, batch_size=10, workers=1)
-    assert [fn for fn, _ in tasks] == [run_case, run_batch_cases]
+    assert [fn for fn, _ in tasks] == [run_case, run_batch_cases, run_batch_cases]
     handed = tasks[0][1]
-    assert handed["ran_on"] == "fmu" and "cannot set channel.loss" in handed["handed_over"]
-    assert [c["id"] for c in tasks[1][1]] == ["0", "2"]
+    assert handed["ran_on"] == "fmu" and "cannot run the slave side's Bolt" in handed["handed_over"]
+    # a batch is cases that run as one: the network case with averaged waves is a batch of its own
+    assert [[c["id"] for c in arg] for _, arg in tasks[1:]] == [["0", "2"], ["3"]]
 
 
 def sweep_table(tmp_path):

@@ -1,25 +1,34 @@
 """The batched engine: many cases of one scenario stepped at once, as numpy arrays over the
-batch (issue 13).
+batch (issue 13), the remedies of issue 12 and the packet network included.
 
 Each case is what :func:`~sysdesc.run.engine.run_python` runs (a scenario with parameters
 set), and the batch reproduces it case by case, to rounding. Nothing is written twice:
 
 - a side's equations are those of ``master_slave.equations``; the straight-line RK4 step
-  that :func:`master_slave.side.generate_3r` pastes together from them is the very code
-  that runs here, compiled with numpy's sin and cos in place of math's, on arrays;
+  that :func:`master_slave.side.generate_3r` (with the remedies,
+  :func:`~master_slave.side.generate_3r_ext`) pastes together from them is the very code
+  that runs here, compiled with numpy's sin, cos, minimum and maximum in place of math's
+  and Python's, on arrays; the rest of a step with the remedies (the drift reference, a
+  step taken again when it would overdraw the tank, the averaged wave's Jensen surplus) is
+  the equations ``Side._step_features`` calls, on arrays;
 - the operator and environment models are ``master_slave.models.WRENCH_EQUATIONS``, called
   with the fields of every case as arrays and numpy's where/sin/atan2/hypot;
 - the delay line's rules are ``channel.line``'s (sample_energy, due_index, next_rate,
   delivery), on arrays; the delays come from each case's own delay model, called in the
-  order a DelayLine calls it (jitter draws included);
+  order a DelayLine calls it (jitter draws included), a chunk of steps at a time;
+- a packet network's rules are ``channel.network``'s (credit_packet, arrival_step) and the
+  delay line's, on arrays; each lane's packet delays and losses come from the models of
+  the line ``fmus.parameters.build_channel`` builds for its case, called once per packet in
+  sending order, as that line calls them;
 - the constants, initial states and RK4 substeps come from a scalar ``Side`` built for
   each case by ``fmus.parameters.build_side`` from every parameter's value, as
   ``run_python`` and the FMUs build theirs, so the batch starts where they would.
 
 Master and slave sides of all N cases are stacked into arrays of 2N (master lanes first),
 and so are the two lines of the channel (to the slave first), so every numpy operation
-serves both. A case whose state stops being finite fails alone: its lanes go on as NaN and
-its outcome is the error, as the FMU of that side reports it.
+serves both (under power coupling, or with different substeps, the two halves run their
+own steps). A case whose state stops being finite fails alone: its lanes go on as NaN and
+its outcome is the error its FMU reports (``master_slave.side.not_finite``).
 """
 
 from __future__ import annotations
@@ -33,16 +42,19 @@ import types
 import numpy as np
 
 from channel import delay_steps
+from channel.delay import ConstantDelay
 from channel.line import delivery, due_index, next_rate, sample_energy
-from fmus.parameters import build_side
+from channel.network import COUNTS as NETWORK_COUNTS
+from channel.network import arrival_step, credit_packet
+from fmus.parameters import CHANNEL_COUNTS, PAYLOAD_SUFFIXES, build_channel, build_side
 from master_slave import Side
 from master_slave import equations as eq
 from master_slave.models import WRENCH_EQUATIONS
-from master_slave.side import generate_3r
+from master_slave.side import _bind, feature_functions, generate_3r, generate_3r_ext, not_finite
 
 from ..description.scenarios import Scenario, get_scenario
 from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, SLAVE, channel_config,
-                                  effective_parameters, teleop_system)
+                                  effective_parameters, feature_columns, remedies_of, teleop_system)
 from ..errors import InputError, ParameterError
 from .results import Result
 from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, number_of_steps,
@@ -61,11 +73,12 @@ def _elementwise(function):
 ARRAY_OPS = types.SimpleNamespace(where=np.where, sin=np.sin, cos=np.cos, atan2=_elementwise(math.atan2),
                                   hypot=_elementwise(math.hypot))
 OBSERVED = len(Side.OBSERVED)               # columns of a side in a result
+PAYLOAD = len(PAYLOAD_SUFFIXES) - 1         # the values of Side.payload(): time, p_n, ∫f dt
+DELAY_CHUNK = 4096                          # steps of varying delays drawn at a time
 
 
 # -- a case's physics from its parameters -------------------------------------------------------
-CHANNEL_NAMES = ("delay", "delay_profile", "jitter", "seed")     # what the batch's lines model
-# run_python's options the batch does not have yet, at the values that leave them off
+# run_python's keyword options, which the batch applies to every case; their defaults leave them off
 FEATURE_DEFAULTS = {"network": None, "wave_sampling": "end", "drift_compensation": None, "coupling": "wave"}
 
 
@@ -76,11 +89,28 @@ def _side_of(role: str, items: tuple, h: float, t0: float) -> Side:
     return build_side(role, dict(items), h, t0)
 
 
-def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0: float = 0.0):
-    """The physics of one case: (master Side, ChannelConfig, slave Side) of ``scenario`` with
-    ``parameters`` ({"component.parameter": value}, FMU names) set, for a step h [s], built
-    from every parameter's value as ``run_python`` and the FMUs build theirs
-    (``fmus.parameters``).
+@dataclasses.dataclass(frozen=True)
+class CasePhysics:
+    """What one case of a batch runs: its two sides, its channel (the delay lines'
+    ``ChannelConfig``, or with a packet network the case's own ``WaveChannel``), its
+    remedies (``remedies_of``, None when off) and the system they were built from."""
+
+    master: Side
+    config: object
+    slave: Side
+    remedies: dict | None
+    system: object
+    network: object = None          # the WaveChannel of NetworkLines, with a packet network
+
+
+def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0: float = 0.0,
+                 **features) -> CasePhysics:
+    """The physics of one case of ``scenario`` with ``parameters`` ({"component.parameter":
+    value}, FMU names) set, for a step h [s], built from every parameter's value as
+    ``run_python`` and the FMUs build theirs (``fmus.parameters``), the remedies included.
+
+    features: run_python's ``network``, ``wave_sampling``, ``drift_compensation`` and
+    ``coupling``, for the case.
 
     Raises
     ------
@@ -89,39 +119,56 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
         engine cannot run yet (it names it).
     """
     scenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
-    for key in parameters or {}:
-        comp, _, name = str(key).partition(".")
-        if comp == CHANNEL and name not in CHANNEL_NAMES:
-            raise ParameterError(f"the batched engine cannot set {key} yet")
-    system = teleop_system(scenario, start_values=parameters)
     try:
-        master, slave = (_side_of(role, tuple(sorted(effective_parameters(system.component(role)).items())),
-                                  h, t0) for role in (MASTER, SLAVE))
-        config = channel_config(effective_parameters(system.component(CHANNEL)))
+        system = teleop_system(scenario, start_values=parameters, **features)
+        values = {role: effective_parameters(system.component(role)) for role in (MASTER, CHANNEL, SLAVE)}
+        master, slave = (_side_of(role, tuple(sorted(values[role].items())), h, t0) for role in (MASTER, SLAVE))
+        remedies = remedies_of(system)
+        network = None
+        if remedies is not None and remedies["network"] is not None:
+            network = build_channel(values[CHANNEL], h, t0)
+        config = channel_config(values[CHANNEL])
     except (TypeError, ValueError) as e:
         if isinstance(e, ParameterError):
             raise
         raise ParameterError(f"a case of {scenario.name}: {e}") from None
     for side in (master, slave):
-        if type(side.model) not in WRENCH_EQUATIONS or side.arm.n != 3 or side.features:
+        if type(side.model) not in WRENCH_EQUATIONS or side.arm.n != 3:
             raise ParameterError(f"the batched engine cannot run the {side.role} side's "
                                  f"{type(side.model).__name__} on {side.arm.n} links yet")
-    return master, config, slave
+    if master.features != slave.features:
+        raise ParameterError("the batched engine cannot run one side with the remedies and the other without")
+    return CasePhysics(master, config, slave, remedies, system, network)
 
 
 # -- the arrays ---------------------------------------------------------------------------------
+
+def _on_arrays(function, **names):
+    """A generated function run on arrays: the same code with numpy's functions for the
+    names given (sin and cos, min and max) in its namespace."""
+    namespace = function.__globals__
+    if not set(names) <= set(namespace):
+        raise RuntimeError(f"the generated step no longer takes {', '.join(set(names) - set(namespace))} "
+                           "from its namespace")
+    batched = types.FunctionType(function.__code__, dict(namespace, **names), function.__name__ + "_batched")
+    batched.constants = function.constants
+    return batched
+
 
 @functools.cache
 def _batched_make():
     """The side's generated 3R step (``generate_3r``), compiled with numpy's sin and cos: the
     same statements, on arrays."""
-    make = generate_3r()
-    names = make.__globals__
-    if not {"sin", "cos"} <= set(names):
-        raise RuntimeError("the generated step no longer takes sin and cos from its namespace")
-    batched = types.FunctionType(make.__code__, dict(names, sin=np.sin, cos=np.cos), "make_batched")
-    batched.constants = make.constants
-    return batched
+    return _on_arrays(generate_3r(), sin=np.sin, cos=np.cos)
+
+
+@functools.cache
+def _batched_make_ext(port, out):
+    """The generated 3R step with the remedies (``generate_3r_ext``) on arrays: numpy's sin,
+    cos, minimum and maximum for math's and Python's min and max, which give the same
+    value for every pair of numbers (the min and max of a NaN are NaN here, and the lane
+    fails either way)."""
+    return _on_arrays(generate_3r_ext(port, out), sin=np.sin, cos=np.cos, fmin=np.minimum, fmax=np.maximum)
 
 
 def _fields(models):
@@ -133,30 +180,51 @@ def _fields(models):
     return types.SimpleNamespace(**out)
 
 
-def _stacked_wrench(operators, environments):
-    """W_ext of 2N stacked lanes: the operator's on the master lanes, the environment's on
-    the slave lanes, each from the models' own equations on arrays."""
-    n = len(operators)
-    op_eq, env_eq = WRENCH_EQUATIONS[type(operators[0])], WRENCH_EQUATIONS[type(environments[0])]
-    op_p, env_p = _fields(operators), _fields(environments)
+def _lanes_wrench(groups, lanes: int):
+    """W_ext of ``lanes`` stacked lanes: groups of (slice of lanes, same-typed models), each
+    from its models' own equations on arrays (the operator's on master lanes, the
+    environment's on slave lanes)."""
+    parts = [(sl, WRENCH_EQUATIONS[type(models[0])], _fields(models)) for sl, models in groups]
 
     def wrench(t, pose, twist):
-        out = np.empty((3, 2 * n))
-        for half, equation, p in ((slice(0, n), op_eq, op_p), (slice(n, 2 * n), env_eq, env_p)):
-            w = equation(t, [c[half] for c in pose], [c[half] for c in twist], p, ARRAY_OPS)
-            out[0, half], out[1, half], out[2, half] = w        # a component may be a float
+        out = np.empty((3, lanes))
+        for sl, equation, p in parts:
+            w = equation(t, [c[sl] for c in pose], [c[sl] for c in twist], p, ARRAY_OPS)
+            out[0, sl], out[1, sl], out[2, sl] = w        # a component may be a float
         return out[0], out[1], out[2]
     return wrench
+
+
+def _stacked_wrench(operators, environments):
+    """W_ext of 2N stacked lanes: the operator's on the master lanes, the environment's on
+    the slave lanes."""
+    n = len(operators)
+    return _lanes_wrench([(slice(0, n), operators), (slice(n, 2 * n), environments)], 2 * n)
+
+
+def _deliver(line, live) -> None:
+    """What the lanes in ``live`` hand out (``channel.line.deliver`` on arrays), 0 on the
+    others: the current sample, scaled by √r̂ and paid from the credit on a passive line,
+    as it is on a line that is not (power coupling)."""
+    c = line.current
+    if line.passive:
+        s0, s1, s2, credit = delivery(c[0], c[1], c[2], line.rate, line.credit, line.h, np.where, np.sqrt)
+        line.out = np.where(live, np.array((s0, s1, s2)), 0.0)
+        line.credit = np.where(live, credit, line.credit)
+    else:
+        line.out = np.where(live, c, 0.0)
 
 
 class _Lines:
     """2N delay lines (to the slave for lanes 0..N−1, to the master for N..2N−1), stepped
     as ``channel.line.DelayLine`` steps one, with its rules on arrays. The samples not yet
-    passed sit in a ring of as many steps as the longest delay."""
+    passed sit in a ring of as many steps as the longest delay, with the master's payloads
+    (drift compensation) beside those to the slave."""
 
-    def __init__(self, configs, h: float, t0: float, n_steps: int):
+    def __init__(self, configs, h: float, t0: float, n_steps: int, passive: bool = True, payloads: bool = False):
         self.h, self.k = h, 0
         lanes = 2 * len(configs)
+        self.n = len(configs)
         self.fixed = np.ones(lanes, dtype=np.int64)    # a constant delay's whole steps
         models, lane_seq = {}, []
         for lane, (direction, c) in enumerate((d, c) for d in (0, 1) for c in configs):
@@ -164,18 +232,23 @@ class _Lines:
                 self.fixed[lane] = delay_steps(c.delay, h)
             else:
                 lane_seq.append((lane, models.setdefault((c, direction), len(models))))
-        # each varying delay model called once per step, in order, as its DelayLine calls it
-        self.delays = np.ones((len(models), max(n_steps, 1)), dtype=np.int64)
-        for (config, direction), row in models.items():
-            model = config.model(direction)
-            self.delays[row, :n_steps] = [delay_steps(model(t0 + j * h), h) for j in range(1, n_steps + 1)]
+        # each varying delay model called once per step, in order, as its DelayLine calls it,
+        # DELAY_CHUNK steps at a time (memory that does not grow with the run)
+        self.t0, self.n_steps = t0, n_steps
+        self.models = [config.model(direction) for config, direction in models]
+        self.delays, self.chunk = np.ones((len(models), 0), dtype=np.int64), 0
         self.varying = np.array([lane for lane, _ in lane_seq], dtype=np.int64)
         self.seq = np.array([row for _, row in lane_seq], dtype=np.int64)
-        self.cap = int(max(self.fixed.max(), self.delays.max(initial=1))) + 1
-        self.ring = np.zeros((3, self.cap, lanes))
-        self.flat = self.ring.reshape(3, -1)                  # a view: sample m of lane l at m·lanes + l
+        # a line that is not passive (power coupling) hands its samples out as they are
+        self.passive = passive
         self.steady = False
-        self.ring_e = np.zeros((self.cap, lanes))
+        self.cap = 0
+        self.ring = np.zeros((3, 0, lanes))
+        self.ring_e = np.zeros((0, lanes))
+        self.payloads = np.zeros((PAYLOAD, 0, self.n)) if payloads else None
+        self._hold(int(self.fixed.max()))
+        if self.models:
+            self._draw(0)
         self.lane = np.arange(lanes)
         self.out = np.zeros((3, lanes))
         self.current = np.zeros((3, lanes))
@@ -184,14 +257,54 @@ class _Lines:
         self.last = np.full(lanes, -1, dtype=np.int64)
         self.delay_now = np.zeros(lanes, dtype=np.int64)
 
-    def advance(self, s):
-        """Take the samples s (3 × lanes) sent at t_k; return those due at t_{k+1}."""
+    def _draw(self, k: int) -> None:
+        """The varying delays [whole steps] of steps k … k + DELAY_CHUNK − 1."""
+        h, t0 = self.h, self.t0
+        steps = range(k + 1, min(k + DELAY_CHUNK, self.n_steps) + 1)
+        self.delays = np.ones((len(self.models), DELAY_CHUNK), dtype=np.int64)
+        for row, model in enumerate(self.models):
+            self.delays[row, :len(steps)] = [delay_steps(model(t0 + j * h), h) for j in steps]
+        self.chunk = k
+        self._hold(int(self.delays.max(initial=1)))
+
+    def _hold(self, delay: int) -> None:
+        """Make the rings hold samples of a delay of ``delay`` steps, keeping those they hold
+        (sample m of a ring of cap steps sits at m mod cap)."""
+        cap = delay + 1
+        if cap <= self.cap:
+            return
+        ring, ring_e = np.zeros((3, cap, self.ring.shape[2])), np.zeros((cap, self.ring.shape[2]))
+        payloads = np.zeros((PAYLOAD, cap, self.n)) if self.payloads is not None else None
+        for m in range(max(0, self.k - self.cap), self.k):        # the samples taken so far that it keeps
+            ring[:, m % cap], ring_e[m % cap] = self.ring[:, m % self.cap], self.ring_e[m % self.cap]
+            if payloads is not None:
+                payloads[:, m % cap] = self.payloads[:, m % self.cap]
+        self.ring, self.ring_e, self.payloads, self.cap = ring, ring_e, payloads, cap
+        self.flat = self.ring.reshape(3, -1)                  # a view: sample m of lane l at m·lanes + l
+
+    @property
+    def energy_in_transit(self):
+        """Energy in transit of each case [J], both directions (``WaveChannel.energy``)."""
+        e = self.energy_in - self.energy_out
+        return e[:self.n] + e[self.n:]
+
+    def payload_out(self):
+        """(payloads, valid): the payload of the sample each line to the slave holds (the
+        sender's, as ``Side.payload`` gave it), and whether it has one yet."""
+        index = (self.k - self.fixed[:self.n]) if self.steady else self.last[:self.n]
+        return self.payloads[:, index % self.cap, self.lane[:self.n]], index >= 0
+
+    def advance(self, s, payload=None):
+        """Take the samples s (3 × lanes) sent at t_k, and the payloads (7 × N) sent with
+        those to the slave; return the samples due at t_{k+1}."""
         h, k, o = self.h, self.k, self.out
         e = sample_energy(s[0], s[1], s[2], h)
         self.energy_in = self.energy_in + e
         self.energy_out = self.energy_out + sample_energy(o[0], o[1], o[2], h)
         self.ring[:, k % self.cap] = s
         self.ring_e[k % self.cap] = e
+        if payload is not None:
+            self.payloads[:, k % self.cap] = payload
         j = self.k = k + 1
         if self.steady:
             # every lane a constant delay, live and caught up, its credit 0 and r̂ 1: the
@@ -202,8 +315,10 @@ class _Lines:
             return self.out
         d = self.fixed
         if len(self.varying):
+            if k - self.chunk >= DELAY_CHUNK:
+                self._draw(k)
             d = d.copy()
-            d[self.varying] = self.delays[self.seq, k]
+            d[self.varying] = self.delays[self.seq, k - self.chunk]
         last = self.last
         due = due_index(j, d, last, np.where)
         self.rate = np.where(last >= 0, next_rate(self.rate, due - last), self.rate)
@@ -215,39 +330,373 @@ class _Lines:
         self.current = np.where(moved, self.ring[:, due % self.cap, self.lane], self.current)
         last = self.last = np.where(moved, due, last)
         live = last >= 0
-        c = self.current
-        s0, s1, s2, credit = delivery(c[0], c[1], c[2], self.rate, self.credit, h, np.where, np.sqrt)
-        self.out = np.where(live, np.array((s0, s1, s2)), 0.0)
-        self.credit = np.where(live, credit, self.credit)
+        _deliver(self, live)
         self.delay_now = np.where(live, j - last, d)
-        self.steady = (not len(self.varying) and bool(np.all(last == j - d)) and not self.credit.any()
-                       and bool(np.all(self.rate == 1.0)))
+        self.steady = (self.passive and not len(self.varying) and bool(np.all(last == j - d))
+                       and not self.credit.any() and bool(np.all(self.rate == 1.0)))
         return self.out
 
 
-class _Batch:
-    """N cases with the same step, substeps and kinds of model, stacked as 2N side lanes
-    (when the master's substeps differ from the slave's, every step takes a second pass)."""
+class _Network:
+    """2N packet-network lines (to the slave for lanes 0..N−1, to the master for N..2N−1),
+    stepped as ``channel.network.NetworkLine`` steps one, on arrays, with its rules
+    (``credit_packet``, ``arrival_step``, and ``channel.line``'s ``sample_energy``,
+    ``next_rate``, ``delivery``).
 
-    def __init__(self, physics, h: float, t0: float, n_steps: int):
-        masters, configs, slaves = zip(*physics)
-        sides = masters + slaves
-        self.n, self.h, self.t0 = len(masters), h, t0
-        self.substeps = (masters[0].substeps, slaves[0].substeps)
-        self.is_master = np.arange(2 * self.n) < self.n
-        make = _batched_make()
+    Each lane's packet delays and losses are drawn from its own line's models, once per
+    packet in sending order as the line draws them, a chunk of steps at a time. Packets on
+    their way sit in a table by send step (slot = step mod capacity); a calendar by arrival
+    step links those arriving at one step in the order they were sent, which is the order the
+    line's heap pops them in."""
+
+    def __init__(self, channels, h: float, t0: float, n_steps: int, payloads: bool = False):
+        lines = [c.to_slave for c in channels] + [c.to_master for c in channels]
+        self.n, self.h, self.t0, self.n_steps, self.k = len(channels), h, t0, n_steps, 0
+        lanes = len(lines)
+        self.lane = np.arange(lanes)
+        self.period = np.array([ln.send_period for ln in lines], dtype=np.int64)
+        self.in_order = np.array([ln.in_order for ln in lines])
+        self.playout = np.array([ln.receiver == "playout" for ln in lines])
+        self.wait = np.array([ln.playout_steps for ln in lines], dtype=np.int64)
+        self.hold = np.array([ln.missing == "hold" for ln in lines])
+        self.average, self.passive = lines[0].average, lines[0].passive
+        # a constant delay without loss is one number; every other lane calls its models
+        self.fixed = np.array([delay_steps(ln.delay_model.delay, h) if type(ln.delay_model) is ConstantDelay
+                               and ln.loss is None else -1 for ln in lines], dtype=np.int64)
+        self.drawn = np.flatnonzero(self.fixed < 0)
+        self.models = [(lines[i].delay_model, lines[i].loss, lines[i].send_period) for i in self.drawn]
+        self.out, self.current = np.zeros((3, lanes)), np.zeros((3, lanes))
+        zeros = functools.partial(np.zeros, lanes)
+        self.energy_in, self.energy_out, self.unsent, self.energy_sent = zeros(), zeros(), zeros(), zeros()
+        self.seen, self.credit, self.rate = zeros(), zeros(), np.ones(lanes)
+        self.sum, self.count = [zeros() for _ in range(3)], zeros(dtype=np.int64)
+        minus = functools.partial(np.full, lanes, -1, dtype=np.int64)
+        self.last_arrival, self.credited, self.last_index, self.tick_index = minus(), minus(), minus(), minus()
+        self.newest_delay = zeros(dtype=np.int64)
+        self.delay_now = np.where(self.playout, self.wait, 0)
+        self.counts = {name: zeros(dtype=np.int64) for name in NETWORK_COUNTS}
+        self.payload_current = np.zeros((PAYLOAD, self.n)) if payloads else None
+        self.cap = 0
+        self._grow(int(max(self.fixed.max(initial=1), self.wait.max(initial=1))))
+        self._draw(0)
+
+    # -- the packets' delays and the table ---------------------------------------------------
+    def _draw(self, k: int) -> None:
+        """The delays [whole steps, −1 lost] of the packets sent on steps k … k + DELAY_CHUNK − 1
+        of the lanes that draw them."""
+        h, t0 = self.h, self.t0
+        end = min(k + DELAY_CHUNK, self.n_steps)
+        self.delays = np.full((len(self.drawn), DELAY_CHUNK), -1, dtype=np.int64)
+        for row, (model, loss, period) in enumerate(self.models):
+            first = k + (-k) % period
+            for i in range(first, end, period):
+                delay = model(t0 + i * h)
+                lost = loss.lost() if loss is not None else False
+                if not (delay is None or delay != delay or lost):
+                    self.delays[row, i - k] = delay_steps(delay, h)
+        self.chunk = k
+        if len(self.drawn):
+            self._grow(int(self.delays.max(initial=1)))
+
+    def _grow(self, delay: int) -> None:
+        """Make the table and the calendar hold packets of a delay (or a playout wait) of
+        ``delay`` steps, moving the packets they hold."""
+        cap = delay + 2
+        if cap <= self.cap:
+            return
+        old = self.__dict__.copy() if self.cap else None
+        lanes = len(self.lane)
+        self.index = np.full((lanes, cap), -1, dtype=np.int64)      # the send step in the slot, −1 none
+        self.arrival = np.zeros((lanes, cap), dtype=np.int64)
+        self.arrived = np.zeros((lanes, cap), dtype=bool)            # on time in a playout buffer
+        self.before, self.energy = np.zeros((lanes, cap)), np.zeros((lanes, cap))
+        self.samples = np.zeros((3, lanes, cap))
+        self.payloads = np.zeros((PAYLOAD, self.n, cap)) if self.payload_current is not None else None
+        self.head, self.tail = np.full((lanes, cap), -1, dtype=np.int64), np.zeros((lanes, cap), dtype=np.int64)
+        self.next = np.full((lanes, cap), -1, dtype=np.int64)
+        self.cap = cap
+        if old is None:
+            return
+        for m in range(max(0, self.k - old["cap"]), self.k):          # oldest first: the calendar's order
+            slot = m % old["cap"]
+            ls = np.flatnonzero(old["index"][:, slot] == m)
+            if not len(ls):
+                continue
+            self.index[ls, m % cap] = m
+            for name in ("arrival", "arrived", "before", "energy"):
+                getattr(self, name)[ls, m % cap] = old[name][ls, slot]
+            self.samples[:, ls, m % cap] = old["samples"][:, ls, slot]
+            if self.payloads is not None:
+                to_slave = ls[ls < self.n]
+                self.payloads[:, to_slave, m % cap] = old["payloads"][:, to_slave, slot]
+            waiting = ls[~old["arrived"][ls, slot]]
+            self._book(waiting, m % cap, self.arrival[waiting, m % cap])
+
+    def _book(self, lanes, slot: int, arrival) -> None:
+        """Put the packets in ``slot`` of ``lanes`` last on the calendar of their arrival step."""
+        key = arrival % self.cap
+        first = self.head[lanes, key] < 0
+        self.head[lanes[first], key[first]] = slot
+        self.next[lanes[~first], self.tail[lanes[~first], key[~first]]] = slot
+        self.tail[lanes, key] = slot
+        self.next[lanes, slot] = -1
+
+    def _credit(self, lanes, slots) -> None:
+        """Credit the packets in ``slots`` of ``lanes``, those newer than the last credited."""
+        index = self.index[lanes, slots]
+        newer = index > self.credited[lanes]
+        lanes, slots, index = lanes[newer], slots[newer], index[newer]
+        self.credit[lanes], self.seen[lanes] = credit_packet(self.credit[lanes], self.seen[lanes],
+                                                             self.before[lanes, slots], self.energy[lanes, slots],
+                                                             np.where)
+        self.credited[lanes] = index
+
+    # -- a step ------------------------------------------------------------------------------
+    @property
+    def energy_in_transit(self):
+        """Energy in transit of each case [J], both directions (``WaveChannel.energy``)."""
+        e = self.energy_in - self.energy_out
+        return e[:self.n] + e[self.n:]
+
+    def counts_of(self, names):
+        """The packet counts ``names`` of the lines to the slave, then of those to the master,
+        as (2·len(names), N)."""
+        return np.array([self.counts[name][half] for half in (slice(0, self.n), slice(self.n, None))
+                         for name in names], dtype=float)
+
+    def payload_out(self):
+        """(payloads, valid): the payload of the sample each line to the slave holds, and
+        whether it has one yet."""
+        return self.payload_current, self.last_index[:self.n] >= 0
+
+    def advance(self, s, payload=None):
+        """Take the samples s (3 × lanes) sent at t_k (and the payloads, 7 × N, sent with
+        those to the slave); return the samples due at t_{k+1} (``NetworkLine.advance``)."""
+        h, k, o, c = self.h, self.k, self.out, self.counts
+        e = sample_energy(s[0], s[1], s[2], h)
+        self.energy_in = self.energy_in + e
+        self.energy_out = self.energy_out + sample_energy(o[0], o[1], o[2], h)
+        self.unsent = self.unsent + e
+        if self.average:
+            self.sum = [m + x for m, x in zip(self.sum, s)]
+            self.count = self.count + 1
+        send = k % self.period == 0
+        if send.any():
+            self._send(k, send, s, payload)
+        self.k = j = k + 1
+        fresh = self._receive(j)
+        got = fresh >= 0
+        c["delivered"] += got
+        self.last_index = np.where(got, fresh, self.last_index)
+        slot = np.where(got, fresh, 0) % self.cap
+        self.current = np.where(got, self.samples[:, self.lane, slot], self.current)
+        if self.payload_current is not None:
+            n = self.n
+            self.payload_current = np.where(got[:n], self.payloads[:, self.lane[:n], slot[:n]], self.payload_current)
+        # r̂ spreads repeats; with zeros for missing samples nothing is repeated, no update
+        tick = (j % self.period == 0) & self.hold
+        moved = self.last_index - self.tick_index
+        self.rate = np.where(tick & (self.tick_index >= 0), next_rate(self.rate, moved / self.period), self.rate)
+        self.tick_index = np.where(tick, self.last_index, self.tick_index)
+        none = self.last_index < 0
+        zero = ~none & ~got & ~self.hold
+        c["zeroed"] += zero
+        c["held"] += ~none & ~got & self.hold
+        _deliver(self, ~none & ~zero)
+        self.delay_now = np.where(none, np.where(self.playout, self.delay_now, self.newest_delay), j - self.last_index)
+        return self.out
+
+    def _send(self, k: int, send, s, payload) -> None:
+        """The packets of step k, on the lanes that send one (``NetworkLine._send``)."""
+        c = self.counts
+        e_packet = self.unsent
+        self.unsent = np.where(send, 0.0, self.unsent)
+        sample = s
+        if self.average:
+            sample = [m / self.count for m in self.sum]
+            self.sum = [np.where(send, 0.0, m) for m in self.sum]
+            self.count = np.where(send, 0, self.count)
+        if k - self.chunk >= DELAY_CHUNK:
+            self._draw(k)
+        d = self.fixed.copy()
+        d[self.drawn] = self.delays[:, k - self.chunk]
+        before = self.energy_sent
+        self.energy_sent = np.where(send, before + e_packet, before)
+        c["sent"] += send
+        c["lost"] += send & (d < 0)
+        ls = np.flatnonzero(send & (d >= 0))
+        arrival = arrival_step(k, d[ls], self.last_arrival[ls], self.in_order[ls], np.where)
+        self.last_arrival[ls] = arrival
+        self.newest_delay[ls] = d[ls]
+        slot = k % self.cap
+        self.index[ls, slot], self.arrival[ls, slot], self.arrived[ls, slot] = k, arrival, False
+        self.before[ls, slot], self.energy[ls, slot] = before[ls], e_packet[ls]
+        self.samples[:, ls, slot] = np.array(sample)[:, ls]
+        if self.payloads is not None and payload is not None:
+            to_slave = ls[ls < self.n]
+            self.payloads[:, to_slave, slot] = payload[:, to_slave]
+        self._book(ls, slot, arrival)
+
+    def _receive(self, j: int):
+        """The send step of the packet each lane's receiver takes up at step j, −1 none: the
+        newest arrived (later than the one out), or the one whose playout time it is."""
+        c = self.counts
+        fresh = np.full(len(self.lane), -1, dtype=np.int64)
+        key = j % self.cap
+        slots = self.head[:, key].copy()
+        self.head[:, key] = -1
+        while True:
+            ls = np.flatnonzero(slots >= 0)
+            if not len(ls):
+                break
+            sl = slots[ls]
+            index = self.index[ls, sl]
+            playout = self.playout[ls]
+            late = playout & (self.arrival[ls, sl] > index + self.wait[ls])
+            # newest: a packet newer than the one out is credited and taken (the one it
+            # overtakes on arrival is late); an older one is late
+            newer = ~playout & (index > self.credited[ls])
+            c["late"][ls] += late | (~playout & ~newer) | (newer & (fresh[ls] >= 0))
+            credit = late | newer
+            self._credit(ls[credit], sl[credit])
+            fresh[ls[newer]] = index[newer]
+            self.arrived[ls[playout & ~late], sl[playout & ~late]] = True
+            done = ~(playout & ~late)
+            self.index[ls[done], sl[done]] = -1                 # popped: only the playout buffer keeps them
+            slots[ls] = self.next[ls, sl]
+        # playout: the packet sent D steps ago plays now, if it came in time
+        play = j - self.wait
+        ps = play % self.cap
+        on = self.playout & (play >= 0) & (self.index[self.lane, ps] == play) & self.arrived[self.lane, ps]
+        ls = np.flatnonzero(on)
+        self._credit(ls, ps[ls])
+        fresh[ls] = play[ls]
+        self.index[ls, ps[ls]] = -1
+        return fresh
+
+
+def _lanes(value, lanes: slice):
+    """The part of a step's argument on some lanes: of an array, of each array of a tuple."""
+    if isinstance(value, np.ndarray):
+        return value[lanes]
+    if isinstance(value, tuple):
+        return tuple(_lanes(v, lanes) for v in value)
+    return value
+
+
+class _Part:
+    """Lanes of a batch that run one generated step: its function on their constants."""
+
+    def __init__(self, lanes: slice, sides, make, wrench_groups, features):
+        self.lanes, self.substeps = lanes, sides[0].substeps
         consts = [s._constants() for s in sides]
         self.constants = {p: np.array([c[p] for c in consts]) for p in make.constants}
-        wrench = _stacked_wrench([s.model for s in masters], [s.model for s in slaves])
-        self.advance, self.observe = make(wrench, **self.constants)
+        wrench = _lanes_wrench(wrench_groups, len(sides))
+        step = make(wrench, **self.constants)
+        self.advance = step if features else step[0]
+        if features:
+            port, out = feature_functions(sides[0].coupling, sides[0].role)
+            k = {name: np.array([c[name] for c in consts]) for name in consts[0]}
+            self.port, self.out = _bind(port, k, sin=np.sin), _bind(out, k)
+
+    def output_at(self, y, u):
+        """What the lanes send from the states y holding the samples u (``Side._output_at``)."""
+        return self.out(*self.port(*y[6:15], *u), *u)
+
+
+class _Batch:
+    """N cases with the same step, substeps, kinds of model and remedies, stacked as 2N side
+    lanes; the master and slave lanes run apart (two parts) when their substeps or, under
+    power coupling, their generated steps differ."""
+
+    def __init__(self, physics, h: float, t0: float, n_steps: int):
+        masters = tuple(p.master for p in physics)
+        slaves = tuple(p.slave for p in physics)
+        sides = masters + slaves
+        n = len(masters)
+        self.n, self.h, self.t0 = n, h, t0
+        self.remedies = physics[0].remedies
+        self.features = masters[0].features
+        ops, envs = [s.model for s in masters], [s.model for s in slaves]
+        consts = [s._constants() for s in sides]
+        plain = _batched_make()
+        self.constants = {p: np.array([c[p] for c in consts]) for p in plain.constants}
+        _, self.observe = plain(_stacked_wrench(ops, envs), **self.constants)
+        if self.features:
+            makes = [_batched_make_ext(*feature_functions(s.coupling, s.role)) for s in (masters[0], slaves[0])]
+        else:
+            makes = [plain, plain]
+        if makes[0] is makes[1] and masters[0].substeps == slaves[0].substeps:
+            self.parts = [_Part(slice(0, 2 * n), sides, makes[0], [(slice(0, n), ops), (slice(n, 2 * n), envs)],
+                                self.features)]
+        else:
+            self.parts = [_Part(slice(0, n), masters, makes[0], [(slice(0, n), ops)], self.features),
+                          _Part(slice(n, 2 * n), slaves, makes[1], [(slice(0, n), envs)], self.features)]
         self.y = [np.array(col) for col in zip(*(s.y for s in sides))]
-        self.lines = _Lines(configs, h, t0, n_steps)
-        self.zero = np.zeros(2 * self.n)
-        self.swap = np.concatenate((np.arange(self.n, 2 * self.n), np.arange(self.n)))
+        if physics[0].network is not None:
+            self.lines = _Network([p.network for p in physics], h, t0, n_steps, payloads=self._compensated)
+        else:
+            self.lines = _Lines([p.config for p in physics], h, t0, n_steps,
+                                passive=masters[0].coupling == "wave", payloads=self._compensated)
+        self.zero = np.zeros(2 * n)
+        self.swap = np.concatenate((np.arange(n, 2 * n), np.arange(n)))
         self.failed = {}                                  # case -> (role, time)
+        self.payload = None                               # what the master sends with its waves
+        if self.features:
+            self._features(slaves)
+
+    @property
+    def _compensated(self) -> bool:
+        return self.remedies is not None and self.remedies["drift_compensation"] is not None
+
+    def _features(self, slaves):
+        """The remedies' per-lane settings and state (``Side._step_features``): K_d, the
+        low-pass factor and 1/b of the drift compensation (0 on lanes without it), the
+        reference r and the low-passed offset L."""
+        n = self.n
+        comp = [s.compensation is not None for s in slaves]
+        self.gain = np.concatenate((np.zeros(n), [s.compensation.gain if c else 0.0 for s, c in zip(slaves, comp)]))
+        self.lowpass = np.array([s.lowpass_factor() if c else 1.0 for s, c in zip(slaves, comp)])
+        self.ib = np.array([1.0 / s.b for s in slaves])
+        self.takes_payload = np.concatenate((np.zeros(n, dtype=bool), comp))
+        self.reference = [np.zeros(2 * n) for _ in range(3)]
+        self.offset = [np.zeros(n) for _ in range(3)]
+        self.average = slaves[0].wave_sampling == "average"
+        self.wave = slaves[0].coupling == "wave"
+        self.payload = self.master_payload(0) if self._compensated else None
+
+    def master_payload(self, k: int):
+        """The payload the master lanes send with their samples at t_k (``Side.payload``)."""
+        y, n = self.y, self.n
+        return np.array([np.full(n, self.t0 + k * self.h)] + [y[i][:n] for i in (12, 13, 14, 21, 22, 23)])
+
+    def _advance(self, y, t, *args):
+        """The generated step of every part on its lanes; the lanes' new states (and, without
+        the remedies, the waves they send)."""
+        if len(self.parts) == 1:
+            part = self.parts[0]
+            return part.advance(y, t, self.h / part.substeps, part.substeps, *args)
+        outs = []
+        for part in self.parts:
+            sl = part.lanes
+            local = [_lanes(a, sl) for a in args]
+            outs.append(part.advance([c[sl] for c in y], t, self.h / part.substeps, part.substeps, *local))
+        if self.features:
+            return [np.concatenate(c) for c in zip(*outs)]
+        return [np.concatenate(c) for c in zip(*(o[0] for o in outs))], \
+            [np.concatenate(c) for c in zip(*(o[1] for o in outs))]
+
+    def output_at(self, y, u):
+        """What every lane sends from states y holding samples u (``Side._output_at``)."""
+        if len(self.parts) == 1:
+            return self.parts[0].output_at(y, u)
+        outs = [p.output_at([c[p.lanes] for c in y], [c[p.lanes] for c in u]) for p in self.parts]
+        return [np.concatenate(c) for c in zip(*outs)]
 
     def first_waves(self):
         """The waves both sides send at t0 (nothing received yet), as ``Side.wave_out``."""
+        if self.features:
+            return np.array(self.output_at(self.y, (self.zero, self.zero, self.zero)))
         c = self.constants
         names = ("kvt", "kvo", "bvt", "bvo", "sbt", "sbo", "gt", "go", "sg", "ib")
         return np.array(eq.sent_wave(*self.y[6:15], self.zero, self.zero, self.zero,
@@ -255,19 +704,58 @@ class _Batch:
 
     def step(self, k: int, wave, line_out):
         """Step k: both sides from t_{k−1} holding what the lines delivered, the lines
-        taking the waves sent at t_{k−1}; returns the new waves and deliveries."""
+        taking the waves (and the master's payloads) sent at t_{k−1}; returns the new waves
+        and deliveries."""
         t = self.t0 + (k - 1) * self.h
         s_in = tuple(line_out[:, self.swap])           # to_master feeds the master, to_slave the slave
-        m, sl = self.substeps
-        y, sent = self.advance(self.y, t, self.h / m, m, s_in, (0.0, 0.0, 0.0))
-        if sl != m:         # the lanes are independent: the slave's from a second pass at its substeps
-            y_s, sent_s = self.advance(self.y, t, self.h / sl, sl, s_in, (0.0, 0.0, 0.0))
-            y = [np.where(self.is_master, a, b) for a, b in zip(y, y_s)]
-            sent = [np.where(self.is_master, a, b) for a, b in zip(sent, sent_s)]
-        self.y = y
-        out = self.lines.advance(wave)
+        if self.features:
+            sent = self._step_features(t, s_in)
+        else:
+            self.y, sent = self._advance(self.y, t, s_in, (0.0, 0.0, 0.0))
+        out = self.lines.advance(wave, self.payload)
+        if self.features and self.payload is not None:
+            self.payload = self.master_payload(k)
         self._check(k)
         return np.array(sent), out
+
+    def _step_features(self, t, u):
+        """``Side._step_features`` on every lane: the drift reference from the payload the
+        line to the slave holds, the extended RK4 step (taken again with less correction on
+        the lanes where it would overdraw the tank), the output sampled or averaged."""
+        n, h = self.n, self.h
+        kd = self.zero
+        if self.payload is not None:
+            payload, valid = self.lines.payload_out()
+            take = self.takes_payload[n:] & valid
+            if take.any():
+                kd = np.where(np.concatenate((np.zeros(n, dtype=bool), take)), self.gain, 0.0)
+                y = self.y
+                for i in range(3):
+                    low, r = eq.drift_reference(payload[1 + i], payload[4 + i], y[21 + i][n:], self.offset[i],
+                                                self.lowpass, self.ib)
+                    self.offset[i] = np.where(take, low, self.offset[i])
+                    self.reference[i] = np.concatenate((self.reference[i][:n],
+                                                        np.where(take, r, self.reference[i][n:])))
+        start = list(self.y)
+        start[18] = start[19] = start[20] = self.zero              # ∫o dt over this step only
+        ref = tuple(self.reference)
+        y = self._advance(start, t, u, (0.0, 0.0, 0.0), ref, kd)
+        redo = (y[24] < 0.0) & (kd > 0.0)
+        while redo.any():
+            kd = np.where(redo, eq.reduced_gain(kd, self.gain, np.where), kd)
+            again = self._advance(start, t, u, (0.0, 0.0, 0.0), ref, kd)
+            y = [np.where(redo, a, b) for a, b in zip(again, y)]
+            redo = redo & (y[24] < 0.0) & (kd > 0.0)
+        if self.average:
+            out = (y[18] / h, y[19] / h, y[20] / h)
+            if self.wave:
+                loss = eq.sampling_loss(y[16] - start[16], *u, *out, h)
+                y[16] = y[16] - loss
+                y[17] = y[17] + loss
+        else:
+            out = self.output_at(y, u)
+        self.y = y
+        return out
 
     def _check(self, k: int):
         bad = ~np.isfinite(functools.reduce(np.add, self.y))
@@ -279,18 +767,39 @@ class _Batch:
                     self.failed[case] = (role, self.t0 + k * self.h)
 
     def row(self, k: int):
-        """The result columns of every case at t_k, as (columns, N)."""
+        """The result columns of every case at t_k, as (columns, N): those of COLUMNS, then
+        the remedies' (``feature_columns``)."""
         n, lines = self.n, self.lines
         t = self.t0 + k * self.h
-        obs = np.array(np.broadcast_arrays(*self.observe(self.y, t, (0.0, 0.0, 0.0))))
-        energy = lines.energy_in - lines.energy_out
-        return np.vstack((np.full((1, n), t), obs[:, :n], obs[:, n:], (energy[:n] + energy[n:])[None],
-                          (lines.delay_now[:n] * self.h)[None], (lines.delay_now[n:] * self.h)[None]))
+        y = self.y
+        obs = np.array(np.broadcast_arrays(*self.observe(y[:18], t, (0.0, 0.0, 0.0))))
+        remedies = self.remedies
+        if self.features:
+            obs[6] = obs[6] + y[24]                      # the tank's energy is stored too
+        if remedies is not None and remedies["coupling"] == "power":
+            energy = obs[8][:n] + obs[8][n:]              # ∫(P_master + P_slave) dt
+        else:
+            energy = lines.energy_in_transit
+        rows = [np.full((1, n), t), obs[:, :n], obs[:, n:], energy[None],
+                (lines.delay_now[:n] * self.h)[None], (lines.delay_now[n:] * self.h)[None]]
+        if remedies is not None:
+            if remedies["drift_compensation"] is not None:
+                rows.append(y[24][n:][None])
+            if remedies["network"] is not None:
+                rows.append(lines.counts_of(CHANNEL_COUNTS))
+        return np.vstack(rows)
 
 
-def _group_key(physics):
-    master, _, slave = physics
-    return (master.substeps, slave.substeps, type(master.model), type(slave.model))
+def batch_key(physics: CasePhysics):
+    """Cases that run in one batch share their substeps, kinds of model and remedies."""
+    master, slave, r = physics.master, physics.slave, physics.remedies
+    remedies = None if r is None else (r["network"] is not None, r["wave_sampling"], r["coupling"],
+                                       r["drift_compensation"] is not None)
+    return (master.substeps, slave.substeps, type(master.model), type(slave.model), remedies)
+
+
+def _columns(physics: CasePhysics) -> tuple:
+    return COLUMNS + (feature_columns(physics.remedies) if physics.remedies else ())
 
 
 def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STEP_SIZE,
@@ -304,8 +813,8 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     scenario : Scenario or str
         The task, or its name.
     cases : sequence of dict
-        One ``{"component.parameter": value}`` per case (FMU names; any real parameter of
-        the sides, the channel's delay, delay_profile, jitter and seed).
+        One ``{"component.parameter": value}`` per case (FMU names: any parameter of the
+        FMUs, the remedies' and the packet network's included).
     step_size : float
         Communication step h [s], the same for every case.
     stop_time : float, optional
@@ -320,15 +829,14 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
         Refuse runs of more steps than this.
     **features
         ``run_python``'s ``network``, ``wave_sampling``, ``drift_compensation`` and
-        ``coupling``: the batched engine cannot run them yet, and refuses any but their
-        defaults by name.
+        ``coupling``, for every case (a case's parameters may set them too).
 
     Returns
     -------
     list
-        Per case, in order: a :class:`Result` with the columns of ``run_python`` (its
-        ``data`` a view into the batch's arrays), or the :class:`InputError` saying why
-        that case failed (its state stopped being finite).
+        Per case, in order: a :class:`Result` with the columns of ``run_python``, the
+        remedies' included (its ``data`` a view into the batch's arrays), or the
+        :class:`InputError` saying why that case failed (its state stopped being finite).
 
     Raises
     ------
@@ -347,11 +855,9 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     """
     if algorithm != "jacobi":
         raise InputError(f"the batched engine runs the Jacobi order only, not {algorithm!r}")
-    for name, value in features.items():
+    for name in features:
         if name not in FEATURE_DEFAULTS:
             raise TypeError(f"run_batch() got an unexpected keyword argument {name!r}")
-        if value != FEATURE_DEFAULTS[name]:
-            raise InputError(f"the batched engine cannot run {name}={value!r} yet (run_python can)")
     scenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
     h = check_positive("step size", step_size)
     stop = check_non_negative("stop time", scenario.stop_time if stop_time is None else stop_time)
@@ -361,13 +867,12 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     every = recording_stride(output_interval, h)
     cases = [dict(c or {}) for c in cases]
     rows = len(range(0, n + 1, every)) + (n % every != 0)
-    if rows * len(COLUMNS) * 8 * len(cases) > MAX_MEMORY_BYTES:
-        raise InputError(f"{len(cases)} cases of {rows} rows would not fit in memory: run fewer at once "
-                         "or record less often (output_interval=)")
-    physics = [case_physics(scenario, c, h) for c in cases]
+    _check_memory(len(cases), rows, len(cases) * len(COLUMNS))         # before building anything
+    physics = [case_physics(scenario, c, h, **features) for c in cases]
+    _check_memory(len(cases), rows, sum(len(_columns(p)) for p in physics))
     groups = {}
     for i, p in enumerate(physics):
-        groups.setdefault(_group_key(p), []).append(i)
+        groups.setdefault(batch_key(p), []).append(i)
     outcomes = [None] * len(cases)
     for members in groups.values():
         done = _run_group([physics[i] for i in members], [cases[i] for i in members], scenario, h, n, every,
@@ -377,11 +882,20 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     return outcomes
 
 
+def _check_memory(cases: int, rows: int, columns: int) -> None:
+    """Refuse results of ``columns`` columns over all cases, ``rows`` rows each, that would
+    not fit in memory."""
+    if rows * columns * 8 > MAX_MEMORY_BYTES:
+        raise InputError(f"{cases} cases of {rows} rows would not fit in memory: run fewer at once "
+                         "or record less often (output_interval=)")
+
+
 def _run_group(physics, cases, scenario, h, n, every, progress):
     started = _time.perf_counter()
     batch = _Batch(physics, h, 0.0, n)
     recorded = [k for k in range(0, n + 1) if k % every == 0 or k == n]
-    data = np.empty((batch.n, len(recorded), len(COLUMNS)))      # case × rows × columns: a block a case
+    columns = _columns(physics[0])
+    data = np.empty((batch.n, len(recorded), len(columns)))      # case × rows × columns: a block a case
     bar = Progress(n, progress)
     wave = batch.first_waves()
     out = batch.lines.out
@@ -396,19 +910,17 @@ def _run_group(physics, cases, scenario, h, n, every, progress):
                 bar.update(k)
     bar.close()
     wall = _time.perf_counter() - started
-    return [_outcome(batch, i, data[i], case, p[1], scenario, h, n, every, wall)
+    return [_outcome(batch, i, data[i], columns, case, p.system, scenario, h, n, every, wall)
             for i, (case, p) in enumerate(zip(cases, physics))]
 
 
-def _outcome(batch, i, data, case, config, scenario, h, n, every, wall):
+def _outcome(batch, i, data, columns, case, system, scenario, h, n, every, wall):
     if i in batch.failed:
         role, t = batch.failed[i]
-        return InputError(f"the {role} side's state is no longer finite at t = {t:g} s "
-                          "(unstable parameters or too long a step?)")
-    system = teleop_system(scenario, channel=config)
+        return InputError(str(not_finite(role, t)))
     meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm="jacobi", h=h),
             "start_values": dict(case), "batch_size": batch.n, "step": h, "steps": n, "start_time": 0.0,
             "stop_time": n * h, "output_interval": every * h, "rows": len(data),
             "wall_time": wall / batch.n, "batch_wall_time": wall}
-    return Result(COLUMNS, data, meta)
+    return Result(columns, data, meta)
 

@@ -20,6 +20,7 @@ import numpy as np
 from channel import ChannelConfig, NetworkConfig
 from fmus.parameters import CHANNEL_COUNTS, build_channel, build_side
 from master_slave import Side
+from master_slave.side import NotFinite
 
 from ..description.scenarios import Scenario, get_scenario
 from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, SLAVE, System,
@@ -129,7 +130,10 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
                      output_interval=output_interval, progress=progress, out=out, max_steps=max_steps) as run:
         master, line, slave = build_physics(system, run.h)
         meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm=algorithm, h=run.h)}
-        _loop(run, master, line, slave, algorithm == "gauss-seidel", remedies)
+        try:
+            _loop(run, master, line, slave, algorithm == "gauss-seidel", remedies)
+        except NotFinite as err:        # the run stops there, as a co-simulation would, and says why
+            raise InputError(str(err)) from None
         return run.finish(meta)
 
 

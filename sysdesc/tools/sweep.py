@@ -374,23 +374,28 @@ def run_batch_cases(cases: list) -> list:
 
 def plan_tasks(cases: list, batch_size: int, workers: int) -> list:
     """The Dask tasks of a sweep: ``(function, argument)`` pairs. Batch-engine cases go in
-    batches of the same step, stop time and output interval (at most ``batch_size``, and
-    enough batches to keep ``workers`` busy); a case the batched engine cannot run is handed
-    to the FMU engine, alone, and its row says so."""
-    from ..run.batch import case_physics
+    batches that run as one (the same step, stop time and output interval, substeps, kinds
+    of model and remedies), of at most ``batch_size`` and of no more than an equal share of
+    the batched cases per worker; a case the batched engine cannot run is handed to the FMU
+    engine, alone, and its row says so."""
+    from ..run.batch import batch_key, case_physics
     tasks, groups = [], {}
     for case in cases:
         if case["engine"] != "batch":
             tasks.append((run_case, case))
             continue
         try:
-            case_physics(case["scenario"], case["parameters"], case["step"])
+            physics = case_physics(case["scenario"], case["parameters"], case["step"])
         except ParameterError as e:
             tasks.append((run_case, {**case, "ran_on": "fmu", "handed_over": str(e)}))
             continue
-        groups.setdefault((case["step"], case["stop_time"], case["output_interval"]), []).append(case)
+        # a task holds cases that run as one batch: the same step, stop time and output
+        # interval, and the same substeps, kinds of model and remedies
+        key = (case["step"], case["stop_time"], case["output_interval"], batch_key(physics))
+        groups.setdefault(key, []).append(case)
+    batched = sum(len(g) for g in groups.values())
+    size = max(1, min(batch_size, math.ceil(batched / max(1, workers))))
     for group in groups.values():
-        size = max(1, min(batch_size, math.ceil(len(group) / max(1, workers))))
         tasks += [(run_batch_cases, group[i:i + size]) for i in range(0, len(group), size)]
     return tasks
 
