@@ -50,9 +50,15 @@ RATE_WEIGHT = 0.1   # of the newest step in r̂: a memory of about ten steps
 STEP_TOLERANCE = 1e-9
 
 
+def nearest_steps(duration, h: float, floor=math.floor):
+    """The nearest whole number of steps of h [s] in a duration [s], halves up: floor(d/h + ½),
+    within STEP_TOLERANCE of a half taken as one. ``floor`` is numpy's for an array of durations."""
+    return floor(duration / h + 0.5 + STEP_TOLERANCE)
+
+
 def whole_steps(duration: float, h: float) -> int:
     """A duration [s] in whole steps of h [s]: the nearest, halves up."""
-    return int(math.floor(duration / h + 0.5 + STEP_TOLERANCE))
+    return int(nearest_steps(duration, h))
 
 
 def delay_steps(delay: float, h: float) -> int:

@@ -43,7 +43,7 @@ import numpy as np
 
 from channel import delay_steps
 from channel.delay import ConstantDelay
-from channel.line import delivery, due_index, next_rate, sample_energy
+from channel.line import delivery, due_index, nearest_steps, next_rate, sample_energy
 from channel.network import COUNTS as NETWORK_COUNTS
 from channel.network import arrival_step, credit_packet
 from fmus.parameters import CHANNEL_COUNTS, PAYLOAD_SUFFIXES, build_channel, build_side
@@ -74,7 +74,7 @@ ARRAY_OPS = types.SimpleNamespace(where=np.where, sin=np.sin, cos=np.cos, atan2=
                                   hypot=_elementwise(math.hypot))
 OBSERVED = len(Side.OBSERVED)               # columns of a side in a result
 PAYLOAD = len(PAYLOAD_SUFFIXES) - 1         # the values of Side.payload(): time, p_n, ∫f dt
-DELAY_CHUNK = 4096                          # steps of varying delays drawn at a time
+DELAY_CHUNK = 1024                          # steps of varying delays drawn at a time
 
 
 # -- a case's physics from its parameters -------------------------------------------------------
@@ -202,6 +202,12 @@ def _stacked_wrench(operators, environments):
     return _lanes_wrench([(slice(0, n), operators), (slice(n, 2 * n), environments)], 2 * n)
 
 
+def _delay_steps(delays, h: float):
+    """``channel.delay_steps`` of every delay [s] of a sequence (NaN gives garbage: mask it)."""
+    with np.errstate(invalid="ignore"):
+        return np.maximum(1, nearest_steps(np.asarray(delays, dtype=float), h, np.floor)).astype(np.int64)
+
+
 def _deliver(line, live) -> None:
     """What the lanes in ``live`` hand out (``channel.line.deliver`` on arrays), 0 on the
     others: the current sample, scaled by √r̂ and paid from the credit on a passive line,
@@ -263,7 +269,7 @@ class _Lines:
         steps = range(k + 1, min(k + DELAY_CHUNK, self.n_steps) + 1)
         self.delays = np.ones((len(self.models), DELAY_CHUNK), dtype=np.int64)
         for row, model in enumerate(self.models):
-            self.delays[row, :len(steps)] = [delay_steps(model(t0 + j * h), h) for j in steps]
+            self.delays[row, :len(steps)] = _delay_steps([model(t0 + j * h) for j in steps], h)
         self.chunk = k
         self._hold(int(self.delays.max(initial=1)))
 
@@ -388,12 +394,12 @@ class _Network:
         end = min(k + DELAY_CHUNK, self.n_steps)
         self.delays = np.full((len(self.drawn), DELAY_CHUNK), -1, dtype=np.int64)
         for row, (model, loss, period) in enumerate(self.models):
-            first = k + (-k) % period
-            for i in range(first, end, period):
-                delay = model(t0 + i * h)
-                lost = loss.lost() if loss is not None else False
-                if not (delay is None or delay != delay or lost):
-                    self.delays[row, i - k] = delay_steps(delay, h)
+            sent = range(k + (-k) % period, end, period)
+            # the line draws a packet's delay, then whether it is lost: two streams of their own
+            delays = [model(t0 + i * h) for i in sent]
+            lost = [loss.lost() for _ in sent] if loss is not None else [False] * len(sent)
+            raw = np.array([math.nan if d is None or x else d for d, x in zip(delays, lost)], dtype=float)
+            self.delays[row, np.array(sent, dtype=np.int64) - k] = np.where(np.isnan(raw), -1, _delay_steps(raw, h))
         self.chunk = k
         if len(self.drawn):
             self._grow(int(self.delays.max(initial=1)))
