@@ -79,6 +79,23 @@ def test_varying_delays_are_drawn_a_chunk_at_a_time(monkeypatch):
     assert lines.delays.shape == (2, batch.DELAY_CHUNK)     # an hour of steps, one chunk drawn
 
 
+def test_a_delay_longer_than_the_run_takes_no_more_memory_than_the_run():
+    """Samples and packets due after the run's last step are never delivered: the rings and
+    the packets' table hold the run's steps, not the delay's (1e5 s would be 10⁸ steps a
+    lane), and each case is still run_python's."""
+    import tracemalloc
+    cases = [{"channel.delay": 1e5}, {**NETWORK, "channel.delay": 1e5},
+             {**NETWORK, "channel.receiver": 1, "channel.playout_delay": 1e5}]
+    tracemalloc.start()            # it slows numpy's allocations down: a short run
+    out = run_batch("free_space", cases, stop_time=0.03, output_interval=EVERY)
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 20e6, peak
+    for case, result in zip(cases, out):
+        ref = sysdesc.run_python("free_space", stop_time=0.03, output_interval=EVERY, start_values=case)
+        assert largest_difference(result, ref) == 0.0, case
+
+
 def test_side_and_model_parameters_are_the_scalar_engines_too():
     """Any parameter of the FMUs, in one call: the IPC, the line's impedance, the arm, the
     models' values, and a model switched by its selector (its own batch)."""

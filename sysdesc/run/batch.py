@@ -275,8 +275,9 @@ class _Lines:
 
     def _hold(self, delay: int) -> None:
         """Make the rings hold samples of a delay of ``delay`` steps, keeping those they hold
-        (sample m of a ring of cap steps sits at m mod cap)."""
-        cap = delay + 1
+        (sample m of a ring of cap steps sits at m mod cap). A sample delayed past the run's
+        last step is never handed out: a ring of the run's steps holds every one."""
+        cap = min(delay, self.n_steps) + 1
         if cap <= self.cap:
             return
         ring, ring_e = np.zeros((3, cap, self.ring.shape[2])), np.zeros((cap, self.ring.shape[2]))
@@ -406,8 +407,9 @@ class _Network:
 
     def _grow(self, delay: int) -> None:
         """Make the table and the calendar hold packets of a delay (or a playout wait) of
-        ``delay`` steps, moving the packets they hold."""
-        cap = delay + 2
+        ``delay`` steps, moving the packets they hold. A packet due after the run's last step
+        never comes: a table of the run's steps holds every one, and it is not booked."""
+        cap = min(delay, self.n_steps) + 2
         if cap <= self.cap:
             return
         old = self.__dict__.copy() if self.cap else None
@@ -435,7 +437,7 @@ class _Network:
             if self.payloads is not None:
                 to_slave = ls[ls < self.n]
                 self.payloads[:, to_slave, m % cap] = old["payloads"][:, to_slave, slot]
-            waiting = ls[~old["arrived"][ls, slot]]
+            waiting = ls[~old["arrived"][ls, slot] & (old["arrival"][ls, slot] <= self.n_steps)]
             self._book(waiting, m % cap, self.arrival[waiting, m % cap])
 
     def _book(self, lanes, slot: int, arrival) -> None:
@@ -541,7 +543,8 @@ class _Network:
         if self.payloads is not None and payload is not None:
             to_slave = ls[ls < self.n]
             self.payloads[:, to_slave, slot] = payload[:, to_slave]
-        self._book(ls, slot, arrival)
+        due = arrival <= self.n_steps
+        self._book(ls[due], slot, arrival[due])
 
     def _receive(self, j: int):
         """The send step of the packet each lane's receiver takes up at step j, −1 none: the
