@@ -94,6 +94,9 @@ def test_a_delay_longer_than_the_run_takes_no_more_memory_than_the_run():
     for case, result in zip(cases, out):
         ref = sysdesc.run_python("free_space", stop_time=0.03, output_interval=EVERY, start_values=case)
         assert largest_difference(result, ref) == 0.0, case
+    # an hour of such packets on 300 cases would not fit: refused before the run, saying why
+    with pytest.raises(sysdesc.InputError, match=r"300 cases holding up to 3600002 steps .* GiB: run fewer"):
+        run_batch("free_space", [cases[1]] * 300, stop_time=3600.0, output_interval=10.0)
 
 
 def test_side_and_model_parameters_are_the_scalar_engines_too():

@@ -208,6 +208,14 @@ def _delay_steps(delays, h: float):
         return np.maximum(1, nearest_steps(np.asarray(delays, dtype=float), h, np.floor)).astype(np.int64)
 
 
+def _check_transit(lanes: int, steps: int, slot_bytes: int) -> None:
+    """Refuse to hold ``steps`` steps of samples on their way on every lane when that would
+    not fit in memory (a delay of as many steps as the run is long, on many cases)."""
+    if lanes * steps * slot_bytes > MAX_MEMORY_BYTES:
+        raise InputError(f"{lanes // 2} cases holding up to {steps} steps of samples on their way would need "
+                         f"{lanes * steps * slot_bytes / 2**30:.1f} GiB: run fewer at once, or shorter delays")
+
+
 def _deliver(line, live) -> None:
     """What the lanes in ``live`` hand out (``channel.line.deliver`` on arrays), 0 on the
     others: the current sample, scaled by √r̂ and paid from the credit on a passive line,
@@ -280,6 +288,7 @@ class _Lines:
         cap = min(delay, self.n_steps) + 1
         if cap <= self.cap:
             return
+        _check_transit(self.ring.shape[2], cap, (4 + (PAYLOAD if self.payloads is not None else 0)) * 8)
         ring, ring_e = np.zeros((3, cap, self.ring.shape[2])), np.zeros((cap, self.ring.shape[2]))
         payloads = np.zeros((PAYLOAD, cap, self.n)) if self.payloads is not None else None
         for m in range(max(0, self.k - self.cap), self.k):        # the samples taken so far that it keeps
@@ -412,6 +421,7 @@ class _Network:
         cap = min(delay, self.n_steps) + 2
         if cap <= self.cap:
             return
+        _check_transit(len(self.lane), cap, 10 * 8 + 1 + (PAYLOAD * 4 if self.payload_current is not None else 0))
         old = self.__dict__.copy() if self.cap else None
         lanes = len(self.lane)
         self.index = np.full((lanes, cap), -1, dtype=np.int64)      # the send step in the slot, −1 none
