@@ -251,8 +251,10 @@ class Side:
             else:
                 self.y, wave = self._advance(self.y, self.time, self.h / self.substeps, self.substeps,
                                              self.s_in, self.w_in)
-        except (ValueError, OverflowError):
+        except (ValueError, OverflowError) as err:
             # math's sin and cos refuse an infinite angle: the state ran away within the step
+            if str(err) not in MATH_ERRORS:
+                raise
             raise not_finite(self.role, self.t0 + (self.steps + 1) * self.h) from None
         self.steps += 1
         if not math.isfinite(sum(self.y)):      # a NaN or an infinity anywhere spoils the sum
@@ -436,6 +438,9 @@ class Side:
             self.offset = tuple(float(v) for v in r["offset"])
             self.payload_delay = float(r["payload_delay"])
             self.sampling_loss = float(r["sampling_loss"])
+
+
+MATH_ERRORS = ("math domain error", "math range error")    # what math says of an infinite argument
 
 
 class NotFinite(ValueError):
