@@ -246,6 +246,17 @@ def test_a_case_the_batch_cannot_run_goes_to_the_fmu_engine_and_says_so(monkeypa
     assert [[c["id"] for c in arg] for _, arg in tasks[1:]] == [["0", "2"], ["3"]]
 
 
+def test_a_batch_that_would_not_fit_fails_each_row_saying_why():
+    """An hour of packets delayed beyond the run on 300 cases would need hundreds of GiB: each
+    row of that batch holds the reason, and no run starts."""
+    from sysdesc.tools.sweep import run_batch_cases
+    common = {"scenario": "free_space", "engine": "batch", "step": 1e-3, "stop_time": 3600.0,
+              "output_interval": 10.0, "parameters": {"channel.network": 1, "channel.delay": 1e5}}
+    rows = run_batch_cases([{**common, "id": str(i), "values": {"i": i}} for i in range(300)])
+    assert len(rows) == 300 and all("GiB: run fewer at once" in r["error"] for r in rows)
+    assert all(r["pos_rmse"] is None for r in rows)
+
+
 def sweep_table(tmp_path):
     """A small sweep table written as run_sweep writes one: T × b, a delay of 0 among them."""
     rows = []

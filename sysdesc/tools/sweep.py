@@ -48,7 +48,7 @@ import numpy as np
 
 from ..description.scenarios import SCENARIOS
 from ..description.system import DEFAULT_STEP_SIZE, check_start_value, teleop_system
-from ..errors import ParameterError, SpecError
+from ..errors import InputError, ParameterError, SpecError
 from ..files import atomic_files, strict_json
 
 ENGINES = ("fmu", "python", "batch")
@@ -351,12 +351,16 @@ def _failed(row: dict, error) -> None:
 def run_batch_cases(cases: list) -> list:
     """Run cases of one scenario with the same step, stop time and output interval as one
     batch of the batched engine; return their rows (as :func:`run_case` does), each with
-    the metrics of its own run. A case that fails fails its own row."""
+    the metrics of its own run. A case that fails fails its own row; a batch that cannot run
+    as a whole (it would not fit in memory) fails each of its rows, saying why."""
     from ..run.batch import run_batch
     first = cases[0]
     start = time.perf_counter()
-    outcomes = run_batch(first["scenario"], [c["parameters"] for c in cases], step_size=first["step"],
-                         stop_time=first["stop_time"], output_interval=first["output_interval"])
+    try:
+        outcomes = run_batch(first["scenario"], [c["parameters"] for c in cases], step_size=first["step"],
+                             stop_time=first["stop_time"], output_interval=first["output_interval"])
+    except InputError as e:
+        outcomes = [e] * len(cases)
     wall = (time.perf_counter() - start) / len(cases)
     rows = []
     for case, outcome in zip(cases, outcomes):
