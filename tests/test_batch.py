@@ -212,6 +212,38 @@ def test_every_network_setting_is_the_scalar_engines_too(monkeypatch, remedy):
     assert out[5]["channel.lost_to_master"][-1] > 0 and out[7]["channel.lost_to_slave"][-1] == 100
 
 
+def test_a_burst_of_credits_sums_as_the_line_does_one_after_the_other():
+    """Packets arriving together on one lane are credited at once (add.accumulate over each
+    lane's gaps and energies): bit for bit what NetworkLine's credit_packet gives applied one
+    packet after the other, on floats, with gaps (lost packets) between some of them."""
+    from channel.line import select
+    from channel.network import credit_packet
+    from sysdesc.run import batch
+    net = batch._Network([batch.case_physics("free_space", NETWORK, 1e-3).network for _ in range(3)], 1e-3, 0.0,
+                         100)
+    rng = np.random.default_rng(5)
+    # energies over many orders of magnitude, so that any other order of the sums shows
+    sent = np.cumsum(rng.lognormal(-12.0, 4.0, (6, 40)), axis=1)       # energy sent before each packet
+    net.before[:, :40] = sent
+    net.energy[:, :40] = np.diff(sent, axis=1, append=sent[:, -1:] + 1e-4)
+    net.energy[:, ::7] *= 0.5                                          # some lost in between: gaps
+    net.index[:, :40] = np.arange(40)
+    net.credit[:] = rng.lognormal(-12.0, 4.0, 6)
+    net.seen[:] = sent[:, 0] * 0.5
+    start_credit, start_seen = net.credit.copy(), net.seen.copy()
+    # lanes 0 and 3 take bursts of 12 and 5, lane 4 one packet, rank by rank
+    lanes = np.array([0, 3, 4] + [0, 3] * 4 + [0] * 7)
+    slots = np.array([2, 10, 1] + [s for k in range(4) for s in (3 + k, 11 + k)] + list(range(7, 14)))
+    net._credit(lanes, slots)
+    for lane in (0, 3, 4):
+        credit, seen = float(start_credit[lane]), float(start_seen[lane])
+        for slot in slots[lanes == lane]:
+            credit, seen = credit_packet(credit, seen, float(net.before[lane, slot]), float(net.energy[lane, slot]),
+                                         select)
+        assert (net.credit[lane], net.seen[lane]) == (credit, seen), lane
+        assert net.credited[lane] == slots[lanes == lane][-1]
+
+
 def test_a_tank_that_would_be_overdrawn_takes_the_step_again_lane_by_lane(monkeypatch):
     """A strong correction from a nearly empty tank: the steps that would overdraw it are taken
     again with less gain on their own lanes, and each case is still run_python's."""

@@ -460,14 +460,51 @@ class _Network:
         self.next[lanes, slot] = -1
 
     def _credit(self, lanes, slots) -> None:
-        """Credit the packets in ``slots`` of ``lanes``, those newer than the last credited."""
-        index = self.index[lanes, slots]
-        newer = index > self.credited[lanes]
-        lanes, slots, index = lanes[newer], slots[newer], index[newer]
-        self.credit[lanes], self.seen[lanes] = credit_packet(self.credit[lanes], self.seen[lanes],
-                                                             self.before[lanes, slots], self.energy[lanes, slots],
-                                                             np.where)
-        self.credited[lanes] = index
+        """Credit the packets in ``slots`` of ``lanes`` (``NetworkLine._credit``), each lane's in
+        the order given, one after the other: the sums run in the order the line's run."""
+        if not len(lanes):
+            return
+        order = np.argsort(lanes, kind="stable")
+        lanes, slots = lanes[order], slots[order]
+        before, e = self.before[lanes, slots], self.energy[lanes, slots]
+        first = np.ones(len(lanes), dtype=bool)
+        first[1:] = lanes[1:] != lanes[:-1]
+        if first.all():                           # a packet a lane: the rule as it is
+            self.credit[lanes], self.seen[lanes] = credit_packet(self.credit[lanes], self.seen[lanes], before, e,
+                                                                 np.where)
+            self.credited[lanes] = self.index[lanes, slots]
+            return
+        # a burst: the total seen before a packet is the one after the packet before it, so the
+        # credit is the lane's credit plus, in order, each packet's gap (0 when none) and energy,
+        # summed left to right by add.accumulate (x + 0.0 is x: the credit is never −0.0)
+        seen = np.where(first, self.seen[lanes], np.concatenate(([0.0], before[:-1] + e[:-1])))
+        gap = np.where(before != seen, before - seen, 0.0)
+        starts = np.flatnonzero(first)
+        last = np.append(starts[1:], len(lanes)) - 1
+        row = np.cumsum(first) - 1
+        ordinal = np.arange(len(lanes)) - starts[row]
+        owners = lanes[starts]
+        terms = np.zeros((len(starts), 1 + 2 * (int(ordinal.max()) + 1)))
+        terms[:, 0] = self.credit[owners]
+        terms[row, 1 + 2 * ordinal], terms[row, 2 + 2 * ordinal] = gap, e
+        self.credit[owners] = np.add.accumulate(terms, axis=1)[:, -1]
+        self.seen[owners] = before[last] + e[last]
+        self.credited[owners] = self.index[lanes[last], slots[last]]
+
+    def _arrivals(self, j: int):
+        """(lanes, slots) of the packets that arrive at step j, taken off the calendar rank by
+        rank: each lane's in the order they were sent."""
+        key = j % self.cap
+        ls = np.flatnonzero(self.head[:, key] >= 0)
+        sl = self.head[ls, key]
+        self.head[:, key] = -1
+        found = [(ls, sl)]
+        while len(ls):
+            nxt = self.next[ls, sl]
+            more = nxt >= 0
+            ls, sl = ls[more], nxt[more]
+            found.append((ls, sl))
+        return np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found])
 
     # -- a step ------------------------------------------------------------------------------
     @property
@@ -561,29 +598,27 @@ class _Network:
         newest arrived (later than the one out), or the one whose playout time it is."""
         c = self.counts
         fresh = np.full(len(self.lane), -1, dtype=np.int64)
-        key = j % self.cap
-        slots = self.head[:, key].copy()
-        self.head[:, key] = -1
-        while True:
-            ls = np.flatnonzero(slots >= 0)
-            if not len(ls):
-                break
-            sl = slots[ls]
-            index = self.index[ls, sl]
-            playout = self.playout[ls]
-            late = playout & (self.arrival[ls, sl] > index + self.wait[ls])
-            # newest: a packet newer than the one out is credited and taken (the one it
-            # overtakes on arrival is late); an older one is late
-            newer = ~playout & (index > self.credited[ls])
-            c["late"][ls] += late | (~playout & ~newer) | (newer & (fresh[ls] >= 0))
-            credit = late | newer
-            self._credit(ls[credit], sl[credit])
-            fresh[ls[newer]] = index[newer]
-            self.arrived[ls[playout & ~late], sl[playout & ~late]] = True
-            done = ~(playout & ~late)
-            self.index[ls[done], sl[done]] = -1                 # popped: only the playout buffer keeps them
-            slots[ls] = self.next[ls, sl]
-        # playout: the packet sent D steps ago plays now, if it came in time
+        lanes, slots = self._arrivals(j)
+        if len(lanes):
+            index = self.index[lanes, slots]
+            playout = self.playout[lanes]
+            # a lane's arrivals come oldest first: one is newer than every packet credited
+            # before it exactly when it is newer than the last credited before this step
+            newer = index > self.credited[lanes]
+            late = playout & (self.arrival[lanes, slots] > index + self.wait[lanes])
+            # newest: a packet newer than the one out is credited and taken, and the one it
+            # overtakes on arrival is late; an older one is late
+            taken = ~playout & newer
+            np.add.at(c["late"], lanes, late | (~playout & ~newer) | taken)
+            c["late"][np.unique(lanes[taken])] -= 1
+            np.maximum.at(fresh, lanes[taken], index[taken])
+            credited = newer & (late | ~playout)
+            self._credit(lanes[credited], slots[credited])
+            waiting = playout & ~late                            # in the playout buffer
+            self.arrived[lanes[waiting], slots[waiting]] = True
+            self.index[lanes[~waiting], slots[~waiting]] = -1
+        # playout: the packet sent D steps ago plays now, if it came in time (it is newer
+        # than any credited: those were late, sent before it)
         play = j - self.wait
         ps = play % self.cap
         on = self.playout & (play >= 0) & (self.index[self.lane, ps] == play) & self.arrived[self.lane, ps]
