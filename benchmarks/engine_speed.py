@@ -26,13 +26,15 @@ from sysdesc import get_scenario, run_python, teleop_system
 from sysdesc.run.engine import build_physics
 
 ROOT = Path(__file__).resolve().parents[1]
-# the loop time per step [µs] of one run of free_space, in a process of its own
-LOOP = """
+# run_python of this tree or of an older revision's
+IMPORT_RUN_PYTHON = """
 try:
     from sysdesc import run_python
 except ImportError:                      # the layout before issue 9
     from sysdesc.engine import run_python
-run_python("free_space", stop_time=0.1)
+"""
+# the loop time per step [µs] of one run of free_space, in a process of its own
+LOOP = IMPORT_RUN_PYTHON + """run_python("free_space", stop_time=0.1)
 r = run_python("free_space")
 print(r.meta["wall_time"] / r.meta["steps"] * 1e6)
 """

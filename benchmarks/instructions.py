@@ -33,13 +33,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3
 
-ENGINE = """
-try:
-    from sysdesc import run_python
-except ImportError:                      # the layout before issue 9
-    from sysdesc.engine import run_python
-run_python("free_space", stop_time={stop})
-"""
+ENGINE = 'run_python("free_space", stop_time={stop})\n'    # after engine_speed.IMPORT_RUN_PYTHON
 FMU = """
 import sysdesc
 sysdesc.simulate(sysdesc.teleop_system("free_space", sysdesc.build_fmus()), stop_time={stop})
@@ -89,10 +83,11 @@ def main():
     with tempfile.TemporaryDirectory() as tmp:
         sys.path.insert(0, str(ROOT / "benchmarks"))
         from cosim_speed import build_trivial
-        from engine_speed import revision_env
+        from engine_speed import IMPORT_RUN_PYTHON, revision_env
+        engine = IMPORT_RUN_PYTHON + ENGINE
         trivial = str(build_trivial(Path(tmp)))
         counts = {
-            "in-process engine, a step": per_step(ENGINE, short, long, here),
+            "in-process engine, a step": per_step(engine, short, long, here),
             "FMU co-simulation, a step": per_step(FMU, short, long, here),
             "9 trivial FMU calls": per_step(FLOOR, short, long, here, benchmarks=str(ROOT / "benchmarks"),
                                             trivial=trivial),
@@ -101,7 +96,7 @@ def main():
         if args.against:
             old = Path(tmp) / "old"
             old.mkdir()
-            counts[f"in-process engine at {args.against}, a step"] = per_step(ENGINE, short, long,
+            counts[f"in-process engine at {args.against}, a step"] = per_step(engine, short, long,
                                                                              revision_env(args.against, str(old)))
     print(f"instructions (callgrind), free_space at h = 1 ms, {args.steps} steps between two lengths:")
     for name, n in counts.items():

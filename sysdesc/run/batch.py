@@ -229,7 +229,17 @@ def _deliver(line, live) -> None:
         line.out = np.where(live, c, 0.0)
 
 
-class _Lines:
+class _TwoWay:
+    """Lines to the slave on lanes 0..N−1, to the master on N..2N−1."""
+
+    @property
+    def energy_in_transit(self):
+        """Energy in transit of each case [J], both directions (``WaveChannel.energy``)."""
+        e = self.energy_in - self.energy_out
+        return e[:self.n] + e[self.n:]
+
+
+class _Lines(_TwoWay):
     """2N delay lines (to the slave for lanes 0..N−1, to the master for N..2N−1), stepped
     as ``channel.line.DelayLine`` steps one, with its rules on arrays. The samples not yet
     passed sit in a ring of as many steps as the longest delay, with the master's payloads
@@ -298,12 +308,6 @@ class _Lines:
         self.ring, self.ring_e, self.payloads, self.cap = ring, ring_e, payloads, cap
         self.flat = self.ring.reshape(3, -1)                  # a view: sample m of lane l at m·lanes + l
 
-    @property
-    def energy_in_transit(self):
-        """Energy in transit of each case [J], both directions (``WaveChannel.energy``)."""
-        e = self.energy_in - self.energy_out
-        return e[:self.n] + e[self.n:]
-
     def payload_out(self):
         """(payloads, valid): the payload of the sample each line to the slave holds (the
         sender's, as ``Side.payload`` gave it), and whether it has one yet."""
@@ -353,7 +357,7 @@ class _Lines:
         return self.out
 
 
-class _Network:
+class _Network(_TwoWay):
     """2N packet-network lines (to the slave for lanes 0..N−1, to the master for N..2N−1),
     stepped as ``channel.network.NetworkLine`` steps one, on arrays, with its rules
     (``credit_packet``, ``arrival_step``, and ``channel.line``'s ``sample_energy``,
@@ -507,12 +511,6 @@ class _Network:
         return np.concatenate([f[0] for f in found]), np.concatenate([f[1] for f in found])
 
     # -- a step ------------------------------------------------------------------------------
-    @property
-    def energy_in_transit(self):
-        """Energy in transit of each case [J], both directions (``WaveChannel.energy``)."""
-        e = self.energy_in - self.energy_out
-        return e[:self.n] + e[self.n:]
-
     def counts_of(self, names):
         """The packet counts ``names`` of the lines to the slave, then of those to the master,
         as (2·len(names), N)."""
@@ -641,20 +639,19 @@ def _lanes(value, lanes: slice):
 class _Part:
     """Lanes of a batch that run one generated step: its function on their constants."""
 
-    def __init__(self, lanes: slice, sides, make, wrench_groups, features):
-        self.lanes, self.substeps = lanes, sides[0].substeps
-        consts = [s._constants() for s in sides]
-        self.constants = {p: np.array([c[p] for c in consts]) for p in make.constants}
-        wrench = _lanes_wrench(wrench_groups, len(sides))
-        step = make(wrench, **self.constants)
+    def __init__(self, lanes: slice, side, constants: dict, make, wrench_groups, features: bool):
+        """side: the first of the part's sides (its substeps, coupling and role are theirs);
+        constants: every constant of the batch's lanes, by name (``Side._constants``)."""
+        k = {name: v[lanes] for name, v in constants.items()}
+        self.lanes, self.substeps = lanes, side.substeps
+        step = make(_lanes_wrench(wrench_groups, lanes.stop - lanes.start), **{p: k[p] for p in make.constants})
         self.advance = step if features else step[0]
-        if features:
-            port, out = feature_functions(sides[0].coupling, sides[0].role)
-            k = {name: np.array([c[name] for c in consts]) for name in consts[0]}
-            self.port, self.out = _bind(port, k, sin=np.sin), _bind(out, k)
+        port, out = feature_functions(side.coupling, side.role)
+        self.port, self.out = _bind(port, k, sin=np.sin), _bind(out, k)
 
     def output_at(self, y, u):
-        """What the lanes send from the states y holding the samples u (``Side._output_at``)."""
+        """What the lanes send from the states y holding the samples u (``Side._output_at``,
+        and ``Side.wave_out`` without the remedies: the same port and wave)."""
         return self.out(*self.port(*y[6:15], *u), *u)
 
 
@@ -673,19 +670,20 @@ class _Batch:
         self.features = masters[0].features
         ops, envs = [s.model for s in masters], [s.model for s in slaves]
         consts = [s._constants() for s in sides]
+        constants = {name: np.array([c[name] for c in consts]) for name in consts[0]}
         plain = _batched_make()
-        self.constants = {p: np.array([c[p] for c in consts]) for p in plain.constants}
-        _, self.observe = plain(_stacked_wrench(ops, envs), **self.constants)
+        _, self.observe = plain(_stacked_wrench(ops, envs), **{p: constants[p] for p in plain.constants})
         if self.features:
             makes = [_batched_make_ext(*feature_functions(s.coupling, s.role)) for s in (masters[0], slaves[0])]
         else:
             makes = [plain, plain]
         if makes[0] is makes[1] and masters[0].substeps == slaves[0].substeps:
-            self.parts = [_Part(slice(0, 2 * n), sides, makes[0], [(slice(0, n), ops), (slice(n, 2 * n), envs)],
-                                self.features)]
+            self.parts = [_Part(slice(0, 2 * n), masters[0], constants, makes[0],
+                                [(slice(0, n), ops), (slice(n, 2 * n), envs)], self.features)]
         else:
-            self.parts = [_Part(slice(0, n), masters, makes[0], [(slice(0, n), ops)], self.features),
-                          _Part(slice(n, 2 * n), slaves, makes[1], [(slice(0, n), envs)], self.features)]
+            self.parts = [_Part(slice(0, n), masters[0], constants, makes[0], [(slice(0, n), ops)], self.features),
+                          _Part(slice(n, 2 * n), slaves[0], constants, makes[1], [(slice(0, n), envs)],
+                                self.features)]
         self.y = [np.array(col) for col in zip(*(s.y for s in sides))]
         if physics[0].network is not None:
             self.lines = _Network([p.network for p in physics], h, t0, n_steps, payloads=self._compensated)
@@ -749,12 +747,7 @@ class _Batch:
 
     def first_waves(self):
         """The waves both sides send at t0 (nothing received yet), as ``Side.wave_out``."""
-        if self.features:
-            return np.array(self.output_at(self.y, (self.zero, self.zero, self.zero)))
-        c = self.constants
-        names = ("kvt", "kvo", "bvt", "bvo", "sbt", "sbo", "gt", "go", "sg", "ib")
-        return np.array(eq.sent_wave(*self.y[6:15], self.zero, self.zero, self.zero,
-                                     *(c[p] for p in names), np.sin))
+        return np.array(self.output_at(self.y, (self.zero, self.zero, self.zero)))
 
     def step(self, k: int, wave, line_out):
         """Step k: both sides from t_{k−1} holding what the lines delivered, the lines
@@ -767,7 +760,7 @@ class _Batch:
         else:
             self.y, sent = self._advance(self.y, t, s_in, (0.0, 0.0, 0.0))
         out = self.lines.advance(wave, self.payload)
-        if self.features and self.payload is not None:
+        if self.payload is not None:
             self.payload = self.master_payload(k)
         self._check(k)
         return np.array(sent), out
