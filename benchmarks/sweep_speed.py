@@ -4,17 +4,23 @@ and with the remedies and the packet network, its memory per case, and a 1000-ru
 sweep on a LocalCluster of 2 workers. A benchmark, not a test; every ratio is measured
 within this one run.
 
-    python benchmarks/sweep_speed.py [--stop-time 2] [--runs 4] [--repeat 3] [--no-sweep]
+    python benchmarks/sweep_speed.py [--stop-time 2] [--runs 4] [--repeat 3] [--no-sweep] [--against REV]
 
 Throughput is run-steps per second: cases × communication steps / wall time, free_space at
 h = 1 ms recorded every 5 ms (the batch counts its setup and per-case results). The sweep is
 examples/sweep_obstacle_batch.toml (T × b × wall stiffness, 10 values each, 6 s a run);
 its wall time counts the cluster's start and the metrics of every run.
+
+With ``--against REV`` the scalar engine of git revision REV is timed too, in a process of
+its own between the rounds, and the batch of N = 1000 is given against it (82202c1: the
+scalar engine before issue 13, the one its trial of a batched engine was measured against).
 """
 
 import argparse
 import os
 import statistics
+import subprocess
+import sys
 import tempfile
 import time
 import tracemalloc
@@ -40,6 +46,55 @@ def scalar_rate(stop, runs):
         sysdesc.run_python("free_space", stop_time=stop, output_interval=EVERY, start_values=c)
     wall = time.perf_counter() - start
     return runs / wall, runs * round(stop / H) / wall
+
+
+# scalar_rate in a process of its own, for a revision whose run_python may predate start values
+# (after engine_speed.IMPORT_RUN_PYTHON)
+SCALAR = """
+import sys, time
+stop, runs = float(sys.argv[1]), int(sys.argv[2])
+def run(delay):
+    try:
+        run_python("free_space", stop_time=stop, output_interval=0.005, start_values={"channel.delay": delay})
+    except TypeError:                    # before start values: a ChannelConfig of the old engine
+        from sysdesc.engine import ChannelConfig
+        run_python("free_space", stop_time=stop, output_interval=0.005, channel=ChannelConfig(delay=delay))
+run(0.1)
+delays = [0.01 + 0.19 * i / max(1, runs - 1) for i in range(runs)]
+start = time.perf_counter()
+for d in delays:
+    run(d)
+print(runs * round(stop / 1e-3) / (time.perf_counter() - start))
+"""
+
+
+def revision_rate(env, stop, runs, cwd):
+    """Steps per second of the scalar engine that ``env`` imports (``SCALAR``)."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from engine_speed import IMPORT_RUN_PYTHON
+    out = subprocess.run([sys.executable, "-c", IMPORT_RUN_PYTHON + SCALAR, str(stop), str(runs)], check=True,
+                         capture_output=True, text=True, env=env, cwd=cwd).stdout
+    return float(out.split()[-1])
+
+
+def against(rev, stop, runs, repeat):
+    """Median ratios of a batch of 1000 to this tree's scalar engine and to revision ``rev``'s,
+    each round: this tree's scalar, rev's, the batch, this tree's, rev's again."""
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    from engine_speed import revision_env
+    here_env = dict(os.environ, PYTHONPATH=str(ROOT))
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "rev"
+        folder.mkdir()
+        then_env = revision_env(rev, str(folder))
+        rows = []
+        for _ in range(repeat):
+            here, then = revision_rate(here_env, stop, runs, tmp), revision_rate(then_env, stop, runs, tmp)
+            _, steps = batch_rate(stop, 1000)
+            here2, then2 = revision_rate(here_env, stop, runs, tmp), revision_rate(then_env, stop, runs, tmp)
+            rows.append((0.5 * (here + here2), 0.5 * (then + then2), steps))
+    here, then, steps = (statistics.median(v) for v in zip(*rows))
+    return here, then, steps
 
 
 def fmu_rate(stop, runs):
@@ -109,10 +164,17 @@ def main():
     ap.add_argument("--runs", type=int, default=4, help="runs of the scalar and FMU engines in a measurement")
     ap.add_argument("--repeat", type=int, default=3, help="interleaved rounds")
     ap.add_argument("--no-sweep", action="store_true", help="skip the 1000-run sweep")
+    ap.add_argument("--against", metavar="REV", help="also the batch against the scalar engine of this git revision")
     args = ap.parse_args()
     stop = args.stop_time
     sysdesc.run_python("free_space", stop_time=0.01)                # imports, the generated step
     run_batch("free_space", cases(2), stop_time=0.01)
+    if args.against:
+        here, then, steps = against(args.against, stop, args.runs, args.repeat)
+        print(f"batch of N = 1000 against the scalar engine, each in a process of its own, medians of "
+              f"{args.repeat} rounds: {steps:.0f} run-steps/s; this tree's scalar engine {here:.0f} steps/s "
+              f"({steps / here:.1f}x), {args.against}'s {then:.0f} steps/s ({steps / then:.1f}x)")
+        return
     print(f"free_space, {stop:g} s a run at h = 1 ms, {os.cpu_count()} cores, one process, "
           f"medians of {args.repeat} interleaved rounds:")
     # the machine's speed drifts by a quarter from minute to minute: each batch is measured

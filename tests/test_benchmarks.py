@@ -3,7 +3,9 @@ FMI-floor measurement broke once when the channel's step took payloads). Tiny ru
 timing asserted."""
 
 import importlib.util
+import os
 import shutil
+import subprocess
 from pathlib import Path
 
 import pytest
@@ -64,3 +66,16 @@ def test_instruction_counts_grow_with_the_work_done():
     does not by at least four instructions an integer (load, add, count, branch)."""
     count = load("instructions").instructions
     assert count("total = sum(range(200_000))") - count("total = 0") >= 4 * 200_000
+
+
+def test_the_sweep_benchmark_times_an_older_scalar_engine(tmp_path):
+    """--against REV: the scalar engine of this tree and of 82202c1 (whose run_python takes a
+    ChannelConfig, not start values) each run in a process of their own."""
+    have = subprocess.run(["git", "-C", str(ROOT), "cat-file", "-e", "82202c1^{commit}"], capture_output=True)
+    if have.returncode != 0:
+        pytest.skip("82202c1 is not in this clone's history")
+    sweep, revision_env = load("sweep_speed"), load("engine_speed").revision_env
+    folder = tmp_path / "rev"
+    folder.mkdir()
+    for env in (dict(os.environ, PYTHONPATH=str(ROOT)), revision_env("82202c1", str(folder))):
+        assert sweep.revision_rate(env, 0.01, 1, tmp_path) > 0
