@@ -12,6 +12,27 @@ import random
 from dataclasses import dataclass, field
 
 DEFAULT_DELAY = 0.2   # one-way delay of the paper's experiments [s] (MODEL.md §5)
+# rows of a delay profile or trace: over three minutes of a 1 kHz log, tens of MB in memory;
+# a larger table would take minutes to check and copy into every result's metadata
+MAX_TABLE_ROWS = 200_000
+
+
+def check_table_rows(n: int, what: str) -> None:
+    """ValueError when a table of ``what`` has more than MAX_TABLE_ROWS rows."""
+    if n > MAX_TABLE_ROWS:
+        raise ValueError(f"{what} has more than {MAX_TABLE_ROWS} rows, the limit")
+
+
+def is_header(cells) -> bool:
+    """Whether a table's first row is a header: none of its cells is a number (a row that
+    is partly numbers is a malformed row, not a header)."""
+    for cell in cells:
+        try:
+            float(cell)
+        except ValueError:
+            continue
+        return False
+    return True
 
 
 @dataclass
@@ -46,6 +67,7 @@ class ProfileDelay:
         self.delays = tuple(float(v) for v in self.delays)
         if len(self.times) == 0 or len(self.times) != len(self.delays):
             raise ValueError("a delay profile needs as many times as delays, at least one")
+        check_table_rows(len(self.times), "a delay profile")
         if not all(math.isfinite(v) for v in self.times + self.delays):
             raise ValueError("a delay profile must hold finite numbers")
         if any(b <= a for a, b in zip(self.times, self.times[1:])):

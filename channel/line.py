@@ -50,10 +50,15 @@ RATE_WEIGHT = 0.1   # of the newest step in r̂: a memory of about ten steps
 STEP_TOLERANCE = 1e-9
 
 
-def nearest_steps(duration, h: float, floor=math.floor):
+# steps beyond any run: a longer duration (1e308 s) counts as this many, not as an overflow
+MAX_COUNT = 2 ** 62
+
+
+def nearest_steps(duration, h: float, floor=math.floor, minimum=min):
     """The nearest whole number of steps of h [s] in a duration [s], halves up: floor(d/h + ½),
-    within STEP_TOLERANCE of a half taken as one. ``floor`` is numpy's for an array of durations."""
-    return floor(duration / h + 0.5 + STEP_TOLERANCE)
+    within STEP_TOLERANCE of a half taken as one, and at most MAX_COUNT. ``floor`` and
+    ``minimum`` are numpy's for an array of durations."""
+    return floor(minimum(duration, MAX_COUNT * h) / h + 0.5 + STEP_TOLERANCE)
 
 
 def whole_steps(duration: float, h: float) -> int:

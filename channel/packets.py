@@ -20,7 +20,7 @@ import csv
 import math
 import random
 
-from .delay import ConstantDelay
+from .delay import ConstantDelay, check_table_rows, is_header
 
 
 def random_stream(seed) -> random.Random:
@@ -170,6 +170,7 @@ class TraceDelay:
         self.source = source
         if not self.times or len(self.times) != len(self.delays):
             raise ValueError(f"{source}: a delay trace needs as many send times as delays, at least one")
+        check_table_rows(len(self.times), source)
         for i, (t, d) in enumerate(zip(self.times, self.delays)):
             if not (math.isfinite(t) and t >= 0.0):
                 raise ValueError(f"{source}: row {i + 1}: send time {t!r} must be finite and ≥ 0")
@@ -210,7 +211,7 @@ def read_delay_trace(path) -> TraceDelay:
     """
     times, delays = [], []
     first = True                                        # the first row that is neither blank nor comment
-    with open(path, newline="") as f:
+    with open(path, newline="", encoding="utf-8-sig") as f:   # a byte-order mark is no part of a cell
         for lineno, row in enumerate(csv.reader(f), start=1):
             where = f"{path}:{lineno}"
             if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
@@ -218,11 +219,12 @@ def read_delay_trace(path) -> TraceDelay:
             if len(row) > 2:
                 raise ValueError(f"{where}: expected 'send_time,delay', got {len(row)} fields")
             header, first = first, False
+            if header and is_header(row):
+                continue
+            check_table_rows(len(times) + 1, str(path))
             try:
                 t = float(row[0])
             except ValueError:
-                if header:
-                    continue
                 raise ValueError(f"{where}: send time {row[0].strip()!r} is not a number") from None
             text = row[1].strip() if len(row) > 1 else ""
             try:

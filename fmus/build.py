@@ -66,7 +66,15 @@ def is_current(out_dir: str | os.PathLike = DEFAULT_DIR) -> bool:
         info = json.loads((out / INFO).read_text())
     except (OSError, ValueError):
         return False
-    return info.get("digest") == source_digest() and all(p.is_file() for p in fmu_paths(out).values())
+    paths = fmu_paths(out)
+    # the FMUs' own digests too: a file damaged or replaced since the build is not current
+    files = info.get("sha256") or {}
+    return (info.get("digest") == source_digest()
+            and all(p.is_file() and files.get(name) == _file_digest(p) for name, p in paths.items()))
+
+
+def _file_digest(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def _replace_atomically(path: Path, data: bytes) -> None:
@@ -124,7 +132,8 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
             del sys.modules[mod]
     sys.path[:] = path_before
     info = {"digest": digest, "pythonfmu": _pythonfmu_version(), "bundle": bundle,
-            "fmus": {name: p.name for name, p in paths.items()}}
+            "fmus": {name: p.name for name, p in paths.items()},
+            "sha256": {name: _file_digest(p) for name, p in paths.items()}}
     # written last: a build another process interrupts is never taken for current
     _replace_atomically(out / INFO, (json.dumps(info, indent=2) + "\n").encode())
     return paths

@@ -32,7 +32,6 @@ UNITS = {
 }
 
 DEFAULT_STEP = 1e-3            # communication step [s] until the first doStep gives one
-MAX_SUBSTEPS = 1_000_000       # RK4 substeps one doStep may take: more is refused, not run for hours
 MAX_PLANS = 32                 # lists of value references an instance remembers (get_real, set_real)
 
 # an FMU's bundled sources may be deleted before its first side is built (see there)
@@ -452,10 +451,10 @@ class TeleopSlave(Fmi2Slave):
     def _first_of_size(self, step_size) -> bool:
         """The last checks of a new step size (the substeps it takes), then the first step
         fixes the communication step."""
-        substeps = math.ceil(step_size / self.max_step())
-        if substeps > MAX_SUBSTEPS:
-            return self.fail(f"doStep refused: a step of {step_size:g} s needs {substeps:.3g} RK4 substeps of "
-                             f"at most {self.max_step():g} s; the limit is {MAX_SUBSTEPS:g}")
+        try:
+            P.master_slave.side.substeps_of(step_size, self.max_step())
+        except ValueError as err:
+            return self.fail(f"doStep refused: {err}")
         if self._h is None:
             if same_step(step_size, DEFAULT_STEP):
                 self._h = DEFAULT_STEP

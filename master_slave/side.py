@@ -103,7 +103,7 @@ class Side:
         self.b = float(b)
         self.h = float(h)
         self.t0 = float(t0)
-        self.substeps = max(1, math.ceil(self.h / max_internal_step - STEP_TOLERANCE))
+        self.substeps = substeps_of(self.h, max_internal_step)
         n = self.arm.n
         if len(q0) != n:
             raise ValueError(f"q0 needs {n} joint angles")
@@ -445,6 +445,26 @@ MATH_ERRORS = ("math domain error", "math range error")    # what math says of a
 
 class NotFinite(ValueError):
     """A side's state is no longer finite: its parameters are unstable, or the step too long."""
+
+
+MAX_SUBSTEPS = 1_000_000      # RK4 substeps a communication step may take: more is refused, not run for hours
+
+
+def substeps_of(h: float, max_internal_step: float) -> int:
+    """The RK4 substeps of a communication step h [s] that keep each at most
+    ``max_internal_step`` [s] (MODEL §9): at least one.
+
+    Raises
+    ------
+    ValueError
+        When that is more than MAX_SUBSTEPS (a step that would run for hours, or a count
+        beyond any integer).
+    """
+    ratio = h / max_internal_step
+    if not ratio <= MAX_SUBSTEPS:
+        raise ValueError(f"a step of {h:g} s needs {ratio:.3g} RK4 substeps of at most {max_internal_step:g} s; "
+                         f"the limit is {MAX_SUBSTEPS:g}")
+    return max(1, math.ceil(ratio - STEP_TOLERANCE))
 
 
 def not_finite(role: str, t: float) -> NotFinite:

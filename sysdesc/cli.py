@@ -365,7 +365,7 @@ def _check_channel_options(args) -> None:
 def _fmus(args) -> tuple[dict, Path]:
     """The FMUs of a run: those in --fmu-dir (as `teleop build` wrote them), or the cache's."""
     from fmus.build import build_fmus, fmu_dir, fmu_paths
-    if args.fmu_dir is None:
+    if getattr(args, "fmu_dir", None) is None:           # `teleop ssp` has no --fmu-dir
         try:
             return build_fmus(fmu_dir()), fmu_dir() / "unzipped"
         except OSError as e:
@@ -428,8 +428,7 @@ def cmd_scenarios(args: argparse.Namespace) -> int:
 
 def cmd_params(args: argparse.Namespace) -> int:
     from .description.system import FMU_NAMES, parameter_table
-    from fmus.build import build_fmus, fmu_dir, fmu_paths
-    fmus = fmu_paths(args.fmu_dir) if args.fmu_dir else build_fmus(fmu_dir())
+    fmus, _ = _fmus(args)
     lines = []
     for comp in ([args.component] if args.component else list(FMU_NAMES)):
         lines.append(f"{comp} ({FMU_NAMES[comp]}.fmu):")
@@ -441,7 +440,7 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 
 def cmd_ssp(args: argparse.Namespace) -> int:
-    from . import build_fmus, fmu_dir, teleop_system, write_ssp
+    from . import teleop_system, write_ssp
     if args.scenario not in SCENARIOS:
         raise UsageError(f"unknown scenario {args.scenario!r}; choose one of {', '.join(SCENARIOS)}")
     _check_time("--step", args.step, positive=True)
@@ -449,7 +448,7 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     config = _channel_config(args)
     remedies = _remedies(args, config)
     _check_channel_options(args)
-    system = teleop_system(args.scenario, build_fmus(fmu_dir()), None if "network" in remedies else config,
+    system = teleop_system(args.scenario, _fmus(args)[0], None if "network" in remedies else config,
                            {**_channel_start_values(config, args), **_start_values(args.set)}, **remedies)
     write_ssp(system, out, step=args.step or DEFAULT_STEP)
     _report(f"wrote {out}: {args.scenario}, {len(system.components)} components, "

@@ -87,6 +87,15 @@ def test_build_is_skipped_when_current(fmus, tmp_path):
         (stale / p.name).write_bytes(p.read_bytes())
     (stale / "build-info.json").write_text(json.dumps({**info, "digest": "0" * 64}))
     assert not is_current(stale)
+    # so does an FMU damaged since the build: `teleop build` used to call it up to date
+    damaged = tmp_path / "damaged"
+    damaged.mkdir()
+    for p in fmus.values():
+        (damaged / p.name).write_bytes(p.read_bytes())
+    (damaged / "build-info.json").write_text(json.dumps(info))
+    assert is_current(damaged)
+    (damaged / "MasterSide.fmu").write_bytes(b"junk")
+    assert not is_current(damaged)
 
 
 def test_master_alone_under_an_external_wrench(fmus):

@@ -254,13 +254,15 @@ def teleop_system(scenario: Scenario | str, fmus: dict[str, Path] | None = None,
     components = [Component(MASTER, fmu(MASTER), side_parameters(scenario, MASTER)),
                   Component(CHANNEL, fmu(CHANNEL), channel_parameters(channel or ChannelConfig())),
                   Component(SLAVE, fmu(SLAVE), side_parameters(scenario, SLAVE))]
-    for comp in components:
-        comp.parameters.update(remedies.get(comp.name, {}))
     outputs = {name: tuple(name.split(".", 1)) for name in COLUMNS[1:]}
     connections = wave_connections()
     if SLAVE in remedies and "drift_compensation" in remedies[SLAVE]:
         connections += payload_connections()
     system = System(components, connections, outputs, 0.0, scenario.stop_time, scenario.name)
+    # the remedies' settings are checked as start values are: a send period beyond a 32-bit
+    # Integer is refused here as the FMU would refuse it, not run by the in-process engine alone
+    system.with_start_values({f"{role}.{name}": value for role, values in remedies.items()
+                              for name, value in values.items()})
     system.with_start_values(start_values)
     complete_remedies(system)
     return system
@@ -474,23 +476,29 @@ def read_delay_profile(path: str | os.PathLike) -> tuple:
     import csv
 
     from channel import ProfileDelay
+    from channel.delay import check_table_rows, is_header
     p = Path(path)
     if not p.is_file():
         raise InputError(f"no such file {str(p)!r}")
     rows = []
     try:
-        with open(p, newline="", encoding="utf-8") as f:
+        # utf-8-sig: a byte-order mark (as spreadsheets write) is no part of the first cell
+        with open(p, newline="", encoding="utf-8-sig") as f:
             for line_no, rec in enumerate(csv.reader(f), 1):
                 if not rec or all(not c.strip() for c in rec):
+                    continue
+                if line_no == 1 and is_header(rec):
                     continue
                 try:
                     if len(rec) != 2:
                         raise ValueError
                     t, d = (float(c) for c in rec)
                 except ValueError:
-                    if line_no == 1 and not rows:
-                        continue        # a header
                     raise InputError(f"{p}:{line_no}: expected two numbers, time and delay") from None
+                try:
+                    check_table_rows(len(rows) + 1, str(p))
+                except ValueError as e:
+                    raise InputError(str(e)) from None
                 rows.append((t, d))
     except (UnicodeDecodeError, csv.Error) as e:
         raise InputError(f"{p}: not a CSV text file ({type(e).__name__})") from None

@@ -205,7 +205,7 @@ def _stacked_wrench(operators, environments):
 def _delay_steps(delays, h: float):
     """``channel.delay_steps`` of every delay [s] of a sequence (NaN gives garbage: mask it)."""
     with np.errstate(invalid="ignore"):
-        return np.maximum(1, nearest_steps(np.asarray(delays, dtype=float), h, np.floor)).astype(np.int64)
+        return np.maximum(1, nearest_steps(np.asarray(delays, dtype=float), h, np.floor, np.minimum)).astype(np.int64)
 
 
 def _check_transit(lanes: int, steps: int, slot_bytes: int) -> None:

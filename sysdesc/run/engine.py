@@ -128,7 +128,10 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
     columns = COLUMNS + (feature_columns(remedies) if remedies else ())
     with RunScaffold(columns, step_size=step_size, start_time=system.start_time, stop_time=stop,
                      output_interval=output_interval, progress=progress, out=out, max_steps=max_steps) as run:
-        master, line, slave = build_physics(system, run.h)
+        try:
+            master, line, slave = build_physics(system, run.h)
+        except ValueError as err:        # what the physics refuses of this step (its substeps)
+            raise InputError(str(err)) from None
         meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm=algorithm, h=run.h)}
         try:
             _loop(run, master, line, slave, algorithm == "gauss-seidel", remedies)

@@ -52,8 +52,13 @@ def check_non_negative(name: str, value: object) -> float:
 
 def number_of_steps(span: float, h: float) -> int:
     """Communication steps of h [s] to cover ``span`` [s]: the last point is the first
-    t_k ≥ t0 + span."""
-    return max(0, math.ceil(span / h - STEP_TOLERANCE))
+    t_k ≥ t0 + span, at least one step for any span > 0 (a step far longer than the run
+    takes one, not none). A count beyond any run (span/h overflowing to infinity) is
+    given as 2⁶³, for the caller's limit on steps to refuse."""
+    ratio = span / h
+    if ratio > 2.0 ** 63:
+        return 2 ** 63
+    return max(1 if span > 0.0 else 0, math.ceil(ratio - STEP_TOLERANCE))
 
 
 def recording_stride(output_interval: float | None, h: float) -> int:

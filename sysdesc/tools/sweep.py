@@ -49,7 +49,7 @@ import numpy as np
 from ..description.scenarios import SCENARIOS
 from ..description.system import DEFAULT_STEP_SIZE, check_start_value, teleop_system
 from ..errors import InputError, ParameterError, SpecError
-from ..files import atomic_files, strict_json
+from ..files import atomic_files, strict_json, writable_target
 
 ENGINES = ("fmu", "python", "batch")
 DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one Dask task)
@@ -459,15 +459,7 @@ def load_results(out, unreadable: list | None = None):
     """
     import pandas as pd
     out = Path(out)
-    frames = []
-    if out.is_file():
-        try:
-            frames.append(pd.read_parquet(out) if out.suffix != ".csv"
-                          else pd.read_csv(out, keep_default_na=False, na_values=[""]))
-        except Exception as e:
-            raise SpecError(f"{out}: not a table of results ({type(e).__name__}); remove it or choose another --out") from None
-        if len(frames[0]) and "id" not in frames[0]:
-            raise SpecError(f"{out}: not a table of sweep results (no column 'id')")
+    frames = [_read_table(out)] if out.is_file() else []
     parts = _parts(out)
     if parts.is_dir():
         rows, bad = _read_parts(parts)
@@ -481,6 +473,31 @@ def load_results(out, unreadable: list | None = None):
     if "error" in table:
         table["error"] = table["error"].astype(object).where(table["error"].notna(), "").astype(str)
     return table.drop_duplicates("id", keep="last").reset_index(drop=True)
+
+
+def _read_table(out: Path):
+    """The table of a sweep written before; SpecError when ``out`` holds something else (a
+    file without the column 'id' is no sweep's, even with no rows: it is not replaced)."""
+    import pandas as pd
+    try:
+        table = pd.read_parquet(out) if out.suffix != ".csv" else pd.read_csv(out, keep_default_na=False,
+                                                                              na_values=[""])
+    except Exception as e:
+        raise SpecError(f"{out}: not a table of results ({type(e).__name__}); remove it or choose another --out") from None
+    if "id" not in table:
+        raise SpecError(f"{out}: not a table of sweep results (no column 'id'); remove it or choose another --out")
+    return table
+
+
+def _check_out(out: Path) -> None:
+    """What would stop the table being written, found before the first run: a folder or a
+    device in its place, or a file that is no sweep's table."""
+    try:
+        writable_target(out)
+    except InputError as e:
+        raise SpecError(f"--out: {e}") from None
+    if out.is_file():
+        _read_table(out)
 
 
 def _write_part(parts: Path, row: dict):
@@ -534,20 +551,25 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     if not folder.is_dir():
         raise SpecError(f"--out: folder {str(folder)!r} does not exist")
     check_spec(spec)
+    _check_out(out)
     parts = _parts(out)
     parts.mkdir(exist_ok=True)
-    with _locked(parts, out):
-        todo, redone = _todo(spec, out, parts)
-        tasks = plan_tasks(todo, spec["batch_size"], workers)
-        if any(fn is run_case and c.get("ran_on", c["engine"]) == "fmu" for fn, c in tasks):
-            from fmus.build import build_fmus, fmu_dir
-            build_fmus(fmu_dir())           # once, before the workers look for them
-        if tasks:
-            _run_on_dask(tasks, len(todo), parts, scheduler, workers, progress)
-        table = _finish_table(spec, out)
-        for p in parts.glob("*.json"):
-            p.unlink()
-    parts.rmdir()
+    try:
+        with _locked(parts, out):
+            todo, redone = _todo(spec, out, parts)
+            tasks = plan_tasks(todo, spec["batch_size"], workers)
+            if any(fn is run_case and c.get("ran_on", c["engine"]) == "fmu" for fn, c in tasks):
+                from fmus.build import build_fmus, fmu_dir
+                build_fmus(fmu_dir())           # once, before the workers look for them
+            if tasks:
+                _run_on_dask(tasks, len(todo), parts, scheduler, workers, progress)
+            table = _finish_table(spec, out)
+            for p in parts.glob("*.json"):
+                p.unlink()
+    finally:
+        # the finished runs stay for the next attempt to resume from; an empty folder goes
+        if not any(parts.iterdir()):
+            parts.rmdir()
     failed = table[table["error"] != ""] if "error" in table else table.iloc[:0]
     return {"runs": len(spec["runs"]), "ran": len(todo), "skipped": len(spec["runs"]) - len(todo),
             "failed": len(failed), "failures": [{n: row[n] for n in spec["names"] if n in row} for _, row
@@ -567,8 +589,10 @@ def _locked(parts: Path, out: Path):
         except OSError:
             raise SpecError(f"--out {out}: in use by another sweep (it holds {lock}); wait for it "
                             "or choose another --out") from None
-        yield
-        lock.unlink(missing_ok=True)
+        try:
+            yield
+        finally:
+            lock.unlink(missing_ok=True)
     finally:
         os.close(fd)
 

@@ -1,0 +1,95 @@
+"""Numbers at the ends of the floats: steps, stops, delays and intervals of 1e308 s or of
+5e-324 s, and steps that need more RK4 substeps than a run should take. Each is either run
+as the rules say or refused in one line naming it, on every engine; none overflows."""
+
+import math
+
+import pytest
+
+from channel import DelayLine, delay_steps
+from channel.delay import ConstantDelay
+from master_slave.side import MAX_SUBSTEPS, substeps_of
+from sysdesc import InputError, run_python
+from sysdesc.cli import main
+from sysdesc.run.batch import run_batch
+from sysdesc.run.scaffold import MAX_STEPS, number_of_steps
+
+
+@pytest.fixture(autouse=True)
+def fmu_cache(fmus, monkeypatch):
+    monkeypatch.setenv("TELEOP_FMU_CACHE", str(fmus["MasterSide"].parent))
+
+
+def test_a_step_longer_than_the_run_takes_one_step_not_none():
+    """The last point is the first t_k ≥ stop: with h = 1e10 s and a stop of 6 s that is t_1."""
+    assert number_of_steps(6.0, 1e10) == 1
+    assert number_of_steps(6.0, 1e308) == 1
+    assert number_of_steps(0.0, 1e-3) == 0
+    assert number_of_steps(0.3, 0.1) == 3              # 2.9999999999999996 within the tolerance
+
+
+def test_a_count_of_steps_beyond_any_float_is_refused_by_the_limit():
+    """6 s / 5e-324 s overflows a float: it is counted as more steps than the limit allows."""
+    assert number_of_steps(6.0, 5e-324) > MAX_STEPS
+    assert number_of_steps(1e308, 1e-3) > MAX_STEPS
+    with pytest.raises(InputError, match="more than the limit"):
+        run_python("free_space", step_size=5e-324)
+
+
+def test_substeps_are_counted_or_refused():
+    assert substeps_of(1e-3, 1e-3) == 1
+    assert substeps_of(2.5e-3, 1e-3) == 3
+    assert substeps_of(1e10, math.inf) == 1           # the channel: no internal step
+    assert substeps_of(MAX_SUBSTEPS * 1e-3, 1e-3) == MAX_SUBSTEPS
+    for h, step in ((1e6, 1e-3), (1e-3, 1e-12), (1e308, 1e-3)):
+        with pytest.raises(ValueError, match="RK4 substeps"):
+            substeps_of(h, step)
+
+
+@pytest.mark.parametrize("argv", [["--step", "1e6"], ["--set", "master.max_internal_step=1e-12"]])
+@pytest.mark.parametrize("engine", ["python", "fmu"])
+def test_a_step_of_a_billion_substeps_is_refused_not_run(tmp_path, monkeypatch, capsys, argv, engine):
+    """The in-process engine ran these for hours; the FMU refused them. Both refuse them now,
+    for the same reason, and write nothing."""
+    monkeypatch.chdir(tmp_path)
+    code = main(["run", "free_space", "--engine", engine, "--stop-time", "0.2", *argv])
+    err = capsys.readouterr().err
+    assert code != 0 and "1e+09 RK4 substeps" in err and "Traceback" not in err, err
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_delay_beyond_any_run_delivers_nothing():
+    """A delay of 1e308 s counts as 2⁶² steps (it used to overflow): nothing arrives within a
+    run, so the line hands out zeros and keeps every sample's energy in transit."""
+    assert delay_steps(1e308, 1e-3) == 2 ** 62
+    assert delay_steps(1e308, 5e-324) == 2 ** 62
+    assert delay_steps(0.0105, 1e-3) == 11              # halves up, as before
+    line = DelayLine(ConstantDelay(1e308), 1e-3)
+    for _ in range(100):
+        assert line.advance((1.0, 2.0, 3.0)) == (0.0, 0.0, 0.0)
+    assert line.energy == pytest.approx(100 * 0.5 * 1e-3 * 14.0)
+
+
+@pytest.mark.parametrize("name", ["channel.delay", "channel.playout_delay"])
+def test_a_delay_of_1e308_runs_alike_on_every_engine(name):
+    """The slave hears nothing: its port takes no energy; the engines agree to the bit."""
+    values = {name: 1e308, "channel.network": 1} if "playout" in name else {name: 1e308}
+    if "playout" in name:
+        values["channel.receiver"] = 1
+    scalar = run_python("free_space", stop_time=0.2, start_values=values)
+    assert float(scalar["slave.energy_port"][-1]) == 0.0
+    [batch] = run_batch("free_space", [values], stop_time=0.2)
+    assert batch.names == scalar.names
+    assert (batch.data == scalar.data).all()
+
+
+def test_an_output_interval_longer_than_the_run_records_the_first_and_last_point():
+    r = run_python("free_space", stop_time=0.05, output_interval=1e308)
+    assert [float(t) for t in r["time"]] == [0.0, 0.05]
+
+
+def test_a_network_setting_beyond_the_fmus_types_is_refused_by_the_in_process_engine_too():
+    """The FMU refuses a send period beyond a 32-bit Integer; run_python used to run it."""
+    from channel import NetworkConfig
+    with pytest.raises(InputError, match="channel.send_period is a 32-bit Integer"):
+        run_python("free_space", stop_time=0.01, network=NetworkConfig(send_period=2 ** 40))
