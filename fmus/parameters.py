@@ -486,15 +486,22 @@ def build_channel(values: Mapping, h: float, t0: float = 0.0):
     communication step h [s] from time t0 [s]: delay lines, or a packet network (``network``
     1); a packet carries its period's mean with ``wave_sampling`` 1, and samples are
     delivered unscaled with ``coupling`` 1 (power)."""
-    passive = _choice("Channel", values, "coupling") == "wave"
+    average, passive = line_modes(values)
     network = network_config(values)
     if network is not None:
-        return network.channel(h, t0, average=_choice("Channel", values, "wave_sampling") == "average",
-                               passive=passive)
+        return network.channel(h, t0, average=average, passive=passive)
     profile = parse_profile(values["delay_profile"]) if values.get("delay_profile") else None
     models = [channel.make_delay_model(values["delay"], profile, values["jitter"], values["seed"], k) for k in (0, 1)]
     return channel.WaveChannel(channel.DelayLine(models[0], h, t0, passive=passive),
                                channel.DelayLine(models[1], h, t0, passive=passive))
+
+
+def line_modes(values: Mapping) -> tuple[bool, bool]:
+    """(average, passive) of the lines a Channel FMU's parameter ``values`` describe: a
+    packet carries its period's mean (``wave_sampling`` 1), and samples are attenuated and
+    paid for as waves, not delivered unscaled (``coupling`` 0)."""
+    return (_choice("Channel", values, "wave_sampling") == "average",
+            _choice("Channel", values, "coupling") == "wave")
 
 
 def parse_trace(text: str):

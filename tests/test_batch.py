@@ -285,3 +285,32 @@ def test_wrench_equations_on_arrays_are_the_methods_on_floats():
         on = models.constant_wrench(times, pose, twist, models.ConstantWrench(1.0, 0.0, 0.0, 0.0, 2.0), ARRAY_OPS)
         assert list(on[0]) == [1.0 if 0.0 <= t < 2.0 else 0.0 for t in times]
 
+
+
+def test_cases_that_differ_in_the_channels_own_modes_run_apart():
+    """The channel's wave_sampling and coupling set alone (the sides left as they are) change
+    what its lines do: a packet carries its period's mean, samples go unscaled. Such cases
+    used to share a batch and all run with the first case's modes."""
+    net = {"channel.network": 1, "channel.send_period": 5}
+    cases = [net, {**net, "channel.wave_sampling": 1}, {**net, "channel.coupling": 1}, {"channel.coupling": 1},
+             {"channel.delay": 0.05}]
+    out = run_batch("obstacle", cases, stop_time=0.5, output_interval=EVERY)
+    runs = [sysdesc.run_python("obstacle", stop_time=0.5, output_interval=EVERY, start_values=c) for c in cases]
+    assert largest_difference(runs[0], runs[1]) > 0 and largest_difference(runs[0], runs[2]) > 0
+    for result, ref in zip(out, runs):
+        assert largest_difference(result, ref) == 0.0
+
+
+def test_delays_beyond_any_run_are_the_scalar_engines_too():
+    """Delays of 1e16 to 1e300 s, constant, in a profile or drawn, used to overflow int64 and
+    fail the whole batch, or come out negative: each case is run_python's."""
+    net = {"channel.network": 1}
+    cases = [{"channel.delay": 1e16}, {"channel.delay_profile": "0 1e17; 0.1 0"}, {"channel.jitter": 1e300},
+             {**net, "channel.jitter_model": 2, "channel.jitter_mean": 1e17},
+             {**net, "channel.jitter_model": 1, "channel.jitter_std": 1e17},
+             {**net, "channel.receiver": 1, "channel.playout_delay": 1e300}]
+    out = run_batch("free_space", cases, stop_time=0.2, output_interval=EVERY)
+    for case, result in zip(cases, out):
+        ref = sysdesc.run_python("free_space", stop_time=0.2, output_interval=EVERY, start_values=case)
+        assert largest_difference(result, ref) == 0.0, case
+        assert (result["channel.delay_to_slave"] >= 0).all()

@@ -50,6 +50,21 @@ step = [0.001, 0.002]
     ('scenario = "bolt"\n[grid]\ndelay = {start = 0, stop = 1}\n', "start, stop and num"),
     ('scenario = "bolt"\n[grid]\ndelay = ["x"]\n', "not a finite number"),
     ('scenario = "bolt\n', "not valid TOML"),
+    # each of these used to run: with a default, a wrong range, or rows merged under one label
+    ('scenario = "bolt"\nstop_tme = 0.1\n[grid]\ndelay = [0.1]\n', "unknown 'stop_tme'"),
+    ('scenario = "bolt"\nstop_time = true\n[grid]\ndelay = [0.1]\n', "stop_time must be a positive number"),
+    ('scenario = "bolt"\n[grid]\ndelay = {start = 0.1, stop = 1, num = 3, lg = true}\n', "not lg"),
+    ('scenario = "bolt"\n[grid]\ndelay = {start = 0.1, stop = 1, num = 3, log = "no"}\n', "log must be true or false"),
+    ('scenario = "bolt"\n[grid]\ndelay = {start = 0.1, stop = 1, num = 2.7}\n', "num must be a whole number"),
+    ('scenario = "bolt"\n[grid]\ndelay = {start = "0.1", stop = 1, num = 2}\n', "start must be a finite number"),
+    ('scenario = "bolt"\n[grid]\ndelay = {start = -1e308, stop = 1e308, num = 3}\n', "nan is not a finite"),
+    ('scenario = "bolt"\nparameters = 3\n[grid]\ndelay = [0.1]\n', "parameters must be a table"),
+    ('scenario = "bolt"\nset = [1, 2]\n[grid]\ndelay = [0.1]\n', "set must be a table"),
+    ('scenario = "bolt"\n[set]\n"master.b" = 1979-05-27\n[grid]\ndelay = [0.1]\n', "is not a number"),
+    ('scenario = "bolt"\n[parameters]\nA = ["master.b"]\nB = ["master.b"]\n[grid]\nA = [1.0]\nB = [5.0]\n',
+     "master.b is set by both 'A' and 'B'"),
+    ('scenario = "bolt"\n[grid]\ndelay = [0.1]\n"channel.delay" = [0.3]\n', "channel.delay is set by both"),
+    ('scenario = "bolt"\n[set]\n"channel.delay" = 0.5\n[grid]\ndelay = [0.1]\n', "by both [set] and 'delay'"),
 ])
 def test_bad_specs(tmp_path, text, words):
     with pytest.raises(SpecError) as e:

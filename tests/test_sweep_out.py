@@ -1,6 +1,8 @@
-"""A sweep's --out is checked before the first run: what stands in its place and cannot be
-replaced is refused at once, and leaves nothing behind (it used to be found after every run)."""
+"""What a sweep checks before its first run, leaving nothing behind: an --out that could not
+be replaced at the end (it used to be found after every run), and steps that no run of the
+specification could take (each run used to fail on its own)."""
 
+import pandas as pd
 import pytest
 
 import sysdesc.tools.sweep as sweep
@@ -39,3 +41,35 @@ def test_an_out_that_cannot_be_replaced_is_refused_before_any_run(tmp_path, no_r
     assert sorted(p.name for p in tmp_path.iterdir()) == before        # no .parts, no lock
     if out.is_file():
         assert out.read_text() in ("junk", "a,b\n")
+
+
+@pytest.mark.parametrize("lines,words", [
+    ('output_interval = 0.0015\n', "not a whole number of steps of 0.001 s"),
+    ('stop_time = 1e308\n', "more than the limit"),
+])
+def test_steps_no_run_could_take_are_refused_before_any_run(tmp_path, no_runs, lines, words):
+    text = SPEC.replace("stop_time = 0.01\n", "") if "stop_time" in lines else SPEC
+    (tmp_path / "s.toml").write_text(lines + text)
+    with pytest.raises(SpecError, match=words):
+        run_sweep(tmp_path / "s.toml", tmp_path / "r.parquet", workers=1, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+
+
+def test_an_out_with_runs_of_another_specification_is_refused(tmp_path):
+    """Rows of an earlier version of the specification would sit beside this one's, with no
+    column to tell them apart (a stop time changed: each delay twice)."""
+    (tmp_path / "s.toml").write_text(SPEC)
+    out = tmp_path / "r.parquet"
+    assert run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)["ran"] == 2
+    (tmp_path / "s.toml").write_text(SPEC.replace("stop_time = 0.01", "stop_time = 0.02"))
+    with pytest.raises(SpecError, match="holds 2 runs this specification does not have"):
+        run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.parquet", "s.toml"]
+
+
+def test_a_swept_name_may_be_any_name_the_table_does_not_use(tmp_path):
+    """The table was sorted through a column named _order, which took a swept _order with it."""
+    (tmp_path / "s.toml").write_text(SPEC.replace("T = ", "_order = "))
+    out = tmp_path / "r.parquet"
+    run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
+    assert list(pd.read_parquet(out)["_order"]) == [0.01, 0.02]

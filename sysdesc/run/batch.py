@@ -46,7 +46,7 @@ from channel.delay import ConstantDelay
 from channel.line import delivery, due_index, nearest_steps, next_rate, sample_energy
 from channel.network import COUNTS as NETWORK_COUNTS
 from channel.network import arrival_step, credit_packet
-from fmus.parameters import CHANNEL_COUNTS, PAYLOAD_SUFFIXES, build_channel, build_side
+from fmus.parameters import CHANNEL_COUNTS, PAYLOAD_SUFFIXES, build_channel, build_side, line_modes
 from master_slave import Side
 from master_slave import equations as eq
 from master_slave.models import WRENCH_EQUATIONS
@@ -101,6 +101,7 @@ class CasePhysics:
     remedies: dict | None
     system: object
     network: object = None          # the WaveChannel of NetworkLines, with a packet network
+    line_modes: tuple = (False, True)   # the channel's own (average, passive): fmus.parameters.line_modes
 
 
 def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0: float = 0.0,
@@ -128,6 +129,7 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
         if remedies is not None and remedies["network"] is not None:
             network = build_channel(values[CHANNEL], h, t0)
         config = channel_config(values[CHANNEL])
+        modes = line_modes(values[CHANNEL])
     except (TypeError, ValueError) as e:
         if isinstance(e, ParameterError):
             raise
@@ -138,7 +140,7 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
                                  f"{type(side.model).__name__} on {side.arm.n} links yet")
     if master.features != slave.features:
         raise ParameterError("the batched engine cannot run one side with the remedies and the other without")
-    return CasePhysics(master, config, slave, remedies, system, network)
+    return CasePhysics(master, config, slave, remedies, system, network, modes)
 
 
 # -- the arrays ---------------------------------------------------------------------------------
@@ -689,7 +691,7 @@ class _Batch:
             self.lines = _Network([p.network for p in physics], h, t0, n_steps, payloads=self._compensated)
         else:
             self.lines = _Lines([p.config for p in physics], h, t0, n_steps,
-                                passive=masters[0].coupling == "wave", payloads=self._compensated)
+                                passive=physics[0].line_modes[1], payloads=self._compensated)
         self.zero = np.zeros(2 * n)
         self.swap = np.concatenate((np.arange(n, 2 * n), np.arange(n)))
         self.failed = {}                                  # case -> (role, time)
@@ -838,11 +840,12 @@ class _Batch:
 
 
 def batch_key(physics: CasePhysics):
-    """Cases that run in one batch share their substeps, kinds of model and remedies."""
+    """Cases that run in one batch share their substeps, kinds of model, remedies and the
+    channel's own modes (its lines' averaging and passivity)."""
     master, slave, r = physics.master, physics.slave, physics.remedies
     remedies = None if r is None else (r["network"] is not None, r["wave_sampling"], r["coupling"],
                                        r["drift_compensation"] is not None)
-    return (master.substeps, slave.substeps, type(master.model), type(slave.model), remedies)
+    return (master.substeps, slave.substeps, type(master.model), type(slave.model), remedies, physics.line_modes)
 
 
 def _columns(physics: CasePhysics) -> tuple:

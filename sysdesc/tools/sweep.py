@@ -69,6 +69,7 @@ METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_th
 # what a run over the packet network and with drift compensation adds to its metrics
 NETWORK_COUNTS = ("lost", "late", "held")
 RESERVED = {"id", "error", "engine", *METRICS}
+SPEC_KEYS = {"scenario", "engine", "mode", "parameters", "set", "grid", "stop_time", "output_interval", "batch_size"}
 
 
 # -- the specification --------------------------------------------------------------------------
@@ -77,26 +78,39 @@ def _values(name, v, where):
     if isinstance(v, list):
         vals = v
     elif isinstance(v, dict):
-        try:
-            start, stop, num = float(v["start"]), float(v["stop"]), int(v["num"])
-        except (KeyError, TypeError, ValueError):
-            raise SpecError(f"{where}: grid {name!r}: a range needs start, stop and num") from None
-        if not 1 <= num <= MAX_RUNS:
-            raise SpecError(f"{where}: grid {name!r}: num must be from 1 to {MAX_RUNS}, not {v['num']!r}")
+        unknown = set(v) - {"start", "stop", "num", "log"}
+        if unknown:
+            raise SpecError(f"{where}: grid {name!r}: a range has start, stop, num and log, not {', '.join(sorted(unknown))}")
+        if not {"start", "stop", "num"} <= set(v):
+            raise SpecError(f"{where}: grid {name!r}: a range needs start, stop and num")
+        for key in ("start", "stop"):
+            if not _is_number(v[key]) or not math.isfinite(v[key]):
+                raise SpecError(f"{where}: grid {name!r}: {key} must be a finite number, not {v[key]!r}")
+        start, stop, num = float(v["start"]), float(v["stop"]), v["num"]
+        if not (isinstance(num, int) and not isinstance(num, bool) and 1 <= num <= MAX_RUNS):
+            raise SpecError(f"{where}: grid {name!r}: num must be a whole number from 1 to {MAX_RUNS}, not {num!r}")
+        if not isinstance(v.get("log", False), bool):
+            raise SpecError(f"{where}: grid {name!r}: log must be true or false, not {v['log']!r}")
         if v.get("log"):
             if start <= 0 or stop <= 0:
                 raise SpecError(f"{where}: grid {name!r}: a log range needs positive ends")
             vals = list(np.geomspace(start, stop, num))
         else:
-            vals = list(np.linspace(start, stop, num))
+            with np.errstate(over="ignore", invalid="ignore"):   # a span beyond a float: found below
+                vals = list(np.linspace(start, stop, num))
     else:
         raise SpecError(f"{where}: grid {name!r}: give a list or a {{start, stop, num}} range")
     if not vals:
         raise SpecError(f"{where}: grid {name!r} has no values")
     for x in vals:
         if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
-            raise SpecError(f"{where}: grid {name!r}: {x!r} is not a finite number")
+            shown = float(x) if isinstance(x, float) else x            # nan, not np.float64(nan)
+            raise SpecError(f"{where}: grid {name!r}: {shown!r} is not a finite number")
     return [float(x) if not isinstance(x, int) else x for x in vals]
+
+
+def _is_number(x) -> bool:
+    return isinstance(x, (int, float)) and not isinstance(x, bool)
 
 
 def _read_toml(path) -> dict:
@@ -122,7 +136,10 @@ def _choice(spec, key, choices, default, where):
 def _aliases(spec, where) -> dict:
     """Names for parameters set together: the built-ins and the specification's own."""
     aliases = dict(BUILT_IN)
-    for name, targets in (spec.get("parameters") or {}).items():
+    own = spec.get("parameters") or {}
+    if not isinstance(own, dict):
+        raise SpecError(f"{where}: parameters must be a table ([parameters] with a name = targets line each)")
+    for name, targets in own.items():
         targets = [targets] if isinstance(targets, str) else targets
         if not targets or not all(isinstance(t, str) and "." in t for t in targets):
             raise SpecError(f"{where}: parameters.{name} must name COMPONENT.PARAMETER targets")
@@ -145,6 +162,19 @@ def _axes(spec, aliases, where) -> dict:
                             f"({', '.join(BUILT_IN)}) nor COMPONENT.PARAMETER")
         axes[name] = _values(name, v, where)
     return axes
+
+
+def _check_targets(axes: dict, aliases: dict, fixed: dict, where) -> None:
+    """Each parameter is set by one name: two names of the grid on one parameter (or a name
+    of the grid on one of [set]) would give runs that are the same run, their rows merged
+    under one label, or values silently overridden."""
+    owner = {k: "[set]" for k in fixed}
+    for name in axes:
+        for target in aliases.get(name) or [name]:
+            if target in owner:
+                raise SpecError(f"{where}: {target} is set by both {owner[target]} and {name!r} "
+                                f"(grid); set each parameter once")
+            owner[target] = repr(name)
 
 
 def _combinations(axes: dict, mode: str, where) -> list:
@@ -195,20 +225,29 @@ def load_spec(path) -> dict:
     """
     where = str(path)
     spec = _read_toml(path)
+    unknown = set(spec) - SPEC_KEYS
+    if unknown:
+        raise SpecError(f"{where}: unknown {', '.join(map(repr, sorted(unknown)))}; a specification has "
+                        f"{', '.join(sorted(SPEC_KEYS))}")
     scenario = _choice(spec, "scenario", tuple(SCENARIOS), None, where)
     engine = _choice(spec, "engine", ENGINES, "fmu", where)
     mode = _choice(spec, "mode", ("grid", "list"), "grid", where)
     aliases = _aliases(spec, where)
     axes = _axes(spec, aliases, where)
-    fixed = dict(spec.get("set") or {})
-    for k in fixed:
+    fixed = spec.get("set") or {}
+    if not isinstance(fixed, dict):
+        raise SpecError(f"{where}: set must be a table ([set] with a COMPONENT.PARAMETER = value line each)")
+    for k, v in fixed.items():
         if "." not in k:
             raise SpecError(f"{where}: set {k!r} must be COMPONENT.PARAMETER")
+        if not isinstance(v, (int, float, str)):          # a TOML date, array or table is no parameter's
+            raise SpecError(f"{where}: set {k!r}: {v!r} is not a number, a string or a boolean")
+    _check_targets(axes, aliases, fixed, where)
     stop = spec.get("stop_time")
     interval = spec.get("output_interval", DEFAULT_OUTPUT_INTERVAL)
     for label, v in (("stop_time", stop), ("output_interval", interval)):
-        if v is not None and not (isinstance(v, (int, float)) and math.isfinite(v) and v > 0):
-            raise SpecError(f"{where}: {label} must be a positive number")
+        if v is not None and not (_is_number(v) and math.isfinite(v) and v > 0):
+            raise SpecError(f"{where}: {label} must be a positive number, not {v!r}")
     batch_size = spec.get("batch_size", DEFAULT_BATCH_SIZE)
     if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
         raise SpecError(f"{where}: batch_size must be a positive whole number, not {batch_size!r}")
@@ -241,6 +280,7 @@ def check_spec(spec: dict, fmus: dict | None = None) -> None:
         from fmus.build import build_fmus, fmu_dir
         fmus = build_fmus(fmu_dir())
     system = teleop_system(spec["scenario"], fmus)
+    _check_steps(spec)
     checked = set()
     for case in spec["runs"]:
         for key, value in case["parameters"].items():
@@ -251,6 +291,22 @@ def check_spec(spec: dict, fmus: dict | None = None) -> None:
             except ParameterError as e:
                 raise SpecError(f"{spec['path']}: {e}") from None
             checked.add((key, repr(value)))
+
+
+def _check_steps(spec: dict) -> None:
+    """Each step of the runs against the stop time and output interval, as a run checks them
+    (a whole number of steps between rows, no more steps than the limit), once per step."""
+    from ..run.scaffold import MAX_STEPS, number_of_steps, recording_stride
+    for step, stop, interval in sorted({(c["step"], c["stop_time"], c["output_interval"]) for c in spec["runs"]},
+                                       key=repr):
+        stop = SCENARIOS[spec["scenario"]].stop_time if stop is None else stop
+        try:
+            recording_stride(interval, step)
+        except InputError as e:
+            raise SpecError(f"{spec['path']}: {e}") from None
+        if number_of_steps(stop, step) > MAX_STEPS:
+            raise SpecError(f"{spec['path']}: a step of {step:g} s to {stop:g} s is more than the limit of "
+                            f"{MAX_STEPS:.3g} steps a run")
 
 
 # -- one run ------------------------------------------------------------------------------------
@@ -606,6 +662,10 @@ def _todo(spec: dict, out: Path, parts: Path):
     for p in unreadable:
         p.unlink(missing_ok=True)
     have = set(done["id"]) if "id" in done else set()
+    foreign = have - {c["id"] for c in spec["runs"]}
+    if foreign:
+        raise SpecError(f"--out {out}: holds {len(foreign)} runs this specification does not have (of an earlier "
+                        "version of it?); choose another --out, or remove it and its .parts folder")
     return [c for c in spec["runs"] if c["id"] not in have], [p.stem for p in unreadable]
 
 
@@ -614,8 +674,8 @@ def _finish_table(spec: dict, out: Path):
     table = load_results(out)
     if len(table):
         order = {c["id"]: i for i, c in enumerate(spec["runs"])}
-        table = (table.assign(_order=table["id"].map(order).fillna(len(order)))
-                 .sort_values("_order", kind="stable").drop(columns="_order").reset_index(drop=True))
+        # sorted by a key, not a column: a swept name may be any name the table has not
+        table = table.sort_values("id", key=lambda ids: ids.map(order), kind="stable").reset_index(drop=True)
         first = ["id"] + [n for n in spec["names"] if n in table] + [m for m in METRICS if m in table] + ["error"]
         table = table[first + [c for c in table.columns if c not in first]]
         _write_table(out, table)
@@ -640,7 +700,8 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
     from dask.distributed import as_completed
 
     from ..run.scaffold import Progress
-    client, cluster = _client(scheduler, workers)
+    # a worker more than there are tasks would only take memory (some 75 MB a process)
+    client, cluster = _client(scheduler, min(workers, len(tasks)))
     bar = Progress(runs, progress)
     finished = 0
     try:
@@ -737,7 +798,7 @@ def sweep_plot(results, x, y, metric, out) -> Path:
     ------
     SpecError
         For a file that is not a sweep table, the same parameter for x and y, or a column
-        the table does not have.
+        the table does not have or that does not hold numbers (true/false counts as 1/0).
     """
     from .plot import save_figure
     return save_figure(heat_map(results, x, y, metric), out)
@@ -763,6 +824,15 @@ def heat_map(results, x, y, metric):
     for name in (x, y, metric):
         if name not in table:
             raise SpecError(f"{results}: no column {name!r} (it has {', '.join(map(str, table.columns))})")
+    import pandas as pd
+    # what pandas infers past the missing values: a metric of failed runs is NaN, and a
+    # true/false column read back from CSV with a blank is of objects
+    numeric = [str(c) for c in table.columns if pd.api.types.infer_dtype(table[c], skipna=True)
+               in ("integer", "floating", "mixed-integer-float", "boolean", "empty")]
+    for option, name in (("--x", x), ("--y", y), ("--metric", metric)):
+        if str(name) not in numeric:
+            raise SpecError(f"{results}: {option} {name!r} is not a column of numbers (those are: "
+                            f"{', '.join(numeric) or 'none'})")
     data = table.copy()
     boolean = metric in ("passive", "bounded") or data[metric].dtype == bool
     data[metric] = data[metric].astype(float)
