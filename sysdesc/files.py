@@ -102,8 +102,11 @@ def atomic_files(*paths: str | os.PathLike) -> Iterator[list[str]]:
     os.umask(mask)
     temps = []
     try:
-        for t in targets:
-            fd, tmp = tempfile.mkstemp(prefix=f".{t.name}.", suffix=".tmp", dir=folder_of(t))
+        for t, path in zip(targets, paths):
+            try:
+                fd, tmp = tempfile.mkstemp(prefix=f".{t.name}.", suffix=".tmp", dir=folder_of(t))
+            except OSError as e:                # named by the output, not the temporary file
+                raise InputError(f"{str(path)!r} cannot be written ({e.strerror or e})") from None
             os.close(fd)
             temps.append(tmp)
         yield temps

@@ -408,3 +408,17 @@ def test_a_sweep_resumes_over_unreadable_rows(tmp_path, capsys, monkeypatch):
     again = pd.read_csv("r.csv").set_index("id")
     assert sorted(again.index) == sorted(ids) and again["error"].isna().all()
     assert not parts.exists()
+
+
+@pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc, where no file can be made")
+def test_an_output_folder_that_takes_no_file_is_named_not_its_temporary(tmp_path, monkeypatch, capsys):
+    """Making the temporary file beside the output failed with '[Errno 2] … /proc/.x.json.q1w2.tmp',
+    exit 1; it names the output now, exit 2. A sweep's folder of runs likewise."""
+    monkeypatch.chdir(tmp_path)
+    code, _, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.01", "--out", "/proc/x.csv"],
+                       capsys)
+    assert code == 2 and "'/proc/x." in err and "cannot be written" in err and ".tmp" not in err, err
+    (tmp_path / "s.toml").write_text('scenario = "free_space"\nengine = "python"\nstop_time = 0.01\n'
+                                     '[grid]\ndelay = [0.01]\n')
+    code, _, err = run(["sweep", "s.toml", "--out", "/proc/x.parquet", "--workers", "1"], capsys)
+    assert code == 2 and "/proc/x.parquet.parts" in err and "cannot be made" in err, err

@@ -609,7 +609,10 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     check_spec(spec)
     _check_out(out)
     parts = _parts(out)
-    parts.mkdir(exist_ok=True)
+    try:
+        parts.mkdir(exist_ok=True)
+    except OSError as e:
+        raise SpecError(f"--out {out}: its folder of finished runs, {parts}, cannot be made ({e.strerror or e})") from None
     try:
         with _locked(parts, out):
             todo, redone = _todo(spec, out, parts)
