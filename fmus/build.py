@@ -16,9 +16,10 @@ import os
 import shutil
 import sys
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
-from importlib.metadata import version
+from importlib.metadata import distribution, version
 
 HERE = Path(__file__).resolve().parent
 SCRIPTS = {"MasterSide": "teleop_master_side.py", "SlaveSide": "teleop_slave_side.py",
@@ -97,13 +98,11 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
     paths = fmu_paths(out)
     if not force and is_current(out):
         return paths
-    from pythonfmu import FmuBuilder
     out.mkdir(parents=True, exist_ok=True)
     digest = source_digest()
     bundle = f"teleop_physics_{digest[:16]}"
-    known = set(sys.modules)
-    path_before = list(sys.path)
-    with tempfile.TemporaryDirectory(prefix="teleop_build_") as tmp:
+    with _builder_imports(bundle), tempfile.TemporaryDirectory(prefix="teleop_build_") as tmp:
+        from pythonfmu import FmuBuilder
         src = Path(tmp) / "src"
         pkg = src / bundle
         pkg.mkdir(parents=True)
@@ -125,18 +124,47 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
                                            project_files=[pkg], **OPTIONS)
         for name, path in paths.items():
             _replace_atomically(path, (staged / f"{name}.fmu").read_bytes())
-    # PythonFMU's builder imports the scripts in this process and leaves them, and their
-    # folder, behind; an FMU loaded later in this process must import its own copy.
-    for mod in set(sys.modules) - known:
-        if mod.startswith(bundle) or mod in {Path(s).stem for s in SCRIPTS.values()}:
-            del sys.modules[mod]
-    sys.path[:] = path_before
     info = {"digest": digest, "pythonfmu": _pythonfmu_version(), "bundle": bundle,
             "fmus": {name: p.name for name, p in paths.items()},
             "sha256": {name: _file_digest(p) for name, p in paths.items()}}
     # written last: a build another process interrupts is never taken for current
     _replace_atomically(out / INFO, (json.dumps(info, indent=2) + "\n").encode())
     return paths
+
+
+@contextmanager
+def _builder_imports(bundle: str):
+    """The imports of PythonFMU's builder, which imports the scripts, and through them the
+    bundle and pythonfmu, in this process, and leaves them behind: they are dropped after
+    the block, so that an FMU loaded later imports its own copies.
+
+    An FMU run in this process before may have imported the copy of pythonfmu it carries,
+    which has no binaries (the builder packs those it finds beside its own file: an FMU built
+    by that copy would load nowhere), and the bundle and scripts on it. Those are set aside
+    while the block runs, the installed pythonfmu imported instead, and put back after it for
+    the FMUs still loaded."""
+    scripts = {Path(s).stem for s in SCRIPTS.values()}
+
+    def built(name):
+        return name.split(".")[0] in {bundle, *scripts}
+
+    carried = sys.modules.get("pythonfmu")
+    aside = {}
+    if carried is not None and not (Path(carried.__file__).parent / "resources" / "binaries").is_dir():
+        aside = {n: m for n, m in sys.modules.items() if built(n) or n.split(".")[0] == "pythonfmu"}
+        for name in aside:
+            del sys.modules[name]
+    known, path_before = set(sys.modules), list(sys.path)
+    if aside:
+        sys.path.insert(0, str(distribution("pythonfmu").locate_file("")))
+    try:
+        yield
+    finally:
+        for name in set(sys.modules) - known:
+            if built(name) or (aside and name.split(".")[0] == "pythonfmu"):
+                del sys.modules[name]
+        sys.path[:] = path_before
+        sys.modules.update(aside)
 
 
 def fmu_dir() -> Path:

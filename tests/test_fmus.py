@@ -274,3 +274,26 @@ def test_concurrent_builds_leave_valid_fmus(tmp_path):
     for path in (tmp_path / n for n in ("MasterSide.fmu", "SlaveSide.fmu", "Channel.fmu")):
         assert validate_fmu(str(path)) == []
     assert not [p for p in tmp_path.iterdir() if p.name.startswith(".")]
+
+
+def test_a_build_after_an_fmu_ran_in_the_process_packs_the_binaries(fmus, tmp_path):
+    """An FMU run in a process imports the pythonfmu it carries, which has no binaries; a build
+    later in that process used PythonFMU's builder of that copy and wrote FMUs without them,
+    which no importer can load. A fresh process, as a user's session would be."""
+    paths = {name: str(path) for name, path in fmus.items()}
+    code = f"""
+import sys, zipfile, sysdesc
+from pathlib import Path
+from fmus.build import build_fmus
+sysdesc.simulate(sysdesc.teleop_system("free_space", {paths!r}), stop_time=0.01)
+carried = Path(sys.modules["pythonfmu"].__file__).parent
+assert not (carried / "resources" / "binaries").is_dir(), carried      # the FMU's own copy came first
+built = build_fmus({str(tmp_path / "again")!r})
+for path in built.values():
+    assert any(n.startswith("binaries/linux64/") for n in zipfile.ZipFile(path).namelist()), path
+r = sysdesc.simulate(sysdesc.teleop_system("free_space", built), stop_time=0.01)
+print(len(r["time"]))
+"""
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert out.stdout.split()[-1] == "11"
