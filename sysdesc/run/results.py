@@ -148,14 +148,28 @@ def read_result(path: str | os.PathLike) -> Result:
     if names is None or names[0] != "time":
         raise InputError(f"{path}: not a result CSV (the first column must be time)")
     data = np.column_stack([np.asarray(table[n], dtype=float) for n in names]).reshape(len(table), len(names))
-    meta = {}
+    return Result(names, data, read_sidecar(path), path)
+
+
+def read_sidecar(path: str | os.PathLike) -> dict:
+    """The metadata in a result CSV's JSON sidecar ({} when there is none).
+
+    Raises
+    ------
+    InputError
+        For a sidecar that cannot be read or is not a JSON object (it used to be dropped
+        without a word, or to fail later on a list's missing keys).
+    """
     side = sidecar_path(path)
-    if side.is_file():
-        try:
-            meta = json.loads(side.read_text())
-        except ValueError:
-            meta = {}
-    return Result(names, data, meta, path)
+    if not side.is_file():
+        return {}
+    try:
+        meta = json.loads(side.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise InputError(f"{side}: not a JSON file of metadata ({e})") from None
+    if not isinstance(meta, dict):
+        raise InputError(f"{side}: not a JSON object of metadata, but a {type(meta).__name__}")
+    return meta
 
 
 class ResultFile:

@@ -1,5 +1,13 @@
-"""Comparing a result with a reference: fmpy's tolerance band (``validate_result``, the FMI
-cross-check rule) and the largest absolute error per column."""
+"""Comparing a result with a reference: fmpy's tolerance band (``validate_signal``, the FMI
+cross-check rule) and the largest absolute error per column.
+
+The band is fmpy's — the reference on 1000 points over its span, widened in time over a
+window of 20 of them and by a tenth of its range — except that each point's limits are taken
+over every sample of the reference in its window, not only over the 1000 resampled values.
+fmpy's resampling steps over a peak narrower than its spacing, a thousandth of the span (0.1 s
+of a 100 s run, longer than the handle's contact peaks), and its band then excludes the
+reference itself: a file failed against itself.
+"""
 
 from __future__ import annotations
 
@@ -8,9 +16,14 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-from fmpy.util import read_csv, validate_result, validate_signal
+from fmpy.util import read_csv
+from numpy.lib.stride_tricks import sliding_window_view
 
 from ..errors import CompareError
+
+# fmpy.util.validate_signal's num, dx and dy: points of the band, its width in time in points,
+# its height as a fraction of the reference's range
+BAND_POINTS, BAND_WIDTH, BAND_HEIGHT = 1000, 20, 0.1
 
 
 @dataclass(frozen=True)
@@ -53,7 +66,26 @@ class Comparison:
         return format_table(self)
 
 
-def _read(path):
+def read_table(path: str | os.PathLike) -> np.ndarray:
+    """Read a result CSV as a structured array, refusing what cannot be compared or drawn.
+
+    Parameters
+    ----------
+    path : path-like
+        A CSV in the cross-check layout.
+
+    Returns
+    -------
+    numpy.ndarray
+        Structured, one field a column, ``time`` first.
+
+    Raises
+    ------
+    CompareError
+        For a file fmpy cannot read, one whose first column is not time, with fewer than
+        two rows, or whose time is not finite or goes backwards (equal times, an event's
+        two sides, are allowed).
+    """
     try:
         data = read_csv(path)
     except Exception as e:
@@ -78,7 +110,8 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     result_path, reference_path : path-like
         Result CSVs in the cross-check layout.
     columns : list of str, optional
-        The columns to compare (default: all the two files share).
+        The columns to compare (default: all the two files share); a column named twice is
+        compared once.
     tolerance : float or dict, optional
         Also fail a column whose largest absolute error exceeds this [its unit]; a dict
         gives it per column, its key None for every other column.
@@ -86,9 +119,15 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     Notes
     -----
     fmpy's band alone is loose for teleoperation results: it widens the reference by a tenth
-    of its range and ±2 % of the samples in time, so Gauss–Seidel against Jacobi on
+    of its range and by 2 % of its span in time, so Gauss–Seidel against Jacobi on
     ``obstacle`` passes it although ``slave.env_fx`` differs by 29 N at the impact. Give a
     tolerance to hold a column to a number.
+
+    Like fmpy's band, the comparison is over the time the two files share: the band counts
+    the result's samples inside the reference's span, the error the reference's samples
+    inside the result's. Files whose time ranges do not overlap (by more than an instant),
+    or a reference without a sample in the result's span, have nothing to compare, and are
+    refused rather than passed.
 
     Returns
     -------
@@ -97,19 +136,26 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     Raises
     ------
     CompareError
-        For a file that is not a result CSV, or columns the two do not share.
+        For a file that is not a result CSV, columns the two do not share, or time ranges
+        that do not overlap (see the notes).
     """
-    res, ref = _read(result_path), _read(reference_path)
+    res, ref = read_table(result_path), read_table(reference_path)
     shared = [n for n in ref.dtype.names[1:] if n in res.dtype.names]
     if columns:
         missing = [c for c in columns if c not in shared]
         if missing:
             raise CompareError(f"column {missing[0]!r} is not in both {result_path} and {reference_path}")
-        shared = list(columns)
+        shared = list(dict.fromkeys(columns))
     if not shared:
         raise CompareError(f"{result_path} and {reference_path} share no column")
-    t, t_ref = res["time"], np.array(ref["time"], dtype=float)
+    t, t_ref = np.asarray(res["time"], dtype=float), np.asarray(ref["time"], dtype=float)
+    if not max(t[0], t_ref[0]) < min(t[-1], t_ref[-1]):
+        raise CompareError(f"the time ranges do not overlap: {result_path} covers {t[0]:g} to {t[-1]:g} s, "
+                           f"{reference_path} {t_ref[0]:g} to {t_ref[-1]:g} s")
     inside = (t_ref >= t[0]) & (t_ref <= t[-1])
+    if not inside.any():
+        raise CompareError(f"no time of {reference_path} lies within {result_path}'s {t[0]:g} to {t[-1]:g} s: "
+                           "the largest error has nowhere to be measured")
     rows = []
     per_column = tolerance if isinstance(tolerance, dict) else {None: tolerance}
     unknown = [c for c in per_column if c is not None and c not in shared]
@@ -119,17 +165,64 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
         tol = per_column.get(name, per_column.get(None))
         rows.append(_compare_column(name, t, np.asarray(res[name], float), t_ref, np.asarray(ref[name], float),
                                     inside, tol))
-    finite = all(np.isfinite(r.max_error) for r in rows)
-    overall = validate_result(res[["time"] + shared], ref) if finite else 1
-    return Comparison(tuple(rows), overall == 0 and all(r.passed for r in rows))
+    return Comparison(tuple(rows), all(r.passed for r in rows))
+
+
+def band(t_ref, y_ref) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """fmpy's tolerance band about a reference, its limits over every sample of it.
+
+    Parameters
+    ----------
+    t_ref : array_like
+        The reference's times, not decreasing, spanning more than an instant [s].
+    y_ref : array_like
+        Its values, finite.
+
+    Returns
+    -------
+    t_band, y_min, y_max : numpy.ndarray
+        The band's points in time and its lower and upper limits there, as
+        ``fmpy.util.validate_signal`` returns them.
+
+    Notes
+    -----
+    fmpy takes each point's limits over the reference resampled on the band's points; here
+    they are over the reference read as straight lines between its samples, so over its
+    samples and those points alike. The band holds fmpy's and, between two of its points,
+    every sample of the reference: a file always passes against itself.
+    """
+    t_ref, y_ref = np.asarray(t_ref, dtype=float), np.asarray(y_ref, dtype=float)
+    t_band = np.linspace(t_ref[0], t_ref[-1], BAND_POINTS)
+    order = np.argsort(np.concatenate([t_ref, t_band]), kind="stable")
+    t_all = np.concatenate([t_ref, t_band])[order]
+    y_all = np.concatenate([y_ref, np.interp(t_band, t_ref, y_ref)])[order]
+    # piece k: from band point k up to point k + 1; each starts at its point, so none is empty
+    starts = np.searchsorted(t_all, t_band)
+    piece_max, piece_min = np.maximum.reduceat(y_all, starts), np.minimum.reduceat(y_all, starts)
+    low, high = y_ref.min(), y_ref.max()
+    w = (high - low) * BAND_HEIGHT if high > low else (0.5 if low == 0 else abs(low) * BAND_HEIGHT)
+    return t_band, _running(np.min, piece_min) - w, _running(np.max, piece_max) + w
+
+
+def _running(reduce, x):
+    """``reduce`` over a window of BAND_WIDTH points about each point: the window and border
+    of scipy.ndimage's minimum_filter1d and maximum_filter1d, which fmpy's band uses
+    (points i − w/2 … i + w/2 − 1, the signal mirrored at its ends), in numpy alone: scipy is
+    no dependency of a plain install."""
+    left = BAND_WIDTH // 2
+    padded = np.pad(x, (left, BAND_WIDTH - 1 - left), mode="symmetric")
+    return reduce(sliding_window_view(padded, BAND_WIDTH), axis=1)
 
 
 def _compare_column(name, t, y, t_ref, y_ref, inside, tolerance) -> ColumnComparison:
     """One column: a NaN or an infinity in either file fails it, with an error of NaN."""
     if not (np.all(np.isfinite(y)) and np.all(np.isfinite(y_ref))):
         return ColumnComparison(name, float("nan"), 1.0, False, "not finite", tolerance)
-    _, _, _, outside = validate_signal(t=t, y=y, t_ref=t_ref.copy(), y_ref=y_ref)
-    err = np.abs(np.interp(t_ref[inside], t, y) - y_ref[inside]).max() if inside.any() else float("nan")
+    t_band, y_min, y_max = band(t_ref, y_ref)
+    # as fmpy counts them: the result's samples strictly inside the reference's span
+    within = (t > t_band[0]) & (t < t_band[-1])
+    outside = within & ((y < np.interp(t, t_band, y_min)) | (y > np.interp(t, t_band, y_max)))
+    err = np.abs(np.interp(t_ref[inside], t, y) - y_ref[inside]).max()
     fraction = float(np.sum(outside)) / len(outside)
     failed = [test for test, bad in (("band", fraction > 0.0),
                                      ("tolerance", tolerance is not None and not err <= tolerance)) if bad]

@@ -9,10 +9,22 @@ per side with its residual; a run whose delay varies also gets the delay over ti
 | obstacle (Fig. 5) | x against time with the wall, the force on the wall (the paper's sign: pushing is positive) and the operator's force |
 | bolt (Fig. 6 left) | the orientation, the operator's moment and the moment at the port |
 | handle (Fig. 6 right) | the path with the handle's circle, the force magnitudes, the radius error |
+
+A CSV is read as :func:`sysdesc.compare` reads it, and refused for the same reasons (fewer
+than two rows, a time that is not finite or goes backwards). What the figure takes from the
+JSON sidecar — ``scenario``, ``system``, ``engine``, ``channel.kind`` and ``channel.delay``,
+and the slave's ``environment_model``, ``wall_x``, ``handle_cx``, ``handle_cy`` and
+``handle_r`` — must be what a run writes there. A sidecar that is not a JSON object, or one of
+those fields that is not of its kind, is refused with one line naming the file and the field,
+rather than skipped: drawn without it, the figure would be of another task, or put the wall or
+the handle where they were not. So is a task, named there, whose columns the CSV does not have.
 """
 
 from __future__ import annotations
 
+import json
+import math
+import numbers
 import os
 from pathlib import Path
 
@@ -20,8 +32,10 @@ import numpy as np
 
 from master_slave import GripHandle, Wall
 
+from ..errors import InputError
 from ..files import atomic_files
-from ..run.results import Result, read_result, register_plotter
+from ..run.results import Result, read_sidecar, register_plotter, sidecar_path
+from .compare import read_table
 
 SIDES = (("master", "-"), ("slave", "--"))
 DPI = 110
@@ -57,17 +71,19 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
     Raises
     ------
     InputError
-        For a file that is not a result of this project (no ``master.ee_x``, ``slave.ee_x``).
+        For a file that is not a result of this project (no ``master.ee_x``, ``slave.ee_x``),
+        a CSV that :func:`sysdesc.compare` refuses (a :class:`~sysdesc.CompareError`), or a
+        sidecar that cannot be used (see the module's docstring).
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    from ..errors import InputError
 
-    r = result if isinstance(result, Result) else read_result(result)
+    r = result if isinstance(result, Result) else _read(result)
     missing = [c for c in REQUIRED if c not in r]
     if missing:
         raise InputError(f"{r.path or 'the result'} is not a teleoperation result: it has no column {missing[0]!r}")
+    _check(r)
     task = task_of(r)
     panels = PANELS[task] + ([_delay] if _delay_varies(r) else []) + [_balance, _residual]
     rows = 2
@@ -82,6 +98,63 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
     if out is None:
         return fig
     return save_figure(fig, out)
+
+
+def _read(path) -> Result:
+    """The result in a CSV, read as compare reads it, and its sidecar's metadata."""
+    table = read_table(path)
+    names = table.dtype.names
+    return Result(names, np.column_stack([np.asarray(table[n], dtype=float) for n in names]), read_sidecar(path),
+                  path)
+
+
+def _check(r: Result) -> None:
+    """Refuse what the figure cannot draw: a field of the sidecar that is not what a run
+    writes (the line names the file and the field), or a column its panels need."""
+    where = sidecar_path(r.path) if r.path else "the result's metadata"
+
+    def refuse(field, value, kind):
+        raise InputError(f"{where}: {field} must be {kind}, not {json.dumps(value, default=repr)}")
+
+    def mapping(field, value):
+        if value is not None and not isinstance(value, dict):
+            refuse(field, value, "an object")
+        return value or {}
+
+    def number(field, value, positive=False):
+        # bool is an int to Python, but true is no coordinate
+        if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)
+                                  or not math.isfinite(value) or (positive and not value > 0)):
+            refuse(field, value, "a positive number" if positive else "a finite number")
+
+    for field in ("scenario", "system", "engine"):
+        if r.meta.get(field) is not None and not isinstance(r.meta[field], str):
+            refuse(field, r.meta[field], "a string")
+    channel = mapping("channel", r.meta.get("channel"))
+    if channel.get("kind") is not None and not isinstance(channel["kind"], str):
+        refuse("channel.kind", channel["kind"], "a string")
+    if channel.get("kind") == "constant":
+        if channel.get("delay") is None:
+            raise InputError(f"{where}: channel.delay is missing, and channel.kind is 'constant'")
+        number("channel.delay", channel["delay"])
+    slave = mapping("parameters.slave", mapping("parameters", r.meta.get("parameters")).get("slave"))
+    number("parameters.slave.environment_model", slave.get("environment_model"))
+    for name in ("wall_x", "handle_cx", "handle_cy"):
+        number(f"parameters.slave.{name}", slave.get(name))
+    number("parameters.slave.handle_r", slave.get("handle_r"), positive=True)
+    task = task_of(r)
+    lacking = [c for c in NEEDS[task] if c not in r]
+    if lacking:
+        named = (f"scenario {r.meta['scenario']!r}" if r.meta.get("scenario") == task
+                 else f"parameters.slave.environment_model {slave.get('environment_model')!r}")
+        raise InputError(f"{r.path or 'the result'} has no column {lacking[0]!r}, which the {task} figure needs "
+                         f"({named} in {where})")
+    for side, work in (("master", "work_op"), ("slave", "work_env")):
+        if f"{side}.energy_stored" in r:
+            for c in (f"{side}.{work}", f"{side}.energy_port", f"{side}.energy_dissipated"):
+                if c not in r:
+                    raise InputError(f"{r.path or 'the result'} has {side}.energy_stored but no column {c!r}, "
+                                     "which the energy balance needs")
 
 
 def _delay_label(meta: dict) -> str:
@@ -102,7 +175,9 @@ def _delay_varies(r: Result) -> bool:
 def _finish(a, xlabel, ylabel, title):
     a.set(xlabel=xlabel, ylabel=ylabel, title=title)
     a.grid(alpha=0.3)
-    a.legend(fontsize=8)
+    # a panel whose columns the result lacks is left empty, and an empty legend is a warning
+    if a.get_legend_handles_labels()[0]:
+        a.legend(fontsize=8)
 
 
 def _pair(a, r: Result, var: str, ylabel: str, title: str):
@@ -222,6 +297,13 @@ PANELS = {
     "obstacle": [_x_and_wall, _wall_force, _y],
     "bolt": [_theta, _moments, _x],
     "handle": [_path, _force_magnitudes, _radius_error],
+}
+# the columns each task's panels cannot be drawn without (the others skip a missing column)
+NEEDS = {
+    "free_space": (),
+    "obstacle": ("slave.env_fx", "master.op_fx"),
+    "bolt": ("master.op_m", "slave.env_m"),
+    "handle": ("master.ee_y", "slave.ee_y", "master.op_fx", "master.op_fy", "slave.env_fx", "slave.env_fy"),
 }
 
 

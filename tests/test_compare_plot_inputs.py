@@ -1,0 +1,197 @@
+"""What ``compare``, ``plot`` and ``sweep-plot`` do with input at their edges: a reference
+sampled finer than fmpy's band, time ranges that do not meet, a column named twice, a sidecar
+that is not what a run writes, a column of text."""
+
+import json
+import subprocess
+import sys
+import warnings
+
+import numpy as np
+import pandas as pd
+import pytest
+from fmpy.util import validate_signal
+
+import sysdesc
+from sysdesc.cli import main
+from sysdesc.tools.compare import band
+
+
+def write_csv(path, rows, names=("time", "x")):
+    path.write_text(",".join(f'"{n}"' for n in names) + "\n" + "".join(",".join(map(repr, r)) + "\n" for r in rows))
+    return path
+
+
+def run(argv, capsys):
+    code = main([str(a) for a in argv])
+    out = capsys.readouterr()
+    return code, out.out, out.err
+
+
+def one_error_line(err):
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("teleop: error: "), err
+    return lines[0]
+
+
+# -- compare: the band ------------------------------------------------------------------------
+
+# A peak 10 ms wide at t = 50 s in a 100 s reference. fmpy's band has 1000 points over the
+# span, every 100/999 s: the two about the peak are at 49.95 s and 50.05 s, where the
+# reference is 0. Resampled, the reference is 0 throughout, its band ±0.5 (fmpy's width for a
+# constant 0), and its own sample of 1 at 50 s lies outside it.
+PEAK = [(0.0, 0.0), (49.99, 0.0), (50.0, 1.0), (50.01, 0.0), (100.0, 0.0)]
+
+
+def test_a_file_always_passes_against_itself(tmp_path, capsys):
+    t, y = np.array(PEAK).T
+    _, _, _, outside = validate_signal(t=t, y=y, t_ref=t.copy(), y_ref=y)
+    assert list(outside) == [False, False, True, False, False]       # fmpy's own band fails it
+    path = write_csv(tmp_path / "peak.csv", PEAK)
+    check = sysdesc.compare(path, path)
+    assert check.passed and check.columns[0].outside_band == 0.0 and check.columns[0].max_error == 0.0
+    code, out, _ = run(["compare", path, path], capsys)
+    assert code == 0 and "1 of 1 columns pass" in out
+
+
+def test_the_band_still_holds_the_result_to_the_peak(tmp_path):
+    # the band about the peak is its window's largest value, 1, plus a tenth of the range
+    # (0 to 1): 1.1. A peak of 1.05 is inside, one of 1.2 is not.
+    ref = write_csv(tmp_path / "ref.csv", PEAK)
+    for peak, passes in ((1.05, True), (1.2, False)):
+        res = write_csv(tmp_path / "res.csv", [(t, peak if y else y) for t, y in PEAK])
+        check = sysdesc.compare(res, ref)
+        assert check.passed is passes and ("band" in check.columns[0].failed) is not passes
+        assert check.columns[0].max_error == pytest.approx(peak - 1.0)
+
+
+def test_the_band_is_fmpys_for_a_reference_sampled_on_its_points():
+    t = np.linspace(0.0, 2.0, 1000)
+    y = np.sin(3 * t)
+    t_band, y_min, y_max, _ = validate_signal(t=t, y=y, t_ref=t.copy(), y_ref=y)
+    ours = band(t, y)
+    np.testing.assert_array_equal(ours[0], t_band)
+    np.testing.assert_array_equal(ours[1], y_min)
+    np.testing.assert_array_equal(ours[2], y_max)
+
+
+# -- compare: time ranges and columns ---------------------------------------------------------
+
+def ramp(path, t0, t1, n=11):
+    return write_csv(path, [(t, t) for t in np.linspace(t0, t1, n).tolist()])
+
+
+@pytest.mark.parametrize("ref_span", [(100.0, 102.0), (2.0, 4.0)])   # apart; meeting at an instant
+def test_time_ranges_that_do_not_overlap_are_refused(tmp_path, capsys, ref_span):
+    res, ref = ramp(tmp_path / "res.csv", 0.0, 2.0), ramp(tmp_path / "ref.csv", *ref_span)
+    with pytest.raises(sysdesc.CompareError, match="time ranges do not overlap"):
+        sysdesc.compare(res, ref)
+    code, out, err = run(["compare", res, ref], capsys)
+    assert code == 2 and out == "" and "do not overlap" in one_error_line(err)
+
+
+def test_a_reference_with_no_time_inside_the_result_is_refused(tmp_path):
+    # the reference spans the result but has no sample within it: no error can be measured
+    res, ref = ramp(tmp_path / "res.csv", 1.0, 2.0), ramp(tmp_path / "ref.csv", 0.0, 10.0, n=2)
+    with pytest.raises(sysdesc.CompareError, match="no time of"):
+        sysdesc.compare(res, ref)
+
+
+def test_a_partial_overlap_is_compared_over_what_is_shared(tmp_path):
+    # x = t in both: wherever the two meet they agree exactly
+    check = sysdesc.compare(ramp(tmp_path / "res.csv", 0.0, 2.0), ramp(tmp_path / "ref.csv", 1.0, 3.0))
+    assert check.passed and check.columns[0].max_error == 0.0
+
+
+def test_a_column_named_twice_is_compared_once(tmp_path, capsys):
+    path = ramp(tmp_path / "r.csv", 0.0, 1.0)
+    assert [c.column for c in sysdesc.compare(path, path, ["x", "x"]).columns] == ["x"]
+    code, out, _ = run(["compare", path, path, "--columns", "x", "x"], capsys)
+    assert code == 0 and "1 of 1 columns pass" in out
+
+
+# -- plot: what compare refuses, and the sidecar ------------------------------------------------
+
+NAMES = ("time", "master.ee_x", "slave.ee_x")
+GOOD = [(0.0, 1.0, 1.0), (1.0, 1.1, 1.05), (2.0, 1.2, 1.1)]
+
+
+@pytest.mark.parametrize("rows, words", [
+    ([(0.0, 1.0, 1.0)], "at least two rows"),
+    ([(0.0, 1.0, 1.0), (float("nan"), 1.0, 1.0), (2.0, 1.0, 1.0)], "not a finite number"),
+    ([(0.0, 1.0, 1.0), (2.0, 1.0, 1.0), (1.0, 1.0, 1.0)], "time goes backwards at row 3"),
+])
+def test_plot_refuses_what_compare_refuses(tmp_path, capsys, rows, words):
+    path = write_csv(tmp_path / "r.csv", rows, NAMES)
+    code, _, err = run(["compare", path, path], capsys)
+    assert code == 2 and words in err
+    code, _, err = run(["plot", path], capsys)
+    assert code == 2 and words in one_error_line(err)
+    assert not (tmp_path / "r.png").exists()
+
+
+@pytest.mark.parametrize("sidecar, words", [
+    ("[1, 2]", "not a JSON object"),
+    ("{not json", "not a JSON file"),
+    ('{"channel": "x"}', "channel must be an object"),
+    ('{"channel": {"kind": "constant", "delay": "x"}}', "channel.delay must be a finite number"),
+    ('{"scenario": 3}', "scenario must be a string"),
+    ('{"parameters": {"slave": {"environment_model": [1]}}}', "parameters.slave.environment_model"),
+    ('{"scenario": "obstacle", "parameters": {"slave": {"wall_x": "abc"}}}', "parameters.slave.wall_x"),
+    ('{"parameters": {"slave": {"handle_r": 0}}}', "handle_r must be a positive number"),
+    ('{"scenario": "handle"}', "no column 'master.ee_y', which the handle figure needs (scenario 'handle'"),
+    ('{"parameters": {"slave": {"environment_model": 1}}}', "the obstacle figure needs"),
+])
+def test_plot_refuses_a_sidecar_it_cannot_use_naming_file_and_field(tmp_path, capsys, sidecar, words):
+    path = write_csv(tmp_path / "r.csv", GOOD, NAMES)
+    (tmp_path / "r.json").write_text(sidecar)
+    code, _, err = run(["plot", path], capsys)
+    line = one_error_line(err)
+    assert code == 2 and "r.json" in line and words in line, line
+    assert not (tmp_path / "r.png").exists()
+
+
+def test_plot_draws_a_bare_result_without_warnings(tmp_path, capsys):
+    # no energy columns: the balance panels stay empty, with no legend to warn about
+    path = write_csv(tmp_path / "r.csv", GOOD, NAMES)
+    meta = {"scenario": "free_space", "channel": {"kind": "constant", "delay": 0.1}}
+    (tmp_path / "r.json").write_text(json.dumps(meta))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        fig = sysdesc.plot_result(path)
+    assert "delay 0.1 s" in fig._suptitle.get_text()
+    code, out, err = run(["plot", path], capsys)
+    assert code == 0 and err == "" and (tmp_path / "r.png").is_file()
+
+
+# -- sweep-plot: columns of text ----------------------------------------------------------------
+
+@pytest.mark.parametrize("axes", [("delay", "b", "error"), ("delay", "b", "id"), ("id", "b", "pos_rmse")])
+def test_sweep_plot_refuses_a_column_of_text(tmp_path, capsys, axes):
+    rows = [{"id": f"{d}-{b}", "delay": d, "b": b, "pos_rmse": 0.01 + d * b, "passive": b > 1.0, "error": ""}
+            for d in (0.0, 0.2) for b in (1.0, 10.0)]
+    table = tmp_path / "g.parquet"
+    pd.DataFrame(rows).to_parquet(table)
+    x, y, metric = axes
+    code, _, err = run(["sweep-plot", table, "--x", x, "--y", y, "--metric", metric], capsys)
+    line = one_error_line(err)
+    text = next(n for n in axes if n in ("id", "error"))
+    assert code == 2 and f"'{text}' is not a column of numbers" in line
+    assert "delay, b, pos_rmse, passive" in line
+
+
+@pytest.mark.parametrize("n", [5, 20, 25, 1000])
+def test_the_bands_running_extremes_are_scipys_filters(n):
+    """compare's window and border are those of the scipy.ndimage filters fmpy's band uses,
+    computed without scipy, which a plain install does not have."""
+    ndimage = pytest.importorskip("scipy.ndimage")
+    from sysdesc.tools.compare import _running
+    x = np.random.default_rng(n).normal(size=n)
+    assert np.array_equal(_running(np.max, x), ndimage.maximum_filter1d(x, 20))
+    assert np.array_equal(_running(np.min, x), ndimage.minimum_filter1d(x, 20))
+
+
+def test_the_library_imports_no_scipy():
+    """scipy is a test dependency only: `pip install .` has none, and `teleop` must run there."""
+    code = "import sys, sysdesc, sysdesc.cli, sysdesc.tools.compare, sysdesc.tools.plot; print('scipy' in sys.modules)"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
