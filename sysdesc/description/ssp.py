@@ -56,6 +56,64 @@ def validate(root: etree._Element, schema: str = "SystemStructureDescription.xsd
         raise SSPError(f"{where}: line {e.line}: does not follow the SSP 1.0 schema: {e.message}")
 
 
+# -- limits -----------------------------------------------------------------------------------
+# Shared by the reader and the writer: an archive the writer accepts, the reader reads.
+
+MAX_STEP_MULTIPLE = 10 ** 6       # a component stepping less often than this never steps in a run
+MAX_ENTRY_BYTES = 1 << 30         # an entry larger than this when extracted is refused
+MAX_TOTAL_BYTES = 2 << 30         # so is a run whose extracted entries (the FMUs' own included) add up to more
+MAX_RATIO = 200                   # and an entry of over 1 MiB that compresses better than this
+MAX_ENTRIES = 10_000              # entries of one zip (the archive, an FMU): each would be a file
+MAX_NAME_CHARACTERS = 1024        # entry names: longer, or deeper, or with a longer part, are refused
+MAX_NAME_DEPTH = 32
+MAX_PART_BYTES = 255
+MAX_XML_BYTES = 32 << 20          # an ssd or .ssv: parsing costs several times its size in memory
+# libxml2 (lxml without huge_tree) refuses a start tag longer than XML_MAX_TEXT_LENGTH,
+# 10 000 000 bytes as written (escapes count), measured on its input buffer, so what
+# precedes the tag moves the bound by up to some 1300 bytes either way (libxml2 2.14:
+# 9 999 922 to 10 001 255). The writer keeps 1000 bytes clear, and parses what it wrote.
+MAX_TAG_BYTES = 10_000_000 - 1000
+# every component is unpacked, instantiated and stepped (~150 kB and a share of each step):
+# three make a teleoperator, a few more a system with extra models in the loop
+MAX_COMPONENTS = 16
+MAX_CONNECTIONS = 1024
+MAX_CONNECTORS = 1024             # declared in all components together
+MAX_PARAMETERS = 4096             # parameter values bound, inline and from .ssv files together
+MAX_COLUMNS = 1024                # result columns: each is 8 bytes in every row of a block
+# a result column goes between double quotes in the CSV header, which fmpy's reader splits
+# on commas; the results annotation separates items by white space and column from target by "="
+COLUMN_FORBIDDEN = '",='
+
+
+def column_problem(name: str) -> str | None:
+    """Why ``name`` cannot be a result column (None when it can): the CSV writer quotes
+    names without escaping, and its reader splits the header on commas."""
+    if not name:
+        return "is empty"
+    if name == "time":
+        return "is the name of the time column"
+    bad = next((ch for ch in name if ch in COLUMN_FORBIDDEN or ch.isspace() or not ch.isprintable()), None)
+    if bad is not None:
+        return f"holds {bad!r}, which a result CSV header cannot"
+    return None
+
+
+def _too_many(what: str, count: int, bound: int) -> SSPError:
+    return SSPError(f"{SSD_NAME}: {count} {what}; a system may have at most {bound}")
+
+
+def check_counts(root) -> None:
+    """Refuse a description with more components, connections, connectors or parameter
+    values than the bounds above, before anything is extracted or instantiated."""
+    for tag, what, bound in ((_q("ssd", "Component"), "components", MAX_COMPONENTS),
+                             (_q("ssd", "Connection"), "connections", MAX_CONNECTIONS),
+                             (_q("ssd", "Connector"), "connectors", MAX_CONNECTORS),
+                             (_q("ssv", "Parameter"), "parameter values", MAX_PARAMETERS)):
+        count = sum(1 for _ in root.iter(tag))
+        if count > bound:
+            raise _too_many(what, count, bound)
+
+
 # -- writing ----------------------------------------------------------------------------------
 
 def _value_element(parent, value):
@@ -155,9 +213,64 @@ def parameters_ssv(system: System) -> etree._Element:
     return root
 
 
+def _described(el) -> str:
+    """What an element of an ssd is, for an error: a component's parameter, an annotation."""
+    parameter = component = None
+    for e in (el, *el.iterancestors()):
+        local = etree.QName(e).localname
+        if local == "Parameter" and parameter is None:
+            parameter = e.get("name")
+        elif local == "Component" and component is None:
+            component = e.get("name")
+    if parameter is not None:
+        return (f"component {component!r}: " if component else "") + f"parameter {parameter!r}"
+    if el.get("results") is not None:
+        return "the results annotation"
+    return (f"component {component!r}: " if component else "") + f"the {etree.QName(el).localname} element"
+
+
+def _check_tags(root) -> None:
+    """Refuse an element whose start tag, as written, is longer than the reader parses."""
+    for el in root.iter(etree.Element):
+        # escaping makes a character at most 6 bytes (&quot;): only long tags need measuring
+        if 6 * sum(len(k) + len(v) + 4 for k, v in el.attrib.items()) < MAX_TAG_BYTES:
+            continue
+        size = len(etree.tostring(etree.Element(el.tag, el.attrib), encoding="UTF-8"))
+        if size > MAX_TAG_BYTES:
+            raise SSPError(f"{_described(el)} takes {size} bytes as written, more than the {MAX_TAG_BYTES} that "
+                           "the archive's reader takes in one XML element; shorten it")
+
+
+def _check_written(system: System, root) -> None:
+    """What the reader would refuse in the ssd ``root``, refused before it is written."""
+    check_counts(root)
+    _check_tags(root)
+    sysel = root.find("ssd:System", NS)
+    got = _read_outputs(sysel, {}, [c.name for c in system.components], SSD_NAME)
+    for column, target in system.outputs.items():
+        if got.get(column) != tuple(target):
+            raise SSPError(f"result column {column!r} of {'.'.join(target)} would not read back from the results "
+                           "annotation (white space in a name, or a '.' in a component's name)")
+
+
+def _zip_method(data: bytes) -> int:
+    """Deflate, unless it compresses so well that the reader would take it for a zip bomb."""
+    import zlib
+    if len(data) > 1 << 20 and len(data) > MAX_RATIO * len(zlib.compress(data, 6)):
+        return zipfile.ZIP_STORED
+    return zipfile.ZIP_DEFLATED
+
+
 def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STEP_SIZE) -> Path:
     """Write a self-contained .ssp archive: the ssd, every FMU under resources/, and
-    resources/parameters.ssv. Written to a temporary file and renamed into place."""
+    resources/parameters.ssv. Written to a temporary file and renamed into place.
+
+    Raises
+    ------
+    SSPError
+        For a system that :class:`Package` would refuse to read back (a limit, a result
+        column, an FMU); nothing is written.
+    """
     path = Path(path)
     sources, seen = {}, {}
     for comp in system.components:
@@ -165,27 +278,32 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
         if key not in seen:
             seen[key] = f"resources/{Path(comp.fmu).name}"
         sources[comp.name] = seen[key]
-    ssd = etree.tostring(ssd_tree(system, sources, step), xml_declaration=True, encoding="UTF-8", pretty_print=True)
-    ssv = etree.tostring(parameters_ssv(system), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+    try:
+        root = ssd_tree(system, sources, step)
+        _check_written(system, root)
+        ssd = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
+        if len(ssd) > MAX_XML_BYTES:
+            raise SSPError(f"{SSD_NAME} would be {len(ssd) / 2**20:.0f} MiB (at most {MAX_XML_BYTES >> 20} MiB)")
+        # the reader's own parser: what it refuses is not written
+        _parse(ssd, SSD_NAME)
+        ssv = etree.tostring(parameters_ssv(system), xml_declaration=True, encoding="UTF-8", pretty_print=True)
+        for fmu, arcname in seen.items():
+            check_fmu(fmu, arcname)
+    except SSPError as e:
+        raise SSPError(f"{path}: not written: {e}") from None
     with atomic_files(path) as (tmp,):
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
-            z.writestr(SSD_NAME, ssd)
-            z.writestr(SSV_NAME, ssv)
+            z.writestr(SSD_NAME, ssd, _zip_method(ssd))
+            z.writestr(SSV_NAME, ssv, _zip_method(ssv))
             for fmu, arcname in seen.items():
                 z.write(fmu, arcname)
+        with zipfile.ZipFile(tmp) as z:
+            # an FMU file that deflates too well: the reader would take it for a zip bomb
+            _check_sizes(f"{path}: not written", z.infolist())
     return path
 
 
 # -- reading ----------------------------------------------------------------------------------
-
-MAX_STEP_MULTIPLE = 10 ** 6       # a component stepping less often than this never steps in a run
-MAX_ENTRY_BYTES = 1 << 30         # an entry larger than this when extracted is refused
-MAX_TOTAL_BYTES = 2 << 30         # so is an archive whose referenced entries add up to more
-MAX_RATIO = 200                   # and an entry of over 1 MiB that compresses better than this
-MAX_NAME_CHARACTERS = 1024        # entry names: longer, or deeper, or with a longer part, are refused
-MAX_NAME_DEPTH = 32
-MAX_PART_BYTES = 255
-
 
 def _check_entry_name(archive, name: str, target: Path) -> None:
     """Refuse a name that would land outside ``target`` (zip slip) or that no file system
@@ -201,7 +319,14 @@ def _check_entry_name(archive, name: str, target: Path) -> None:
         raise SSPError(f"{archive}: entry {name!r} would be extracted outside the archive's folder")
 
 
-def _check_sizes(archive, infos) -> None:
+def _check_count(archive, infos) -> None:
+    if len(infos) > MAX_ENTRIES:
+        raise SSPError(f"{archive}: {len(infos)} entries (at most {MAX_ENTRIES})")
+
+
+def _check_sizes(archive, infos) -> int:
+    """The bytes ``infos`` take when extracted; SSPError for an entry too large or
+    compressed too well, or all of them together too large."""
     total = 0
     for info in infos:
         if info.file_size > MAX_ENTRY_BYTES:
@@ -214,6 +339,7 @@ def _check_sizes(archive, infos) -> None:
     if total > MAX_TOTAL_BYTES:
         raise SSPError(f"{archive}: the entries would take {total / 2**20:.0f} MiB when extracted "
                        f"(at most {MAX_TOTAL_BYTES >> 20} MiB)")
+    return total
 
 
 def entry_name(name: str) -> str:
@@ -244,6 +370,7 @@ def safe_extract(archive: str | os.PathLike, target: str | os.PathLike, only: It
         raise SSPError(f"{archive}: not a zip archive (an .ssp file is one): {e}") from None
     with zf:
         infos = zf.infolist()
+        _check_count(archive, infos)
         for info in infos:
             _check_entry_name(archive, info.filename, target)
         if only is not None:
@@ -258,6 +385,58 @@ def safe_extract(archive: str | os.PathLike, target: str | os.PathLike, only: It
     return target
 
 
+def check_fmu(path: str | os.PathLike, where: str, component: str | None = None) -> int:
+    """Check an FMU before anything unpacks it, as :func:`safe_extract` checks an archive
+    (fmpy's ``extract`` checks no size): its entries' names, count, sizes and compression
+    ratios, its modelDescription and that it is for co-simulation.
+
+    Parameters
+    ----------
+    path : path-like
+        The FMU file.
+    where : str
+        How errors name it: its entry in the archive (``resources/MasterSide.fmu``).
+    component : str, optional
+        A component it is the FMU of, for the errors that say it is no FMU.
+
+    Returns
+    -------
+    int
+        The bytes its entries take when unpacked.
+
+    Raises
+    ------
+    SSPError
+        One line naming ``where``.
+    """
+    of = f"component {component!r}: " if component else ""
+    try:
+        zf = zipfile.ZipFile(path)
+    except (zipfile.BadZipFile, OSError) as e:
+        raise SSPError(f"{where} is not a readable FMU ({of}not a zip archive: {e})") from None
+    with zf:
+        infos = zf.infolist()
+        _check_count(where, infos)
+        # where it will be unpacked is not known yet: the names are checked against a stand-in
+        nominal = Path(path).resolve().parent / ".unpacked"
+        for info in infos:
+            _check_entry_name(where, info.filename, nominal)
+            if "\\" in info.filename or ":" in info.filename:
+                raise SSPError(f"{where}: entry {info.filename!r} holds a backslash or a colon, "
+                               "which FMU entry names may not")
+        total = _check_sizes(where, infos)
+        if "modelDescription.xml" not in zf.namelist():
+            raise SSPError(f"{where} is not a readable FMU ({of}it has no modelDescription.xml)")
+    from fmpy import read_model_description
+    try:
+        md = read_model_description(str(path))
+    except Exception as e:
+        raise SSPError(f"{where} is not a readable FMU ({of}{' '.join(str(e).split())})") from None
+    if md.coSimulation is None:
+        raise SSPError(f"{where} is not a co-simulation FMU ({of}it is for model exchange only)")
+    return total
+
+
 def _referenced(ssd_root) -> set[str]:
     """The archive entries a system description refers to: FMUs and parameter files."""
     names = set()
@@ -265,6 +444,14 @@ def _referenced(ssd_root) -> set[str]:
         if el.get("source"):
             names.add(el.get("source"))
     return names
+
+
+def _read_xml(path: Path, where: str):
+    """Parse an extracted XML file, refusing one whose tree would not fit in reason."""
+    size = path.stat().st_size
+    if size > MAX_XML_BYTES:
+        raise SSPError(f"{where}: {size / 2**20:.0f} MiB of XML (at most {MAX_XML_BYTES >> 20} MiB)")
+    return _parse(path.read_bytes(), where)
 
 
 def _parse(data: bytes, where: str):
@@ -318,7 +505,8 @@ class Package:
             safe_extract(self.path, self.folder, only=[SSD_NAME])
             ssd = self.folder / SSD_NAME
             if ssd.is_file():
-                root = _parse(ssd.read_bytes(), SSD_NAME)
+                root = _read_xml(ssd, SSD_NAME)
+                check_counts(root)
                 validate(root)
                 safe_extract(self.path, self.folder, only=_referenced(root))
             self.system, self.step = read_ssd(self.folder)
@@ -356,41 +544,82 @@ def read_ssd(folder: str | os.PathLike) -> tuple[System, float | None]:
     Raises
     ------
     SSPError
-        For a file that breaks the schema, a component whose FMU is not in the archive, a
-        connection that does not join declared connectors of matching types.
+        For a file that breaks the schema, a component whose FMU is not in the archive or
+        is no FMU, a connection that does not join declared connectors of matching types,
+        result columns that a result CSV cannot hold, more than the limits allow (module
+        constants ``MAX_*``).
     """
     folder = Path(folder)
     ssd_file = folder / SSD_NAME
     if not ssd_file.is_file():
         raise SSPError(f"the archive has no {SSD_NAME} at its root")
-    root = _parse(ssd_file.read_bytes(), SSD_NAME)
+    root = _read_xml(ssd_file, SSD_NAME)
+    check_counts(root)
     validate(root)
     sysel = root.find("ssd:System", NS)
-    components, connectors = [], {}
+    components, connectors, read = [], {}, _Reading(folder)
     for el in sysel.findall("ssd:Elements/ssd:Component", NS):
-        comp, declared = _read_component(el, folder, SSD_NAME)
+        comp, declared = _read_component(el, read, SSD_NAME)
         components.append(comp)
         connectors.update(declared)
+    read.check_total()
     names = [c.name for c in components]
     if len(set(names)) != len(names):
         raise SSPError(f"{SSD_NAME}: two components share a name")
     connections = [_read_connection(el, names, connectors, SSD_NAME)
                    for el in sysel.findall("ssd:Connections/ssd:Connection", NS)]
     _check_one_source_per_input(connections, SSD_NAME)
-    outputs = _read_outputs(sysel, connectors)
+    outputs = _read_outputs(sysel, connectors, names, SSD_NAME)
     start, stop, step = _read_experiment(root.find("ssd:DefaultExperiment", NS), SSD_NAME)
     return System(components, connections, outputs, start, stop, sysel.get("name") or root.get("name")), step
 
 
-def _read_component(el, folder: Path, where: str):
+class _Reading:
+    """What reading one description has looked at so far: each distinct file once (an FMU
+    checked, an .ssv parsed), the bytes they take unpacked, the parameter values read."""
+
+    def __init__(self, folder: Path):
+        self.folder = folder
+        self.fmus, self.ssvs = {}, {}
+        self.bytes = 0
+        self.parameters = 0
+
+    def fmu(self, path: Path, source: str, component: str) -> None:
+        if path not in self.fmus:
+            # the FMU's file, and its own entries once the orchestrator unpacks it
+            self.fmus[path] = check_fmu(path, entry_name(source), component)
+            self.bytes += path.stat().st_size + self.fmus[path]
+
+    def ssv(self, path: Path, source: str):
+        if path not in self.ssvs:
+            root = _read_xml(path, source)
+            validate(root, "SystemStructureParameterValues.xsd", source)
+            self.ssvs[path] = root
+            self.bytes += path.stat().st_size
+        return self.ssvs[path]
+
+    def count_parameters(self, n: int) -> None:
+        self.parameters += n
+        if self.parameters > MAX_PARAMETERS:
+            raise SSPError(f"{SSD_NAME}: more than {MAX_PARAMETERS} parameter values bound, inline and "
+                           f"from parameter files together; a system may have at most {MAX_PARAMETERS}")
+
+    def check_total(self) -> None:
+        if self.bytes > MAX_TOTAL_BYTES:
+            raise SSPError(f"the FMUs and parameter files, the FMUs' own entries unpacked, would take "
+                           f"{self.bytes / 2**20:.0f} MiB (at most {MAX_TOTAL_BYTES >> 20} MiB)")
+
+
+def _read_component(el, read: _Reading, where: str):
     """A Component and its declared connectors {(component, connector): (kind, type)}."""
     name, source = el.get("name"), el.get("source")
     if el.get("type", FMU_TYPE) != FMU_TYPE:
         raise SSPError(f"{where}: component {name!r} is of type {el.get('type')!r}; only FMUs run here")
-    fmu = _inside(folder, source, where, f"component {name!r}: {source!r} is not in the archive")
+    fmu = _inside(read.folder, source, where, f"component {name!r}: {source!r} is not in the archive")
+    read.fmu(fmu, source, name)
     params = {}
     for binding in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-        params.update(_read_binding(binding, folder, name, where))
+        params.update(_read_binding(binding, read, name, where))
     multiple = _number(_settings(el).get("stepMultiple", "1"), "stepMultiple", where)
     if not (1 <= multiple <= MAX_STEP_MULTIPLE and float(multiple).is_integer()):
         raise SSPError(f"{where}: component {name!r}: stepMultiple must be a whole number from 1 to "
@@ -410,18 +639,18 @@ def _inside(folder: Path, relative: str, where: str, message: str) -> Path:
     return path
 
 
-def _read_binding(binding, folder: Path, component: str, where: str) -> dict:
+def _read_binding(binding, read: _Reading, component: str, where: str) -> dict:
     """The parameter values of one ParameterBinding: inline sets, then a referenced .ssv."""
     prefix = binding.get("prefix", "")
     sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
     source = binding.get("source")
     if source:
-        ssv = _inside(folder, source, where, f"component {component!r}: parameter file {source!r} is not in the archive")
-        ssv_root = _parse(ssv.read_bytes(), source)
-        validate(ssv_root, "SystemStructureParameterValues.xsd", source)
-        sets.append(ssv_root)
+        ssv = _inside(read.folder, source, where,
+                      f"component {component!r}: parameter file {source!r} is not in the archive")
+        sets.append(read.ssv(ssv, source))
     params = {}
     for ps in sets:
+        read.count_parameters(len(ps.findall("ssv:Parameters/ssv:Parameter", NS)))
         for k, v in _read_parameter_set(ps, where).items():
             params[k[len(prefix):] if prefix and k.startswith(prefix) else k] = v
     return params
@@ -465,15 +694,37 @@ def _article(word) -> str:
     return "an" if word and word[0] in "aeiou" else "a"
 
 
-def _read_outputs(sysel, connectors) -> dict:
-    """Result column → (component, variable): the annotation's list, or every output."""
+def _read_outputs(sysel, connectors, names, where: str) -> dict:
+    """Result column → (component, variable): the annotation's list, or every output; each
+    column one the result CSV can hold (:func:`column_problem`), none twice."""
     results = _settings(sysel).get("results")
-    if not results:
-        return {f"{comp}.{var}": (comp, var) for (comp, var), (kind, _) in connectors.items() if kind == "output"}
     outputs = {}
-    for item in results.split():
-        column, _, target = item.partition("=")
-        comp, _, var = target.partition(".")
+    if not results:
+        for (comp, var), (kind, _) in connectors.items():
+            if kind == "output":
+                column = f"{comp}.{var}"
+                problem = column_problem(column) or ("appears twice" if column in outputs else None)
+                if problem:
+                    raise SSPError(f"{where}: output connector {var!r} of component {comp!r} would make "
+                                   f"result column {column!r}, which {problem}")
+                outputs[column] = (comp, var)
+        if len(outputs) > MAX_COLUMNS:
+            raise SSPError(f"{where}: {len(outputs)} output connectors, each a result column; at most "
+                           f"{MAX_COLUMNS} are recorded")
+        return outputs
+    items = results.split()
+    if len(items) > MAX_COLUMNS:
+        raise SSPError(f"{where}: the results annotation names {len(items)} columns; at most {MAX_COLUMNS} are recorded")
+    for item in items:
+        column, eq, target = item.partition("=")
+        comp, dot, var = target.partition(".")
+        problem = column_problem(column) or ("appears twice" if column in outputs else None)
+        if problem:
+            raise SSPError(f"{where}: the results annotation: column {column!r} {problem}")
+        if not (eq and dot and comp and var):
+            raise SSPError(f"{where}: the results annotation: {item!r} is not COLUMN=COMPONENT.VARIABLE")
+        if comp not in names:
+            raise SSPError(f"{where}: the results annotation: column {column!r}: no component {comp!r}")
         outputs[column] = (comp, var)
     return outputs
 
