@@ -207,6 +207,42 @@ def test_an_unreachable_scheduler_fails_within_ten_seconds(tmp_path):
 
 
 @pytest.mark.slow
+def test_a_server_that_accepts_and_says_nothing_is_no_scheduler(tmp_path):
+    """Dask's timeout covers the connection, not the handshake: a sweep on such a server (not
+    a Dask scheduler) waited for as long as it kept the connection open, here 30 s."""
+    import socket
+    import threading
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(4)
+    server.settimeout(0.2)
+    held, stop = [], threading.Event()
+
+    def accept():
+        while not stop.wait(0.0):
+            try:
+                held.append(server.accept()[0])
+            except OSError:
+                pass
+    thread = threading.Thread(target=accept, daemon=True)
+    thread.start()
+    timer = threading.Timer(30.0, stop.set)
+    timer.start()
+    text = 'scenario = "bolt"\nengine = "python"\nstop_time = 0.1\n[grid]\ndelay = [0.1]\n'
+    try:
+        with pytest.raises(SpecError, match=r"no Dask scheduler answered within 5 s \(no answer\)"):
+            run_sweep(spec(tmp_path, text), tmp_path / "r.parquet",
+                      scheduler=f"tcp://127.0.0.1:{server.getsockname()[1]}", progress=False)
+    finally:
+        stop.set()
+        timer.cancel()
+        thread.join()
+        for c in held:
+            c.close()
+        server.close()
+
+
+@pytest.mark.slow
 def test_batch_sweep_rows_in_grid_order_failures_named_and_equal_to_single_runs(tmp_path, capsys):
     """On the batch engine: one unstable case among good ones fails its own row and the
     command exits 1 naming it; the rows come in the order of the grid; a good row's metrics

@@ -689,13 +689,32 @@ def _client(scheduler, workers: int):
     """A Dask client, and the LocalCluster it owns (None for a --scheduler)."""
     from dask.distributed import Client, LocalCluster
     if scheduler:
-        try:
-            return Client(scheduler, timeout=SCHEDULER_TIMEOUT), None
-        except (OSError, TimeoutError, ValueError) as e:
-            raise SpecError(f"--scheduler {scheduler}: no Dask scheduler answered within "
-                            f"{SCHEDULER_TIMEOUT:g} s ({type(e).__name__})") from None
+        return _connect(Client, scheduler), None
     cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
     return Client(cluster), cluster
+
+
+def _connect(Client, scheduler: str):
+    """A client of the scheduler at ``scheduler``, or SpecError when none answers within
+    SCHEDULER_TIMEOUT. Dask's own timeout covers opening the connection, not the handshake:
+    a server that accepts and says nothing (not a Dask scheduler) held it forever. So the
+    client is made in a thread of its own, waited for no longer than that."""
+    import threading
+    made = {}
+
+    def connect():
+        try:
+            made["client"] = Client(scheduler, timeout=SCHEDULER_TIMEOUT)
+        except Exception as e:            # whatever the address answered: reported below
+            made["error"] = e
+
+    thread = threading.Thread(target=connect, name="teleop-connect", daemon=True)
+    thread.start()
+    thread.join(SCHEDULER_TIMEOUT + 1.0)
+    if "client" in made:
+        return made["client"]
+    why = type(made["error"]).__name__ if "error" in made else "no answer"
+    raise SpecError(f"--scheduler {scheduler}: no Dask scheduler answered within {SCHEDULER_TIMEOUT:g} s ({why})")
 
 
 def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, progress: bool) -> None:
