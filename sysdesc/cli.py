@@ -279,7 +279,9 @@ def _scenario_or_ssp(text):
 def _summary(result, out: Path, label: str) -> str:
     m = result.meta
     rtf = m.get("real_time_factor")
-    return (f"{label}: {m['stop_time']:g} s simulated in {m['wall_time']:.2f} s"
+    # the time simulated, from the start (an archive may start before 0): steps × h
+    since = f" (from {m['start_time']:g} s)" if m.get("start_time") else ""
+    return (f"{label}: {m['steps'] * m['step']:g} s simulated{since} in {m['wall_time']:.2f} s"
             + (f" ({rtf:.1f}x real time)" if rtf else "")
             + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({m['rows']} rows) and "
             f"{out.with_suffix('.json').name}")

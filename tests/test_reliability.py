@@ -336,7 +336,7 @@ def test_a_nan_in_the_metadata_is_written_as_strict_json(tmp_path):
     assert json.loads(text) == {"odd": None, "deep": [1.0, None]}
 
 
-@pytest.mark.parametrize("grid,words", [("[grid]\ndelay = {start = 0, stop = 1, num = 100000000}\n", "num must be from 1"),
+@pytest.mark.parametrize("grid,words", [("[grid]\ndelay = {start = 0, stop = 1, num = 100000000}\n", "num must be a whole number from 1"),
                                         ("grid = 5\n", "grid must be a table"),
                                         ("[grid]\nid = [1, 2]\n", "taken by a column"),
                                         ("[grid]\nerror = [1, 2]\n", "taken by a column"),
