@@ -690,7 +690,21 @@ def _client(scheduler, workers: int):
     from dask.distributed import Client, LocalCluster
     if scheduler:
         return _connect(Client, scheduler), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+    import signal
+    import threading
+    main = threading.current_thread() is threading.main_thread()
+    # the workers start with Ctrl-C ignored (they inherit it): a terminal's Ctrl-C reaches the
+    # whole process group, and each worker printed its KeyboardInterrupt; the sweep alone
+    # takes it, and closing the cluster ends them
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    import logging
+    try:
+        # nor do they warn of each task an interrupt cancels: a failed run is its row's error
+        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                               silence_logs=logging.ERROR)
+    finally:
+        if main:
+            signal.signal(signal.SIGINT, previous)
     return Client(cluster), cluster
 
 
@@ -738,6 +752,12 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
                 _write_part(parts, row)
                 finished += 1
             bar.update(finished)
+    except KeyboardInterrupt:
+        # the runs finished are kept; what Dask logs of the tasks cut short is no news
+        import logging
+        for name in ("distributed", "tornado"):
+            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+        raise
     finally:
         bar.close()
         client.close()
