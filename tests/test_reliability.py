@@ -446,3 +446,31 @@ def test_an_output_folder_that_takes_no_file_is_named_not_its_temporary(tmp_path
                                      '[grid]\ndelay = [0.01]\n')
     code, _, err = run(["sweep", "s.toml", "--out", "/proc/x.parquet", "--workers", "1"], capsys)
     assert code == 2 and "/proc/x.parquet.parts" in err and "cannot be made" in err, err
+
+
+def test_a_full_disk_names_the_output_and_leaves_nothing(tmp_path):
+    """Writing a result on a full disk said '[Errno 28] No space left on device', naming no
+    file; it names the result now, and the temporary files go."""
+    import errno
+
+    import sysdesc.run.results as results
+
+    class Full:
+        closed = False
+
+        def write(self, text):
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+        def close(self):
+            self.closed = True
+            raise OSError(errno.ENOSPC, "No space left on device")
+
+    out = tmp_path / "r.csv"
+    sink = results.ResultFile(out, ("time", "x"))
+    sink._out.close()
+    sink._out = Full()
+    with pytest.raises(OSError) as e:
+        sink.write(np.zeros((3, 2)))
+    assert e.value.errno == errno.ENOSPC and e.value.filename == str(out)
+    assert "No space left on device: " in str(e.value) and str(out) in str(e.value)
+    assert list(tmp_path.iterdir()) == []

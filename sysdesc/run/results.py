@@ -192,25 +192,44 @@ class ResultFile:
 
     def write(self, block: np.ndarray) -> None:
         out = self._out
-        for row in block.tolist():
-            out.write(",".join(map(repr, row)) + "\n")
+        try:
+            for row in block.tolist():
+                out.write(",".join(map(repr, row)) + "\n")
+        except OSError as e:
+            raise self._failed(e, self.path) from None
         self.rows += len(block)
 
     def commit(self, meta: dict) -> Path:
         self.done = True
-        self._out.close()
-        with open(self._json, "w") as f:
-            json.dump(strict_json(meta), f, indent=2, sort_keys=True, allow_nan=False)
-            f.write("\n")
+        try:
+            self._out.close()
+        except OSError as e:
+            raise self._failed(e, self.path) from None
+        try:
+            with open(self._json, "w") as f:
+                json.dump(strict_json(meta), f, indent=2, sort_keys=True, allow_nan=False)
+                f.write("\n")
+        except OSError as e:
+            raise self._failed(e, sidecar_path(self.path)) from None
         self._files.__exit__(None, None, None)
         return self.path
+
+    def _failed(self, error: OSError, path: Path) -> OSError:
+        """The error of writing, named by the output it was for (a full disk named no file,
+        the temporary one being written is no name a user knows); what was written goes."""
+        self.done = False
+        self.abort()
+        return OSError(error.errno, error.strerror or str(error), str(path))
 
     def abort(self) -> None:
         if self.done:
             return
         self.done = True
         if not self._out.closed:
-            self._out.close()
+            try:
+                self._out.close()
+            except OSError:                  # a full disk fails the flush: the file goes anyway
+                pass
         try:
             self._files.__exit__(RuntimeError, RuntimeError("aborted"), None)
         except RuntimeError:
