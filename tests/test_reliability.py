@@ -293,10 +293,26 @@ def test_a_huge_transport_delay_is_refused_before_allocating(archive, tmp_path, 
     assert "2e5" in zipfile.ZipFile(p).read("SystemStructure.ssd").decode()
     code, _, err = run(["run", str(p), "--stop-time", "100000", "--max-steps", "1000000000",
                         "--out", str(tmp_path / "r.csv")], capsys)
-    assert code == 2 and "at most 10000000 are held" in err, err
+    assert code == 2 and "at most 10000000 in all" in err, err
     # a delay longer than the run holds only the run's steps: it runs
     code, _, err = run(["run", str(p), "--stop-time", "0.05", "--out", str(tmp_path / "r.csv")], capsys)
     assert code == 0, err
+
+
+def test_transport_delays_are_bounded_together_not_one_by_one(archive, tmp_path, capsys):
+    """Each of 6·10⁶ steps was under the bound on its own; 1024 such connections would have
+    held some 300 GB."""
+    def edit(s):
+        for port in ("s_in_master_x", "s_in_master_y"):
+            s = s.replace(f'endElement="channel" endConnector="{port}"/>',
+                          f'endElement="channel" endConnector="{port}"><ssd:Annotations>'
+                          '<ssc:Annotation type="org.ipc-teleop"><teleop:Settings transportDelay="6e3"/>'
+                          '</ssc:Annotation></ssd:Annotations></ssd:Connection>', 1)
+        return s
+    p = rewrite(archive, tmp_path / "t.ssp", edit=edit)
+    code, _, err = run(["run", str(p), "--stop-time", "10000", "--max-steps", "1000000000",
+                        "--out", str(tmp_path / "r.csv")], capsys)
+    assert code == 2 and "s_in_master_y" in err and "at most 10000000 in all" in err, err
 
 
 def test_a_real_bound_to_an_integer_is_refused(archive, tmp_path, capsys):

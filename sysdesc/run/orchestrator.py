@@ -41,7 +41,7 @@ from .engine import ALGORITHMS
 from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, run_record
 
 ENGINE = "fmu"
-MAX_DELAY_STEPS = 10 ** 7   # values a transport delay holds, per connection
+MAX_DELAY_STEPS = 10 ** 7   # values the transport delays hold, all connections together (~0.3 GB)
 _LOADING = threading.Lock()
 KEPT_MESSAGES = 20          # of each instance's log, for saying why it failed
 READABLE = ("output", "local", "parameter", "calculatedParameter", "input")
@@ -259,6 +259,7 @@ def _wire(system: System, instances: list[_Instance], h: float, n: int):
     links (source instance, read slot, FIFO or None) and the recorded columns."""
     by_name = {i.name: i for i in instances}
     links = []
+    held = 0                                     # steps the delays hold so far
     for c in system.connections:
         where = f"connection {c.start}.{c.start_var} -> {c.end}.{c.end_var}"
         for end in (c.start, c.end):
@@ -273,9 +274,10 @@ def _wire(system: System, instances: list[_Instance], h: float, n: int):
             raise SystemDescriptionError(f"{where}: {c.end}.{c.end_var} is already fed by another connection")
         # a delay longer than the run delivers only the initial zeros: no need to hold more
         d = min(whole_steps(c.delay, h), n + 1)
-        if d > MAX_DELAY_STEPS:
+        held += d
+        if held > MAX_DELAY_STEPS:
             raise SystemDescriptionError(f"{where}: a transport delay of {c.delay:g} s is {d} steps of {h:g} s; "
-                                         f"at most {MAX_DELAY_STEPS} are held")
+                                         f"the connections' delays may hold at most {MAX_DELAY_STEPS} in all")
         links.append((src, src.read_slot(c.start_var), deque([0.0] * d) if d else None))
         dst.inputs.append(len(links) - 1)
         dst.input_vrs.append(in_var.valueReference)
