@@ -102,3 +102,16 @@ def test_logs_survive_another_fmpy_user(fmus):
     fmpy.simulate_fmu(str(fmus["Channel"]), stop_time=0.01, step_size=1e-3)
     with pytest.raises(sysdesc.ComponentFailure, match="no longer finite"):
         sysdesc.simulate(sysdesc.teleop_system("obstacle", fmus), stop_time=0.2, start_values={"master.ipc_mass": 1e-9})
+
+
+@pytest.mark.parametrize("name,words", [("time", "is the name of the time column"), ('a"b', "holds '\"'"),
+                                        ("", "is empty")])
+def test_a_system_built_in_python_gets_the_archives_rule_for_columns(fmus, name, words):
+    """An archive's result columns were checked as it was read; one built with the API wrote
+    a CSV with two 'time' columns, or a broken header."""
+    system = sysdesc.teleop_system("free_space", fmus)
+    system.outputs[name] = ("master", "ee_x")
+    with pytest.raises(sysdesc.InputError, match=words):
+        sysdesc.simulate(system, stop_time=0.01)
+    with pytest.raises(sysdesc.InputError, match="'master.ee_x' appears twice"):
+        RunScaffold(["time", "master.ee_x", "master.ee_x"], step_size=1e-3, stop_time=0.01)

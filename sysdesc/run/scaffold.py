@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING
 
 from channel import STEP_TOLERANCE, delay_steps, whole_steps
 
+from ..description.ssp import column_problem
 from ..errors import InputError, Interrupted, TeleopError
 from .results import Recorder, Result, ResultFile
 
@@ -238,6 +239,13 @@ class RunScaffold:
                              f"{max_steps:.3g} (raise it with max_steps, or --max-steps)")
         self.every = recording_stride(output_interval, self.h)
         self.names = tuple(names)
+        # an archive's columns are checked as it is read; a System built in Python is checked here
+        seen = set()
+        for name in self.names[1:]:
+            problem = column_problem(name) or ("appears twice" if name in seen else None)
+            if problem:
+                raise InputError(f"result column {name!r} {problem}")
+            seen.add(name)
         rows = self.n // self.every + 2
         if out is None and rows * len(self.names) * 8 > MAX_MEMORY_BYTES:
             raise InputError(f"{rows:.3g} rows of {len(self.names)} columns would take "
