@@ -73,3 +73,13 @@ def test_a_swept_name_may_be_any_name_the_table_does_not_use(tmp_path):
     out = tmp_path / "r.parquet"
     run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
     assert list(pd.read_parquet(out)["_order"]) == [0.01, 0.02]
+
+
+def test_tasks_are_submitted_as_others_finish(tmp_path, monkeypatch):
+    """One task in flight at a time (the bound lowered from a few a worker): every run still
+    runs once, its row in grid order."""
+    monkeypatch.setattr(sweep, "IN_FLIGHT_PER_THREAD", 1)
+    (tmp_path / "s.toml").write_text(SPEC.replace("T = [0.01, 0.02]", "T = [0.01, 0.02, 0.03, 0.04, 0.05]"))
+    done = run_sweep(tmp_path / "s.toml", tmp_path / "r.parquet", workers=1, progress=False)
+    assert done["ran"] == 5 and done["failed"] == 0
+    assert list(pd.read_parquet(tmp_path / "r.parquet")["T"]) == [0.01, 0.02, 0.03, 0.04, 0.05]

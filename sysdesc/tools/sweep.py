@@ -34,6 +34,7 @@ from __future__ import annotations
 
 import fcntl
 import hashlib
+import itertools
 import json
 import math
 import os
@@ -41,7 +42,6 @@ import tempfile
 import time
 import tomllib
 from contextlib import contextmanager
-from itertools import product
 from pathlib import Path
 
 import numpy as np
@@ -54,6 +54,7 @@ from ..files import atomic_files, strict_json, writable_target
 ENGINES = ("fmu", "python", "batch")
 DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one Dask task)
 SCHEDULER_TIMEOUT = 5.0             # to reach a --scheduler before giving up [s]
+IN_FLIGHT_PER_THREAD = 16           # tasks submitted ahead of the results, per worker thread
 DEFAULT_OUTPUT_INTERVAL = 0.002     # the resolution the metrics are computed at [s]
 BUILT_IN = {"step": None, "delay": ["channel.delay"], "jitter": ["channel.jitter"], "seed": ["channel.seed"],
             # the packet network and the remedies (with "channel.network" = 1 set)
@@ -185,7 +186,7 @@ def _combinations(axes: dict, mode: str, where) -> list:
         if len({len(v) for v in axes.values()}) != 1:
             raise SpecError(f"{where}: mode 'list' needs the same number of values for every name")
         return list(zip(*axes.values()))
-    return list(product(*axes.values()))
+    return list(itertools.product(*axes.values()))
 
 
 def _case(values: dict, fixed: dict, aliases: dict, common: dict, where) -> dict:
@@ -741,17 +742,34 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
     bar = Progress(runs, progress)
     finished = 0
     try:
-        futures = [client.submit(fn, arg, pure=False) for fn, arg in tasks]
-        by_future = dict(zip(futures, tasks))
-        for fut in as_completed(futures):
+        # a few tasks a worker thread in flight, the next submitted as one finishes: 10⁵ runs
+        # submitted at once took a minute before the first ran, and 1.4 GB in this process
+        threads = sum(client.nthreads().values()) or workers
+        waiting = iter(tasks)
+        by_future = {}
+        done = as_completed()
+
+        def submit(task):
+            fut = client.submit(task[0], task[1], pure=False)
+            by_future[fut] = task
+            done.add(fut)
+
+        for task in itertools.islice(waiting, IN_FLIGHT_PER_THREAD * threads):
+            submit(task)
+        for fut in done:
             try:
                 rows = fut.result()
             except Exception as e:       # the worker itself died
                 rows = [_worker_failed(c, e) for c in _cases_of(by_future[fut])]
+            del by_future[fut]
+            fut.release()
             for row in rows if isinstance(rows, list) else [rows]:
                 _write_part(parts, row)
                 finished += 1
             bar.update(finished)
+            task = next(waiting, None)
+            if task is not None:
+                submit(task)
     except KeyboardInterrupt:
         # the runs finished are kept; what Dask logs of the tasks cut short is no news
         import logging
