@@ -18,6 +18,7 @@ from channel import DEFAULT_DELAY, ChannelConfig
 from . import errors
 from .description.scenarios import SCENARIOS
 from .description.system import DEFAULT_STEP_SIZE as DEFAULT_STEP
+from .files import input_file
 from .run.scaffold import MAX_STEPS
 
 EXIT_FAILED, EXIT_USAGE = 1, 2
@@ -268,9 +269,7 @@ def _scenario_or_ssp(text):
         return SCENARIOS[text], None
     p = Path(text)
     if p.suffix.lower() == ".ssp" or os.sep in text or p.exists():
-        if not p.is_file():
-            raise UsageError(f"no such file {text!r}")
-        return None, p
+        return None, input_file(p)
     raise UsageError(f"unknown scenario {text!r}; choose one of {', '.join(SCENARIOS)}, or give an .ssp file")
 
 
@@ -312,8 +311,7 @@ def _network_config(args, config: ChannelConfig):
     elif config.jitter:
         settings.update(jitter="gaussian", jitter_std=config.jitter)
     if args.trace:
-        if not Path(args.trace).is_file():
-            raise UsageError(f"--trace: no such file {args.trace!r}")
+        input_file(args.trace, "--trace")
         settings["trace"] = str(args.trace)
     if args.loss is not None:
         settings.update(loss="bernoulli", loss_probability=args.loss)
@@ -490,8 +488,7 @@ def _tolerances(texts) -> dict | None:
 def cmd_compare(args: argparse.Namespace) -> int:
     from . import compare
     for p in (args.result, args.reference):
-        if not Path(p).is_file():
-            raise UsageError(f"no such file {p!r}")
+        input_file(p)
     result = compare(args.result, args.reference, args.columns, _tolerances(args.tolerance))
     _report(result)
     return 0 if result.passed else EXIT_FAILED
@@ -499,8 +496,7 @@ def cmd_compare(args: argparse.Namespace) -> int:
 
 def cmd_plot(args: argparse.Namespace) -> int:
     from . import plot_result
-    if not Path(args.result).is_file():
-        raise UsageError(f"no such file {args.result!r}")
+    input_file(args.result)
     out = _check_out(args.out, Path(args.result).with_suffix(".png"), (".png",))
     plot_result(args.result, out)
     _report(f"wrote {out}")
@@ -534,9 +530,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
 
 def cmd_sweep_plot(args: argparse.Namespace) -> int:
     from . import sweep_plot
-    results = Path(args.results)
-    if not results.is_file():
-        raise UsageError(f"no such file {args.results!r}")
+    results = input_file(args.results)
     if args.x == args.y:
         raise UsageError(f"--x and --y are both {args.x!r}: a heat map needs two different parameters")
     out = _check_out(args.out, results.with_name(f"{results.stem}-{args.metric}.png"), (".png",))

@@ -28,6 +28,30 @@ def folder_of(path: str | os.PathLike) -> Path:
     return parent if str(parent) else Path(".")
 
 
+def input_file(path: str | os.PathLike, what: str = "") -> Path:
+    """``path`` as a Path when it is a regular file to read.
+
+    Raises
+    ------
+    InputError
+        Saying which it is not: there is nothing there, a folder, or a device, FIFO or
+        socket (``what``, an option's name, prefixes the line).
+    """
+    p = Path(path)
+    prefix = f"{what}: " if what else ""
+    try:
+        mode = os.stat(p).st_mode
+    except FileNotFoundError:
+        raise InputError(f"{prefix}no such file {str(path)!r}") from None
+    except OSError as e:
+        raise InputError(f"{prefix}{str(path)!r} cannot be read ({e.strerror})") from None
+    if stat.S_ISDIR(mode):
+        raise InputError(f"{prefix}{str(path)!r} is a folder, not a file")
+    if not stat.S_ISREG(mode):
+        raise InputError(f"{prefix}{str(path)!r} is not a regular file (a device, FIFO or socket)")
+    return p
+
+
 def writable_target(path: str | os.PathLike) -> Path:
     """The file that writing ``path`` replaces: ``path``, or what its symbolic links name.
 

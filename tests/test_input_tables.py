@@ -44,3 +44,21 @@ def test_a_table_longer_than_the_limit_is_refused(tmp_path, monkeypatch):
         read_delay_trace(path)
     with pytest.raises(ValueError, match="more than 3 rows"):         # as a parameter's rows, too
         channel.delay.ProfileDelay(range(4), [0.1] * 4)
+
+
+@pytest.mark.parametrize("argv", [["run", "free_space", "--engine", "python", "--delay-profile", "{p}"],
+                                  ["run", "free_space", "--engine", "python", "--trace", "{p}"],
+                                  ["compare", "{p}", "{p}"], ["plot", "{p}"],
+                                  ["sweep-plot", "{p}", "--x", "a", "--y", "b", "--metric", "c"]])
+def test_an_input_that_is_no_file_says_what_it_is(tmp_path, monkeypatch, capsys, argv):
+    """A folder or a FIFO given as an input file was 'no such file'."""
+    import os
+
+    from sysdesc.cli import main
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "folder").mkdir()
+    os.mkfifo(tmp_path / "fifo")
+    for name, words in (("folder", "is a folder, not a file"), ("fifo", "is not a regular file")):
+        assert main([a.format(p=name) for a in argv]) == 2
+        err = capsys.readouterr().err
+        assert words in err and err.count("\n") == 1, err

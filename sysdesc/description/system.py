@@ -17,6 +17,7 @@ from fmus.parameters import (CHANNEL_COUNTS, PARAMETERS, PAYLOAD_SUFFIXES, SIDE_
 from master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, as_compensation
 
 from ..errors import InputError, ParameterError
+from ..files import input_file
 from .scenarios import Scenario, get_scenario
 
 MASTER, CHANNEL, SLAVE = "master", "channel", "slave"
@@ -477,9 +478,7 @@ def read_delay_profile(path: str | os.PathLike) -> tuple:
 
     from channel import ProfileDelay
     from channel.delay import check_table_rows, is_header
-    p = Path(path)
-    if not p.is_file():
-        raise InputError(f"no such file {str(p)!r}")
+    p = input_file(path)
     rows = []
     try:
         # utf-8-sig: a byte-order mark (as spreadsheets write) is no part of the first cell

@@ -24,7 +24,7 @@ from ..errors import InputError
 
 if TYPE_CHECKING:
     import pandas as pd
-from ..files import atomic_files, strict_json
+from ..files import atomic_files, input_file, strict_json
 
 BLOCK_ROWS = 4096          # rows a streamed run keeps in memory before writing them
 
@@ -137,9 +137,7 @@ def read_result(path: str | os.PathLike) -> Result:
         When the file is missing or is not a result CSV (time first, numbers only).
     """
     from fmpy.util import read_csv
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"no such file {str(path)!r}")
+    path = input_file(path)
     try:
         table = read_csv(str(path))
     except Exception as e:
