@@ -548,13 +548,11 @@ def _read_table(out: Path):
 
 def _check_out(out: Path) -> None:
     """What would stop the table being written, found before the first run: a folder or a
-    device in its place, or a file that is no sweep's table."""
+    device in its place (a file that is no sweep's table is found as the runs done are read)."""
     try:
         writable_target(out)
     except InputError as e:
         raise SpecError(f"--out: {e}") from None
-    if out.is_file():
-        _read_table(out)
 
 
 def _write_part(parts: Path, row: dict):
