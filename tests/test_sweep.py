@@ -65,6 +65,7 @@ step = [0.001, 0.002]
      "master.b is set by both 'A' and 'B'"),
     ('scenario = "bolt"\n[grid]\ndelay = [0.1]\n"channel.delay" = [0.3]\n', "channel.delay is set by both"),
     ('scenario = "bolt"\n[set]\n"channel.delay" = 0.5\n[grid]\ndelay = [0.1]\n', "by both [set] and 'delay'"),
+    ('scenario = "bolt"\n[grid]\ndelay = ' + "[" * 1000 + "]" * 1000 + "\n", "nested too deeply"),
 ])
 def test_bad_specs(tmp_path, text, words):
     with pytest.raises(SpecError) as e:

@@ -125,6 +125,8 @@ def _read_toml(path) -> dict:
         raise SpecError(f"{where}: cannot be read ({e})") from None
     except tomllib.TOMLDecodeError as e:
         raise SpecError(f"{where}: not valid TOML: {e}") from None
+    except RecursionError:                # tomllib reads nested arrays by recursion
+        raise SpecError(f"{where}: nested too deeply to be a specification") from None
 
 
 def _choice(spec, key, choices, default, where):
