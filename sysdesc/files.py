@@ -45,11 +45,19 @@ def input_file(path: str | os.PathLike, what: str = "") -> Path:
         raise InputError(f"{prefix}no such file {str(path)!r}") from None
     except OSError as e:
         raise InputError(f"{prefix}{str(path)!r} cannot be read ({e.strerror})") from None
-    if stat.S_ISDIR(mode):
-        raise InputError(f"{prefix}{str(path)!r} is a folder, not a file")
-    if not stat.S_ISREG(mode):
-        raise InputError(f"{prefix}{str(path)!r} is not a regular file (a device, FIFO or socket)")
+    problem = _not_a_file(path, mode)
+    if problem:
+        raise InputError(prefix + problem)
     return p
+
+
+def _not_a_file(path, mode: int) -> str | None:
+    """What a path of this st_mode is instead of a regular file, or None."""
+    if stat.S_ISDIR(mode):
+        return f"{str(path)!r} is a folder, not a file"
+    if not stat.S_ISREG(mode):
+        return f"{str(path)!r} is not a regular file (a device, FIFO or socket)"
+    return None
 
 
 def writable_target(path: str | os.PathLike) -> Path:
@@ -69,10 +77,9 @@ def writable_target(path: str | os.PathLike) -> Path:
         return target
     except OSError as e:
         raise InputError(f"{str(path)!r} cannot be written ({e.strerror})") from None
-    if stat.S_ISDIR(mode):
-        raise InputError(f"{str(path)!r} is a folder, not a file")
-    if not stat.S_ISREG(mode):
-        raise InputError(f"{str(path)!r} is not a regular file (a device, FIFO or socket); refusing to replace it")
+    problem = _not_a_file(path, mode)
+    if problem:
+        raise InputError(problem + ("" if stat.S_ISDIR(mode) else "; refusing to replace it"))
     return target
 
 
