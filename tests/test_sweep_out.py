@@ -83,3 +83,10 @@ def test_tasks_are_submitted_as_others_finish(tmp_path, monkeypatch):
     done = run_sweep(tmp_path / "s.toml", tmp_path / "r.parquet", workers=1, progress=False)
     assert done["ran"] == 5 and done["failed"] == 0
     assert list(pd.read_parquet(tmp_path / "r.parquet")["T"]) == [0.01, 0.02, 0.03, 0.04, 0.05]
+
+
+def test_a_parameters_name_the_grid_leaves_out_is_checked_too(tmp_path, no_runs):
+    """Its targets were never checked: a misspelt one went unnoticed until it was swept."""
+    (tmp_path / "s.toml").write_text(SPEC.replace('T = ["channel.delay"]', 'T = ["channel.delay"]\nB = ["master.bb"]'))
+    with pytest.raises(SpecError, match="component 'master' has no parameter 'bb'"):
+        run_sweep(tmp_path / "s.toml", tmp_path / "r.parquet", workers=1, progress=False)

@@ -401,6 +401,30 @@ def _typed(kind: str, value):
     return str(value)
 
 
+def check_parameter_name(system: System, key: str):
+    """The component, parameter, declared variable and FMU model name (None for another FMU)
+    that ``component.parameter`` names.
+
+    Raises
+    ------
+    ParameterError
+        For a key that is not ``component.parameter``, or an unknown component or parameter.
+    """
+    comp_name, dot, param = str(key).partition(".")
+    if not (dot and comp_name and param):
+        raise ParameterError(f"{key!r}: expected COMPONENT.PARAMETER")
+    try:
+        comp = system.component(comp_name)
+    except KeyError:
+        raise ParameterError(f"{key}: the system has no component {comp_name!r} "
+                             f"(it has {', '.join(c.name for c in system.components)})") from None
+    declared, model = _parameters_of(comp)
+    v = declared.get(param)
+    if v is None:
+        raise ParameterError(f"{key}: component {comp_name!r} has no parameter {param!r}")
+    return comp_name, param, v, model
+
+
 def check_start_value(system: System, key: str, value: object) -> tuple[str, str, object]:
     """Check ``component.parameter`` = ``value`` against the component's modelDescription.
 
@@ -415,18 +439,7 @@ def check_start_value(system: System, key: str, value: object) -> tuple[str, str
         or a value that is not of the parameter's type (a 32-bit Integer, a finite Real)
         or outside its declared ``min``/``max``.
     """
-    comp_name, dot, param = str(key).partition(".")
-    if not (dot and comp_name and param):
-        raise ParameterError(f"{key!r}: expected COMPONENT.PARAMETER")
-    try:
-        comp = system.component(comp_name)
-    except KeyError:
-        raise ParameterError(f"{key}: the system has no component {comp_name!r} "
-                             f"(it has {', '.join(c.name for c in system.components)})") from None
-    declared, model = _parameters_of(comp)
-    v = declared.get(param)
-    if v is None:
-        raise ParameterError(f"{key}: component {comp_name!r} has no parameter {param!r}")
+    comp_name, param, v, model = check_parameter_name(system, key)
     typed = check_value(key, v, value, ranges=model is None)
     if model is not None:
         # the project's FMUs: the ranges of the physics (an open bound, a profile's rows), as the

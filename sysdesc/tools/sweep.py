@@ -47,7 +47,7 @@ from pathlib import Path
 import numpy as np
 
 from ..description.scenarios import SCENARIOS
-from ..description.system import DEFAULT_STEP_SIZE, check_start_value, teleop_system
+from ..description.system import DEFAULT_STEP_SIZE, check_parameter_name, check_start_value, teleop_system
 from ..errors import InputError, ParameterError, SpecError
 from ..files import atomic_files, strict_json, writable_target
 
@@ -257,8 +257,10 @@ def load_spec(path) -> dict:
     common = {"scenario": scenario, "engine": engine, "stop_time": stop, "output_interval": interval}
     runs = [_case(dict(zip(axes, combo)), fixed, aliases, common, where)
             for combo in _combinations(axes, mode, where)]
+    unused = sorted({t for name, targets in aliases.items() if name not in axes and name not in BUILT_IN
+                     for t in targets})
     return {"path": where, "scenario": scenario, "engine": engine, "names": list(axes), "runs": runs,
-            "batch_size": batch_size}
+            "batch_size": batch_size, "unused_targets": unused}
 
 
 def check_spec(spec: dict, fmus: dict | None = None) -> None:
@@ -284,6 +286,11 @@ def check_spec(spec: dict, fmus: dict | None = None) -> None:
         fmus = build_fmus(fmu_dir())
     system = teleop_system(spec["scenario"], fmus)
     _check_steps(spec)
+    for key in spec.get("unused_targets", ()):     # a [parameters] name the grid leaves out
+        try:
+            check_parameter_name(system, key)
+        except ParameterError as e:
+            raise SpecError(f"{spec['path']}: [parameters]: {e}") from None
     checked = set()
     for case in spec["runs"]:
         for key, value in case["parameters"].items():
