@@ -140,7 +140,13 @@ def atomic_files(*paths: str | os.PathLike) -> Iterator[list[str]]:
                 raise InputError(f"{str(path)!r} cannot be written ({e.strerror or e})") from None
             os.close(fd)
             temps.append(tmp)
-        yield temps
+        try:
+            yield temps
+        except OSError as e:
+            # a full disk names no file, and a temporary file is no name a user knows
+            if e.filename is None or e.filename in temps:
+                raise OSError(e.errno, e.strerror or str(e), ", ".join(map(str, paths))) from None
+            raise
         with _folder_lock(folder_of(t) for t in targets):
             for tmp, t in zip(temps, targets):
                 os.chmod(tmp, _mode_for(t, mask))

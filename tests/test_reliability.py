@@ -490,3 +490,14 @@ def test_a_full_disk_names_the_output_and_leaves_nothing(tmp_path):
     assert e.value.errno == errno.ENOSPC and e.value.filename == str(out)
     assert "No space left on device: " in str(e.value) and str(out) in str(e.value)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_full_disk_names_the_file_an_atomic_write_was_for(tmp_path):
+    import errno
+
+    from sysdesc.files import atomic_files
+    with pytest.raises(OSError) as e:
+        with atomic_files(tmp_path / "row.json") as (tmp,):
+            raise OSError(errno.ENOSPC, "No space left on device")
+    assert e.value.errno == errno.ENOSPC and e.value.filename == str(tmp_path / "row.json")
+    assert list(tmp_path.iterdir()) == []
