@@ -324,6 +324,16 @@ def _check_count(archive, infos) -> None:
         raise SSPError(f"{archive}: {len(infos)} entries (at most {MAX_ENTRIES})")
 
 
+def _named_entries(zf: zipfile.ZipFile, where, target: Path) -> list:
+    """The entries of an open zip, refused (naming ``where``) when there are too many or a
+    name would land outside ``target`` or no file system takes it."""
+    infos = zf.infolist()
+    _check_count(where, infos)
+    for info in infos:
+        _check_entry_name(where, info.filename, target)
+    return infos
+
+
 def _check_sizes(archive, infos) -> int:
     """The bytes ``infos`` take when extracted; SSPError for an entry too large or
     compressed too well, or all of them together too large."""
@@ -369,10 +379,7 @@ def safe_extract(archive: str | os.PathLike, target: str | os.PathLike, only: It
     except (zipfile.BadZipFile, OSError) as e:
         raise SSPError(f"{archive}: not a zip archive (an .ssp file is one): {e}") from None
     with zf:
-        infos = zf.infolist()
-        _check_count(archive, infos)
-        for info in infos:
-            _check_entry_name(archive, info.filename, target)
+        infos = _named_entries(zf, archive, target)
         if only is not None:
             wanted = {entry_name(n) for n in only}
             infos = [i for i in infos if entry_name(i.filename) in wanted]
@@ -415,12 +422,9 @@ def check_fmu(path: str | os.PathLike, where: str, component: str | None = None)
     except (zipfile.BadZipFile, OSError) as e:
         raise SSPError(f"{where} is not a readable FMU ({of}not a zip archive: {e})") from None
     with zf:
-        infos = zf.infolist()
-        _check_count(where, infos)
         # where it will be unpacked is not known yet: the names are checked against a stand-in
-        nominal = Path(path).resolve().parent / ".unpacked"
+        infos = _named_entries(zf, where, Path(path).resolve().parent / ".unpacked")
         for info in infos:
-            _check_entry_name(where, info.filename, nominal)
             if "\\" in info.filename or ":" in info.filename:
                 raise SSPError(f"{where}: entry {info.filename!r} holds a backslash or a colon, "
                                "which FMU entry names may not")
