@@ -17,21 +17,7 @@ Examples
 [0.0, 0.25, 0.5]
 """
 
-from channel import DEFAULT_DELAY, ChannelConfig
-from fmus.build import build_fmus, fmu_dir
-
-from .description.scenarios import SCENARIOS, Scenario, get_scenario
-from .description.ssp import Package, read_ssd, write_ssp
-from .description.system import COLUMNS, Component, Connection, System, read_delay_profile, teleop_system
-from .errors import (CompareError, ComponentFailure, InputError, ParameterError, SpecError, SSPError,
-                     SystemDescriptionError, TeleopError)
-from .run.batch import run_batch
-from .run.engine import run_python
-from .run.orchestrator import ALGORITHMS, simulate
-from .run.results import Result, read_result, write_result
-from .tools.compare import ColumnComparison, Comparison, compare
-from .tools.plot import plot_result
-from .tools.sweep import load_spec, metrics, run_sweep, sweep_plot
+import threading
 
 __all__ = [
     "ALGORITHMS", "COLUMNS", "DEFAULT_DELAY", "SCENARIOS",
@@ -41,5 +27,49 @@ __all__ = [
     "read_result", "read_ssd", "run_batch", "run_python", "run_sweep", "simulate", "sweep_plot", "teleop_system",
     "write_result", "write_ssp",
     "TeleopError", "InputError", "ParameterError", "SSPError", "SystemDescriptionError", "CompareError",
-    "SpecError", "ComponentFailure",
+    "SpecError", "RunFailure", "ComponentFailure",
 ]
+
+# the packages an attribute of sysdesc may name before they are imported
+_SUBPACKAGES = ("commands", "description", "errors", "files", "run", "tools")
+_lock = threading.RLock()
+
+
+def _load() -> None:
+    """Import the public API into this module: on the first use of one of its names, not on
+    ``import sysdesc``, so that the command line starts with nothing heavy imported (a
+    Ctrl-C in the first half second is then one line, not a traceback; see ``cli``). All of
+    it at once, so that ``Result.plot`` finds the plotting tool as before."""
+    with _lock:
+        if "run_python" in globals():
+            return
+        from channel import DEFAULT_DELAY, ChannelConfig
+        from fmus.build import build_fmus, fmu_dir
+
+        from .description.scenarios import SCENARIOS, Scenario, get_scenario
+        from .description.ssp import Package, read_ssd, write_ssp
+        from .description.system import COLUMNS, Component, Connection, System, read_delay_profile, teleop_system
+        from .errors import (CompareError, ComponentFailure, InputError, ParameterError, RunFailure, SpecError,
+                             SSPError, SystemDescriptionError, TeleopError)
+        from .run.batch import run_batch
+        from .run.engine import run_python
+        from .run.orchestrator import ALGORITHMS, simulate
+        from .run.results import Result, read_result, write_result
+        from .tools.compare import ColumnComparison, Comparison, compare
+        from .tools.plot import plot_result
+        from .tools.sweep import load_spec, metrics, run_sweep, sweep_plot
+        globals().update({k: v for k, v in locals().items() if k in __all__})
+
+
+def __getattr__(name: str):
+    if name in _SUBPACKAGES:
+        import importlib
+        return importlib.import_module(f"{__name__}.{name}")
+    if name in __all__:
+        _load()
+        return globals()[name]
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__():
+    return sorted(set(globals()) | set(__all__))

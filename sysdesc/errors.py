@@ -2,7 +2,8 @@
 
 Each is a :class:`TeleopError`, a ``ValueError``, whose message is one line naming what is
 wrong and where (the file, the component, the time). The command line prints that line and
-exits 2 for bad input, 1 for a :class:`ComponentFailure` (a run that failed).
+exits 2 for bad input (an :class:`InputError`), 1 for a :class:`RunFailure` (a run that
+failed).
 """
 
 from __future__ import annotations
@@ -38,7 +39,12 @@ class SpecError(InputError):
     """A sweep specification that cannot be run."""
 
 
-class ComponentFailure(TeleopError):
+class RunFailure(TeleopError):
+    """A run that failed on the way: a side's state that is no longer finite (the same
+    reason on every engine), an FMU call that failed (:class:`ComponentFailure`)."""
+
+
+class ComponentFailure(RunFailure):
     """An FMU call failed, as fmpy's ``FMICallException`` reports it.
 
     Attributes

@@ -14,7 +14,7 @@ LAYERS = {
     "sysdesc.errors": 2, "sysdesc.files": 2, "sysdesc.description": 2,
     "sysdesc.run": 3,
     "sysdesc.tools": 4,
-    "sysdesc": 5, "sysdesc.cli": 5,
+    "sysdesc": 5, "sysdesc.cli": 5, "sysdesc.commands": 5,
 }
 MAX_FUNCTION_LINES = 60
 
@@ -72,7 +72,7 @@ def test_imports_run_downward_only(module):
         if module.startswith("sysdesc") and target == "sysdesc":
             # the package's __init__ re-exports everything; modules below it must not use it,
             # except the command line, which sits above it
-            assert module == "sysdesc.cli", f"{module} imports the package sysdesc"
+            assert module in ("sysdesc.cli", "sysdesc.commands"), f"{module} imports the package sysdesc"
             continue
         assert layer(target) <= here, f"{module} (layer {here}) imports {target} (layer {layer(target)})"
 

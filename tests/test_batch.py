@@ -122,8 +122,8 @@ def test_a_failing_case_fails_alone(fmus):
     with pytest.raises(sysdesc.ComponentFailure) as e:
         sysdesc.simulate(sysdesc.teleop_system("obstacle", fmus), stop_time=0.3,
                          start_values={"master.ipc_mass": 1e-9})
-    assert isinstance(out[1], sysdesc.InputError) and str(out[1]) == e.value.reason
-    with pytest.raises(sysdesc.InputError) as scalar:
+    assert type(out[1]) is sysdesc.RunFailure and str(out[1]) == e.value.reason
+    with pytest.raises(sysdesc.RunFailure) as scalar:
         sysdesc.run_python("obstacle", stop_time=0.3, start_values=cases[1])
     assert str(scalar.value) == e.value.reason
     for i in (0, 2):

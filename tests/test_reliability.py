@@ -96,6 +96,44 @@ def test_ctrl_c_on_a_sweep_is_one_line_and_it_resumes(tmp_path):
     assert done.returncode == 0 and f"{40 - kept} ran" in done.stdout, done.stderr
 
 
+# interrupting `teleop` while it imports numpy and fmpy: what the import of the library
+# raises when a Ctrl-C arrives in it (deterministic, unlike a signal's timing)
+INTERRUPTED_IMPORT = """
+import builtins, sys
+real = builtins.__import__
+def interrupted(name, *args, **kwargs):
+    if name.split(".")[0] in ("numpy", "fmpy"):
+        raise KeyboardInterrupt
+    return real(name, *args, **kwargs)
+builtins.__import__ = interrupted
+from sysdesc.cli import main
+sys.exit(main(["run", "free_space", "--out", "r.csv"]))
+"""
+
+
+def test_ctrl_c_while_the_library_is_imported_is_one_line(tmp_path):
+    proc = subprocess.run([sys.executable, "-c", INTERRUPTED_IMPORT], cwd=tmp_path, capture_output=True,
+                          text=True, timeout=120)
+    assert (proc.returncode, proc.stderr, proc.stdout) == (130, "teleop: interrupted\n", "")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("after", [0.15, 0.3, 0.45])
+def test_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, after):
+    """A real SIGINT while `teleop` starts (the import of the library took 0.3–0.6 s):
+    no traceback, an interrupted status, nothing written."""
+    proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "run", "free_space", "--engine", "python",
+                             "--out", "r.csv"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    time.sleep(after)
+    proc.send_signal(signal.SIGINT)
+    out, err = proc.communicate(timeout=120)
+    assert "Traceback" not in err
+    assert proc.returncode in (130, -signal.SIGINT), err       # killed before Python's handler is up
+    assert err in ("", "teleop: interrupted\n")
+    assert list(tmp_path.iterdir()) == []
+
+
 # -- outputs ----------------------------------------------------------------------------------
 
 def test_out_refuses_what_is_not_a_regular_file(tmp_path, monkeypatch, capsys):
@@ -360,7 +398,7 @@ def test_a_state_that_runs_away_is_one_reason_on_both_engines(tmp_path, capsys, 
     reasons = []
     for engine in ("fmu", "python"):
         code, _, err = run(["run", *RUNAWAY[case], "--engine", engine], capsys)
-        assert code != 0 and "state is no longer finite at t = " in err and "Traceback" not in err, err
+        assert code == 1 and "state is no longer finite at t = " in err and "Traceback" not in err, err
         reasons.append(err[err.index("the "):].strip())
     assert reasons[0] == reasons[1]
     assert list(tmp_path.iterdir()) == []

@@ -55,7 +55,7 @@ from master_slave.side import _bind, feature_functions, generate_3r, generate_3r
 from ..description.scenarios import Scenario, get_scenario
 from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, SLAVE, channel_config,
                                   effective_parameters, feature_columns, remedies_of, teleop_system)
-from ..errors import InputError, ParameterError
+from ..errors import InputError, ParameterError, RunFailure
 from .results import Result
 from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, number_of_steps,
                        recording_stride, run_record)
@@ -886,7 +886,8 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     list
         Per case, in order: a :class:`Result` with the columns of ``run_python``, the
         remedies' included (its ``data`` a view into the batch's arrays), or the
-        :class:`InputError` saying why that case failed (its state stopped being finite).
+        :class:`~sysdesc.errors.RunFailure` saying why that case failed (its state stopped
+        being finite).
 
     Raises
     ------
@@ -967,7 +968,7 @@ def _run_group(physics, cases, scenario, h, n, every, progress):
 def _outcome(batch, i, data, columns, case, system, scenario, h, n, every, wall):
     if i in batch.failed:
         role, t = batch.failed[i]
-        return InputError(str(not_finite(role, t)))
+        return RunFailure(str(not_finite(role, t)))
     meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm="jacobi", h=h),
             "start_values": dict(case), "batch_size": batch.n, "step": h, "steps": n, "start_time": 0.0,
             "stop_time": n * h, "output_interval": every * h, "rows": len(data),

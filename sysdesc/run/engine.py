@@ -25,7 +25,7 @@ from master_slave.side import NotFinite
 from ..description.scenarios import Scenario, get_scenario
 from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, SLAVE, System,
                                   effective_parameters, feature_columns, remedies_of, teleop_system)
-from ..errors import InputError
+from ..errors import InputError, RunFailure
 from .results import Result
 from .scaffold import MAX_STEPS, RunScaffold, run_record
 
@@ -104,6 +104,8 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
     InputError
         For a step that is not positive, a negative stop time, an unknown scenario or
         parameter.
+    RunFailure
+        When a side's state stops being finite (the reason and time its FMU would give).
 
     Examples
     --------
@@ -136,7 +138,7 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
         try:
             _loop(run, master, line, slave, algorithm == "gauss-seidel", remedies)
         except NotFinite as err:        # the run stops there, as a co-simulation would, and says why
-            raise InputError(str(err)) from None
+            raise RunFailure(str(err)) from None
         return run.finish(meta)
 
 

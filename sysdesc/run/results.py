@@ -100,7 +100,7 @@ class Result:
         """The figure of this result's task (see :func:`sysdesc.plot_result`); written to
         ``out`` when given, returned as a matplotlib Figure otherwise."""
         if _PLOTTER is None:
-            raise RuntimeError("plotting needs sysdesc.tools.plot (import sysdesc)")
+            raise RuntimeError("plotting needs sysdesc.tools.plot: import it, or use sysdesc.plot_result")
         return _PLOTTER(self, out)
 
     def __repr__(self):

@@ -1,0 +1,614 @@
+"""The ``teleop`` commands: a thin shell over the library (``import sysdesc``), started by
+:func:`sysdesc.cli.main`.
+
+Errors are one line on stderr, ``teleop: error: …``, with exit code 2 for bad input (a
+:class:`~sysdesc.errors.InputError`: usage, files, system descriptions, parameters) and 1
+for a run that failed; no traceback and no result file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from pathlib import Path
+
+from channel import DEFAULT_DELAY, ChannelConfig
+
+from . import errors
+from .description.scenarios import SCENARIOS
+from .description.system import DEFAULT_STEP_SIZE as DEFAULT_STEP
+from .files import input_file
+from .run.scaffold import MAX_STEPS
+
+EXIT_FAILED, EXIT_USAGE = 1, 2
+
+
+class UsageError(errors.InputError):
+    """Bad use of the command line: exit 2."""
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):
+        raise UsageError(message)
+
+
+def _number(text: str) -> float:
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
+
+
+def _whole(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+
+
+def _add_system_options(p, step_default_text=f"{DEFAULT_STEP:g}, or the archive's"):
+    p.add_argument("--step", type=_number, default=None, metavar="H",
+                   help=f"communication step [s] (default {step_default_text})")
+    p.add_argument("--delay", type=_number, default=None, metavar="T",
+                   help=f"one-way delay of the channel [s] (default {DEFAULT_DELAY:g})")
+    p.add_argument("--delay-profile", default=None, metavar="FILE.csv",
+                   help="a varying delay: CSV of (time [s], delay [s]) rows, linear in between")
+    p.add_argument("--jitter", type=_number, default=None, metavar="STD",
+                   help="Gaussian jitter of the delay, standard deviation [s]")
+    p.add_argument("--seed", type=_whole, default=None, metavar="N", help="seed of the jitter (default 0)")
+    p.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
+                   help="override a parameter of a component; repeatable")
+    _add_network_options(p)
+
+
+def _add_network_options(p):
+    g = p.add_argument_group("packet network and remedies (issue 12; see docs/drift_compensation.md)")
+    g.add_argument("--send-period", type=_whole, default=None, metavar="N",
+                   help="a packet every N communication steps (default 1)")
+    g.add_argument("--jitter-model", choices=("gaussian", "exponential", "ar1"), default=None,
+                   help="per-packet jitter: independent Gaussian (std --jitter), shifted exponential "
+                        "(mean --jitter), or AR(1) (std --jitter, --correlation-time)")
+    g.add_argument("--correlation-time", type=_number, default=None, metavar="TAU",
+                   help="correlation time of AR(1) jitter [s] (default 0.1)")
+    g.add_argument("--trace", default=None, metavar="FILE.csv",
+                   help="replay a recorded (send_time, delay) trace; an empty or NaN delay is a lost packet")
+    g.add_argument("--in-order", action="store_true", help="no packet overtakes an earlier one (FIFO link)")
+    g.add_argument("--loss", type=_number, default=None, metavar="P", help="Bernoulli packet loss, probability P")
+    g.add_argument("--gilbert-elliott", type=_number, nargs=4, default=None,
+                   metavar=("P_GB", "P_BG", "L_GOOD", "L_BAD"),
+                   help="bursty loss: good→bad and bad→good transition and per-state loss probabilities")
+    g.add_argument("--playout", type=_number, default=None, metavar="T_BUF",
+                   help="a playout (de-jitter) buffer: packet i plays at t_i + T_BUF [s]")
+    g.add_argument("--missing", choices=("hold", "zero"), default=None,
+                   help="a missing sample (lost, late) is held, paid from the energy credit, or zero (default hold)")
+    g.add_argument("--wave-sampling", choices=("end", "average"), default="end",
+                   help="send the wave at the end of a step (default) or its step average (passive at any step)")
+    g.add_argument("--drift-compensation", action="store_true",
+                   help="remove the drift on the slave, paid from an energy tank its dissipation fills")
+    g.add_argument("--coupling", choices=("wave", "power"), default="wave",
+                   help="wave variables (default) or the baseline without scattering: velocity forward, force back")
+
+
+EXAMPLES = """examples:
+  teleop run free_space                          the paper's Fig. 4: free_space.csv and .json here
+  teleop run obstacle --delay 0.5 --set slave.wall_k=2e4
+  teleop run handle --engine python --step 0.002 --output-interval 0.01
+  teleop ssp obstacle --out obstacle.ssp && teleop run obstacle.ssp
+  teleop plot obstacle.csv                       the figure of the task: obstacle.png
+  teleop compare obstacle.csv tests/references/obstacle.csv --tolerance slave.env_fx=0.5
+  teleop sweep examples/sweep_obstacle.toml --workers 2
+  teleop params slave                            every parameter of SlaveSide, with unit and range
+"""
+
+RUN_EXAMPLES = """examples:
+  teleop run free_space
+  teleop run obstacle --engine python --delay 0.1 --stop-time 3
+  teleop run bolt --delay-profile profile.csv --output-interval 0.01 --out bolt.csv
+  teleop run handle --set master.hand_k=2000 --algorithm gauss-seidel
+  teleop run obstacle.ssp --stop-time 2
+"""
+
+
+def _subparser(sub, name, help_text, epilog=None):
+    return sub.add_parser(name, help=help_text, description=help_text[0].upper() + help_text[1:] + ".",
+                          epilog=epilog, formatter_class=argparse.RawDescriptionHelpFormatter)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        return f"teleop (ipc-teleop) {version('ipc-teleop')}"
+    except PackageNotFoundError:
+        return "teleop (ipc-teleop, not installed)"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = _Parser(prog="teleop", description="Bilateral teleoperation with intrinsically "
+                     "passive controllers and wave variables, as an FMI co-simulation.",
+                     epilog=EXAMPLES, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--version", action="version", version=_version())
+    sub = parser.add_subparsers(dest="command", parser_class=_Parser, metavar="COMMAND")
+    _add_run(_subparser(sub, "run", "run a scenario or an .ssp archive and write a result CSV", RUN_EXAMPLES))
+    ssp = _subparser(sub, "ssp", "write a scenario as a self-contained SSP 1.0 archive",
+                     "example:\n  teleop ssp obstacle --delay 0.1 --out obstacle.ssp\n")
+    ssp.add_argument("scenario", help=f"one of {', '.join(SCENARIOS)}")
+    _add_system_options(ssp, f"{DEFAULT_STEP:g}")
+    ssp.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write")
+    _subparser(sub, "scenarios", "list the scenarios, a line each")
+    params = _subparser(sub, "params", "list the parameters of the FMUs: default, unit, range, description",
+                        "example:\n  teleop params channel\n")
+    params.add_argument("component", nargs="?", default=None, choices=("master", "channel", "slave"),
+                        help="one component (default: all three)")
+    params.add_argument("--fmu-dir", default=None, metavar="DIR", help="the FMUs to read (default: the cache)")
+    _add_sweep(sub)
+    build = _subparser(sub, "build", "build MasterSide.fmu, SlaveSide.fmu and Channel.fmu",
+                       "example:\n  teleop build --out build/fmus && teleop run free_space --fmu-dir build/fmus\n")
+    build.add_argument("--out", default=None, metavar="DIR", help="folder for the FMUs (default: build/fmus here)")
+    build.add_argument("--force", action="store_true", help="rebuild even if the FMUs are current")
+    _add_compare(sub)
+    plot = _subparser(sub, "plot", "draw the figure of a result's task",
+                      "example:\n  teleop run obstacle && teleop plot obstacle.csv --out fig5.png\n")
+    plot.add_argument("result", metavar="RESULT.csv")
+    plot.add_argument("--out", default=None, metavar="FIG.png", help="picture to write (default: RESULT.png)")
+    return parser
+
+
+def _add_run(run):
+    run.add_argument("target", metavar="SCENARIO|FILE.ssp", help=f"one of {', '.join(SCENARIOS)}, or an .ssp file")
+    run.add_argument("--engine", choices=("fmu", "python"), default="fmu",
+                     help="fmu: the three FMUs on the orchestrator (default); python: the in-process engine")
+    _add_system_options(run)
+    run.add_argument("--algorithm", choices=("jacobi", "gauss-seidel"), default="jacobi",
+                     help="co-simulation master algorithm, on both engines (default jacobi)")
+    run.add_argument("--stop-time", type=_number, default=None, metavar="S",
+                     help="stop time [s] (default: the scenario's or the archive's)")
+    run.add_argument("--output-interval", type=_number, default=None, metavar="DT",
+                     help="time between recorded rows [s], a whole number of steps (default: every step)")
+    run.add_argument("--out", default=None, metavar="FILE.csv",
+                     help="result file (default: NAME.csv here); metadata goes beside it as .json")
+    run.add_argument("--fmu-dir", default=None, metavar="DIR",
+                     help="the FMUs to run, as `teleop build --out DIR` writes them (default: the cache, "
+                          "built on first use)")
+    run.add_argument("--max-steps", type=_whole, default=None, metavar="N",
+                     help=f"refuse a run of more communication steps than N (default {MAX_STEPS:.0e})")
+
+
+def _add_sweep(sub):
+    sweep = _subparser(sub, "sweep", "run a parameter sweep on Dask (a local cluster by default)",
+                       "example:\n  teleop sweep examples/sweep_obstacle.toml --out obstacle.parquet\n")
+    sweep.add_argument("spec", metavar="SPEC.toml")
+    sweep.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                       help="an existing Dask scheduler, e.g. tcp://host:8786 (default: a LocalCluster)")
+    sweep.add_argument("--workers", type=_whole, default=2, metavar="N",
+                       help="worker processes of the LocalCluster (default 2)")
+    sweep.add_argument("--out", default=None, metavar="RESULTS.parquet",
+                       help="the table of results, .parquet or .csv (default: SPEC.parquet here)")
+    splot = _subparser(sub, "sweep-plot", "draw a heat map of a metric over two swept parameters",
+                       "example:\n  teleop sweep-plot obstacle.parquet --x T --y b --metric pos_rmse\n")
+    splot.add_argument("results", metavar="RESULTS.parquet")
+    splot.add_argument("--x", required=True, help="parameter along x")
+    splot.add_argument("--y", required=True, help="parameter along y")
+    splot.add_argument("--metric", required=True, help="metric to colour, e.g. pos_rmse")
+    splot.add_argument("--out", default=None, metavar="FIG.png", help="picture (default: RESULTS-METRIC.png)")
+
+
+def _add_compare(sub):
+    cmp_ = _subparser(sub, "compare", "compare a result with a reference (fmpy's validate_result)",
+                      "examples:\n  teleop compare run.csv ref.csv --tolerance 1e-6\n"
+                      "  teleop compare run.csv ref.csv --tolerance slave.env_fx=0.5 --tolerance 1e-3\n")
+    cmp_.add_argument("result", metavar="RESULT.csv")
+    cmp_.add_argument("reference", metavar="REFERENCE.csv")
+    cmp_.add_argument("--columns", nargs="+", default=None, metavar="COLUMN",
+                      help="columns to compare (default: all the two files share)")
+    cmp_.add_argument("--tolerance", action="append", default=[], metavar="[COLUMN=]TOL",
+                      help="also fail a column whose max |error| exceeds TOL (in its own units); "
+                           "COLUMN=TOL for one column; repeatable")
+
+
+# -- checks --------------------------------------------------------------------------------------
+
+def _check_time(name, value, positive=False):
+    if value is None:
+        return None
+    ok = value > 0.0 if positive else value >= 0.0
+    if not (ok and math.isfinite(value)):
+        raise UsageError(f"{name} must be a {'positive' if positive else 'non-negative'} number of seconds, not {value}")
+    return value
+
+
+def _check_out(path_text, default, suffixes=None):
+    """The output path: a new file or a regular one, in a folder that exists, with one of
+    ``suffixes``."""
+    from .files import writable_target
+    out = Path(path_text if path_text else default)
+    if suffixes and out.suffix.lower() not in suffixes:
+        raise UsageError(f"--out: {str(out)!r} must end in {' or '.join(suffixes)}")
+    try:
+        writable_target(out)
+    except errors.InputError as e:
+        raise UsageError(f"--out: {e}") from None
+    return out
+
+
+def _channel_config(args) -> ChannelConfig:
+    from .description.system import read_delay_profile
+    _check_time("--delay", args.delay)
+    _check_time("--jitter", args.jitter)
+    profile = None
+    if args.delay_profile:
+        try:
+            profile = read_delay_profile(args.delay_profile)
+        except errors.InputError as e:
+            raise UsageError(f"--delay-profile: {e}") from None
+    return ChannelConfig(delay=DEFAULT_DELAY if args.delay is None else args.delay, profile=profile,
+                         jitter=args.jitter or 0.0, seed=args.seed or 0)
+
+
+def _start_values(sets) -> dict:
+    """``--set COMPONENT.PARAMETER=VALUE`` options as start values (checked when bound)."""
+    out = {}
+    for text in sets:
+        name, eq, value = text.partition("=")
+        if not (eq and "." in name):
+            raise UsageError(f"--set {text!r}: expected COMPONENT.PARAMETER=VALUE")
+        out[name.strip()] = value.strip()
+    return out
+
+
+def _channel_start_values(config: ChannelConfig, args) -> dict:
+    """The channel parameters that --delay, --delay-profile, --jitter and --seed give."""
+    from .description.system import channel_parameters
+    params = channel_parameters(config)
+    keys = [key for key in ("delay", "delay_profile", "jitter", "seed") if getattr(args, key) is not None]
+    return {f"channel.{key}": params[key] for key in keys}
+
+
+def _scenario_or_ssp(text):
+    if text in SCENARIOS:
+        return SCENARIOS[text], None
+    p = Path(text)
+    if p.suffix.lower() == ".ssp" or os.sep in text or p.exists():
+        return None, input_file(p)
+    raise UsageError(f"unknown scenario {text!r}; choose one of {', '.join(SCENARIOS)}, or give an .ssp file")
+
+
+# -- commands ------------------------------------------------------------------------------------
+
+def _summary(result, out: Path, label: str) -> str:
+    m = result.meta
+    rtf = m.get("real_time_factor")
+    # the time simulated, from the start (an archive may start before 0): steps × h
+    since = f" (from {m['start_time']:g} s)" if m.get("start_time") else ""
+    return (f"{label}: {m['steps'] * m['step']:g} s simulated{since} in {m['wall_time']:.2f} s"
+            + (f" ({rtf:.1f}x real time)" if rtf else "")
+            + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({m['rows']} rows) and "
+            f"{out.with_suffix('.json').name}")
+
+
+NETWORK_OPTIONS = ("send_period", "jitter_model", "correlation_time", "trace", "in_order", "loss", "gilbert_elliott",
+                   "playout", "missing")
+
+
+def _network_config(args, config: ChannelConfig):
+    """The packet network the options ask for (a NetworkConfig), or None for the delay lines."""
+    if all(getattr(args, name) is None or getattr(args, name) is False for name in NETWORK_OPTIONS):
+        return None
+    from channel import NetworkConfig
+    if args.loss is not None and args.gilbert_elliott is not None:
+        raise UsageError("--loss and --gilbert-elliott are two loss models; give one")
+    if args.correlation_time is not None and args.jitter_model != "ar1":
+        raise UsageError("--correlation-time is for --jitter-model ar1")
+    settings = dict(send_period=1 if args.send_period is None else args.send_period, delay=config.delay,
+                    profile=config.profile, seed=config.seed, in_order=args.in_order,
+                    missing=args.missing or "hold")
+    if args.jitter_model:
+        if not config.jitter:
+            raise UsageError("--jitter-model needs --jitter STD (the mean, for exponential) > 0")
+        settings.update(jitter=args.jitter_model, jitter_std=config.jitter, jitter_mean=config.jitter)
+        if args.correlation_time is not None:
+            settings["correlation_time"] = args.correlation_time
+    elif config.jitter:
+        settings.update(jitter="gaussian", jitter_std=config.jitter)
+    if args.trace:
+        input_file(args.trace, "--trace")
+        settings["trace"] = str(args.trace)
+    if args.loss is not None:
+        settings.update(loss="bernoulli", loss_probability=args.loss)
+    if args.gilbert_elliott is not None:
+        settings.update(zip(("p_good_bad", "p_bad_good", "loss_good", "loss_bad"), args.gilbert_elliott),
+                        loss="gilbert_elliott")
+    if args.playout is not None:
+        settings.update(receiver="playout", playout_delay=args.playout)
+    try:
+        return NetworkConfig(**settings)
+    except (TypeError, ValueError) as e:
+        raise UsageError(f"network: {str(e).splitlines()[0]}") from None
+
+
+def _remedies(args, config: ChannelConfig) -> dict:
+    """The keyword arguments of the remedies for ``run_python`` (empty: none)."""
+    network = _network_config(args, config)
+    out = {}
+    if network is not None:
+        out["network"] = network
+    if args.wave_sampling != "end":
+        out["wave_sampling"] = args.wave_sampling
+    if args.drift_compensation:
+        out["drift_compensation"] = True
+    if args.coupling != "wave":
+        out["coupling"] = args.coupling
+    return out
+
+
+def _remedy_options(args, remedies: dict) -> list[str]:
+    """The options of the packet network and the remedies that were given."""
+    given = [f"--{name.replace('_', '-')}" for name in NETWORK_OPTIONS + ("drift_compensation",)
+             if getattr(args, name) is not None and getattr(args, name) is not False]
+    return given + [f"--{k.replace('_', '-')} {v}" for k, v in remedies.items() if k in ("wave_sampling", "coupling")]
+
+
+def _check_channel_options(args) -> None:
+    """Options that contradict each other, or that nothing would use."""
+    if args.delay is not None and args.delay_profile:
+        raise UsageError("--delay and --delay-profile both set the channel's delay; give one")
+    if args.seed is not None and not args.jitter:
+        raise UsageError("--seed seeds the jitter; it needs --jitter STD > 0")
+    given = {f"channel.{key}": option for option, key in (("--delay", "delay"), ("--delay-profile", "delay_profile"),
+                                                          ("--jitter", "jitter"), ("--seed", "seed"))
+             if getattr(args, key) not in (None, "")}
+    for key in _start_values(args.set):
+        if key in given:
+            raise UsageError(f"--set {key} and {given[key]} both set {key}; give one")
+
+
+def _fmus(args) -> tuple[dict, Path]:
+    """The FMUs of a run: those in --fmu-dir (as `teleop build` wrote them), or the cache's."""
+    from fmus.build import build_fmus, fmu_dir, fmu_paths
+    if getattr(args, "fmu_dir", None) is None:           # `teleop ssp` has no --fmu-dir
+        try:
+            return build_fmus(fmu_dir()), fmu_dir() / "unzipped"
+        except OSError as e:
+            raise UsageError(f"cannot build the FMUs into {fmu_dir()} ({e.strerror or e}); set TELEOP_FMU_CACHE "
+                             "to a folder that can be written, or give --fmu-dir") from None
+    folder = Path(args.fmu_dir)
+    paths = fmu_paths(folder)
+    missing = [str(p) for p in paths.values() if not p.is_file()]
+    if missing:
+        raise UsageError(f"--fmu-dir: {missing[0]} does not exist (write them with `teleop build --out {folder}`)")
+    return paths, None
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from . import run_python, simulate
+    scenario, ssp_path = _scenario_or_ssp(args.target)
+    _check_time("--step", args.step, positive=True)
+    _check_time("--stop-time", args.stop_time)
+    _check_time("--output-interval", args.output_interval, positive=True)
+    _check_channel_options(args)
+    config = _channel_config(args)
+    out = _check_out(args.out, f"{scenario.name if scenario else ssp_path.stem}.csv", (".csv",))
+    start_values = {**_channel_start_values(config, args), **_start_values(args.set)}
+    options = dict(stop_time=args.stop_time, output_interval=args.output_interval, progress=True, out=out,
+                   start_values=start_values, algorithm=args.algorithm,
+                   max_steps=MAX_STEPS if args.max_steps is None else args.max_steps)
+    remedies = _remedies(args, config)
+    if args.engine == "python":
+        if ssp_path is not None:
+            raise UsageError("--engine python runs the built-in scenarios; an .ssp file needs --engine fmu")
+        result = run_python(scenario, step_size=args.step or DEFAULT_STEP,
+                            channel=None if "network" in remedies else config, **remedies, **options)
+        label = scenario.name
+    elif remedies and ssp_path is not None:
+        raise UsageError(f"{_remedy_options(args, remedies)[0]}: an archive carries its channel and remedies; "
+                         "write them into it with `teleop ssp … --out FILE.ssp`")
+    elif ssp_path is not None:
+        from . import Package
+        with Package(ssp_path) as pkg:
+            result = simulate(pkg.system, step_size=args.step or pkg.step or DEFAULT_STEP,
+                              meta={"source": str(ssp_path)}, **options)
+        label = ssp_path.name
+    else:
+        from . import teleop_system
+        fmus, cache = _fmus(args)
+        system = teleop_system(scenario, fmus, None if "network" in remedies else config, **remedies)
+        result = simulate(system, step_size=args.step or DEFAULT_STEP, extract_cache=cache,
+                          meta={"scenario": scenario.name}, **options)
+        label = scenario.name
+    _report(_summary(result, out, label))
+    return 0
+
+
+def cmd_scenarios(args: argparse.Namespace) -> int:
+    width = max(map(len, SCENARIOS))
+    for name, sc in SCENARIOS.items():
+        _report(f"{name:<{width}}  {sc.description}; {sc.stop_time:g} s")
+    return 0
+
+
+def cmd_params(args: argparse.Namespace) -> int:
+    from .description.system import FMU_NAMES, parameter_table
+    fmus, _ = _fmus(args)
+    lines = []
+    for comp in ([args.component] if args.component else list(FMU_NAMES)):
+        lines.append(f"{comp} ({FMU_NAMES[comp]}.fmu):")
+        for row in parameter_table(fmus[FMU_NAMES[comp]]):
+            rng = f"[{row['min'] if row['min'] is not None else '-inf'}, {row['max'] if row['max'] is not None else 'inf'}]"
+            lines.append(f"  {row['name']:<20} {row['start']!s:>12} {row['unit'] or '-':<10} {rng:<22} {row['description']}")
+    _report("\n".join(lines))
+    return 0
+
+
+def cmd_ssp(args: argparse.Namespace) -> int:
+    from . import teleop_system, write_ssp
+    if args.scenario not in SCENARIOS:
+        raise UsageError(f"unknown scenario {args.scenario!r}; choose one of {', '.join(SCENARIOS)}")
+    _check_time("--step", args.step, positive=True)
+    out = _check_out(args.out, None, (".ssp",))
+    config = _channel_config(args)
+    remedies = _remedies(args, config)
+    _check_channel_options(args)
+    system = teleop_system(args.scenario, _fmus(args)[0], None if "network" in remedies else config,
+                           {**_channel_start_values(config, args), **_start_values(args.set)}, **remedies)
+    write_ssp(system, out, step=args.step or DEFAULT_STEP)
+    _report(f"wrote {out}: {args.scenario}, {len(system.components)} components, "
+          f"{len(system.connections)} connections, parameters bound")
+    return 0
+
+
+def cmd_build(args: argparse.Namespace) -> int:
+    from fmus.build import DEFAULT_DIR, build_fmus, is_current
+    out = Path(args.out) if args.out else DEFAULT_DIR
+    parent = out.parent if str(out.parent) else Path(".")
+    if args.out and not parent.is_dir():
+        raise UsageError(f"--out: folder {str(parent)!r} does not exist")
+    if out.exists() and not out.is_dir():
+        raise UsageError(f"--out: {str(out)!r} is a file, not a folder")
+    current = not args.force and is_current(out)
+    paths = build_fmus(out, force=args.force)
+    _report(("up to date: " if current else "built: ") + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def _tolerances(texts) -> dict | None:
+    """--tolerance TOL and --tolerance COLUMN=TOL as {None: TOL, COLUMN: TOL}."""
+    out = {}
+    for text in texts:
+        column, eq, value = text.rpartition("=")
+        try:
+            tol = float(value)
+        except ValueError:
+            raise UsageError(f"--tolerance {text!r}: expected TOL or COLUMN=TOL, TOL a number") from None
+        if not (tol >= 0 and math.isfinite(tol)):
+            raise UsageError(f"--tolerance must be a non-negative number, not {value}")
+        out[column.strip() if eq else None] = tol
+    return out or None
+
+
+def cmd_compare(args: argparse.Namespace) -> int:
+    from . import compare
+    for p in (args.result, args.reference):
+        input_file(p)
+    result = compare(args.result, args.reference, args.columns, _tolerances(args.tolerance))
+    _report(result)
+    return 0 if result.passed else EXIT_FAILED
+
+
+def cmd_plot(args: argparse.Namespace) -> int:
+    from . import plot_result
+    input_file(args.result)
+    out = _check_out(args.out, Path(args.result).with_suffix(".png"), (".png",))
+    plot_result(args.result, out)
+    _report(f"wrote {out}")
+    return 0
+
+
+def cmd_sweep(args: argparse.Namespace) -> int:
+    from . import run_sweep
+    if args.workers < 1:
+        raise UsageError(f"--workers must be at least 1, not {args.workers}")
+    spec = Path(args.spec)
+    out = Path(args.out) if args.out else Path(f"{spec.stem}.parquet")
+    if out.suffix not in (".parquet", ".csv"):
+        raise UsageError(f"--out: {str(out)!r} must end in .parquet or .csv")
+    done = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers)
+    if done["redone"]:
+        _say(f"teleop: warning: {len(done['redone'])} unreadable rows in {out}.parts were run again: "
+             + ", ".join(done["redone"]))
+    handed = f"; {done['handed_over']} handed to the FMU engine" if done.get("handed_over") else ""
+    _report(f"{spec.name}: {done['runs']} runs, {done['ran']} ran ({done['failed']} failed), "
+            f"{done['skipped']} already done{handed}; wrote {done['table']}")
+    if done["failed"]:
+        shown = done["failures"][:10]
+        _say("teleop: failed runs: " + "; ".join(", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else
+                                                             f"{k} = {v}" for k, v in f.items()) for f in shown)
+             + (f"; and {done['failed'] - len(shown)} more (see the error column)" if done["failed"] > len(shown)
+                else ""))
+        return EXIT_FAILED
+    return 0
+
+
+def cmd_sweep_plot(args: argparse.Namespace) -> int:
+    from . import sweep_plot
+    results = input_file(args.results)
+    if args.x == args.y:
+        raise UsageError(f"--x and --y are both {args.x!r}: a heat map needs two different parameters")
+    out = _check_out(args.out, results.with_name(f"{results.stem}-{args.metric}.png"), (".png",))
+    sweep_plot(results, args.x, args.y, args.metric, out)
+    _report(f"wrote {out}")
+    return 0
+
+
+COMMANDS = {"run": cmd_run, "scenarios": cmd_scenarios, "params": cmd_params, "ssp": cmd_ssp, "build": cmd_build, "compare": cmd_compare, "plot": cmd_plot,
+            "sweep": cmd_sweep, "sweep-plot": cmd_sweep_plot}
+
+
+def _first_line(e: BaseException) -> str:
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
+def _report(text: str) -> None:
+    """A line on stdout. Writing it can fail (a full disk, a closed pipe) after the work is
+    done and its files are in place: say so on stderr, and let the run count as done."""
+    try:
+        print(text)
+        sys.stdout.flush()
+    except (OSError, ValueError, AttributeError) as e:
+        _say(f"teleop: warning: could not write to stdout ({getattr(e, 'strerror', None) or e})")
+        try:
+            # drop what is buffered, so that the interpreter's last flush does not fail again
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        except (OSError, ValueError, AttributeError):
+            pass
+
+
+def _say(text: str) -> None:
+    """One line on stderr, when there is a stderr to write to."""
+    try:
+        if sys.stderr is not None:
+            print(text, file=sys.stderr)
+            sys.stderr.flush()
+    except (OSError, ValueError):
+        pass
+
+
+def _raise_interrupted(signum, frame):
+    raise errors.Interrupted(signum)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the command line; return the exit status (0, 1 failed run, 2 bad input, 128 + the
+    signal's number when interrupted: 130 for SIGINT)."""
+    import signal
+    import threading
+    saved = {}
+    if threading.current_thread() is threading.main_thread():
+        # a terminating signal unwinds like Ctrl-C, so that every finally removes what was
+        # being written (the FMU loop defers them to between its FMI calls)
+        for s in (signal.SIGTERM, signal.SIGHUP):
+            saved[s] = signal.signal(s, _raise_interrupted)
+    try:
+        parser = build_parser()
+        args = parser.parse_args(argv)
+        if args.command is None:
+            _say(parser.format_help().rstrip())
+            return EXIT_USAGE
+        return COMMANDS[args.command](args)
+    except KeyboardInterrupt as e:
+        _say("teleop: interrupted" + (f" ({e})" if isinstance(e, errors.Interrupted) else ""))
+        return 128 + (e.signum if isinstance(e, errors.Interrupted) else signal.SIGINT)
+    except errors.InputError as e:
+        _say(f"teleop: error: {_first_line(e)}")
+        return EXIT_USAGE
+    except Exception as e:  # a failed run: one line, no traceback
+        _say(f"teleop: error: {_first_line(e)}")
+        return EXIT_FAILED
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)
+
+
+if __name__ == "__main__":
+    sys.exit(main())
