@@ -178,6 +178,17 @@ def test_unknown_names_and_bad_values_are_refused_before_any_run(tmp_path, capsy
     assert not (tmp_path / "v.csv").exists() and not (tmp_path / "n.parquet").exists()
 
 
+@pytest.mark.parametrize("line, words", [('"master.b" = "12"', "master.b is a Real; '12' is a string"),
+                                         ('"channel.seed" = "3"', "channel.seed is an Integer; '3' is a string")])
+def test_a_string_for_a_number_in_set_is_refused(tmp_path, capsys, line, words):
+    """TOML types its values: a quoted number is text, not converted as --set converts it."""
+    s = spec(tmp_path, f'scenario = "free_space"\nstop_time = 0.1\n[set]\n{line}\n[grid]\ndelay = [0.1]\n', "q.toml")
+    assert main(["sweep", str(s), "--out", str(tmp_path / "q.csv")]) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1
+    assert not (tmp_path / "q.csv").exists()
+
+
 def test_a_sweep_already_writing_an_out_refuses_a_second(tmp_path):
     import fcntl
     import os

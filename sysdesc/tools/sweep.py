@@ -297,10 +297,21 @@ def check_spec(spec: dict, fmus: dict | None = None) -> None:
             if (key, repr(value)) in checked:
                 continue
             try:
+                _check_typed(system, key, value)
                 check_start_value(system, key, value)
             except ParameterError as e:
                 raise SpecError(f"{spec['path']}: {e}") from None
             checked.add((key, repr(value)))
+
+
+def _check_typed(system, key: str, value) -> None:
+    """TOML types its values: a string is a value only for a String parameter (the command
+    line's ``--set`` gives text, and converts it; a specification says what it means)."""
+    if isinstance(value, str):
+        kind = check_parameter_name(system, key)[2].type
+        if kind != "String":
+            article = "an" if kind[0] in "AEIOU" else "a"
+            raise ParameterError(f"{key} is {article} {kind}; {value!r} is a string (write it without quotes)")
 
 
 def _check_steps(spec: dict) -> None:
