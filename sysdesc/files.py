@@ -6,6 +6,10 @@ is written through, to the file it names. Anything else — a device, a FIFO, a 
 folder — is refused: as root, ``--out /dev/null`` must not replace the system's /dev/null.
 Files written together (a result's CSV and JSON) are renamed under a lock on their folder,
 so two runs writing the same target leave one run's pair, never a mix.
+
+A writer holds a lock on each of its temporary files while it writes. A process killed
+outright (SIGKILL, the OOM killer, a CI timeout) cannot remove its own: the next write of the
+same target removes those no living writer holds (a streamed result may be gigabytes).
 """
 
 from __future__ import annotations
@@ -13,7 +17,9 @@ from __future__ import annotations
 import fcntl
 import math
 import os
+import re
 import stat
+import time
 import tempfile
 from contextlib import contextmanager
 from pathlib import Path
@@ -105,6 +111,42 @@ def _folder_lock(folders):
             os.close(fd)            # closing releases the lock
 
 
+# a temporary file younger than this may be one a writer has made and not yet locked
+STALE_AFTER = 60.0                      # s
+
+
+def _temporary_pattern(target: Path):
+    """The names mkstemp gives the temporary files of ``target`` (as atomic_files makes them)."""
+    return re.compile(rf"\.{re.escape(target.name)}\.[A-Za-z0-9_]{{8}}\.tmp")
+
+
+def remove_stale(target: Path) -> list[Path]:
+    """Remove the temporary files of ``target`` that no writer holds and that are older than
+    :data:`STALE_AFTER`: left by a process killed while writing. Returns what it removed."""
+    pattern, folder, removed = _temporary_pattern(target), folder_of(target), []
+    try:
+        entries = [e for e in os.scandir(folder) if pattern.fullmatch(e.name)]
+    except OSError:
+        return removed
+    for entry in entries:
+        try:
+            fd = os.open(entry.path, os.O_RDONLY | os.O_NOFOLLOW)
+        except OSError:
+            continue
+        try:
+            info = os.fstat(fd)
+            if not stat.S_ISREG(info.st_mode) or time.time() - info.st_mtime < STALE_AFTER:
+                continue
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)    # refused while its writer lives
+            os.unlink(entry.path)
+            removed.append(Path(entry.path))
+        except OSError:
+            continue
+        finally:
+            os.close(fd)
+    return removed
+
+
 @contextmanager
 def atomic_files(*paths: str | os.PathLike) -> Iterator[list[str]]:
     """Temporary files beside each of ``paths``, renamed onto them (last path last) only
@@ -131,15 +173,20 @@ def atomic_files(*paths: str | os.PathLike) -> Iterator[list[str]]:
         raise InputError(f"{', '.join(map(str, paths))}: two outputs would be the same file")
     mask = os.umask(0)
     os.umask(mask)
-    temps = []
+    temps, held = [], []
     try:
         for t, path in zip(targets, paths):
+            remove_stale(t)
             try:
                 fd, tmp = tempfile.mkstemp(prefix=f".{t.name}.", suffix=".tmp", dir=folder_of(t))
             except OSError as e:                # named by the output, not the temporary file
                 raise InputError(f"{str(path)!r} cannot be written ({e.strerror or e})") from None
-            os.close(fd)
+            held.append(fd)
             temps.append(tmp)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX)  # while it lives: see remove_stale
+            except OSError:                     # a file system without locks: kept, unlocked
+                pass
         try:
             yield temps
         except OSError as e:
@@ -155,6 +202,8 @@ def atomic_files(*paths: str | os.PathLike) -> Iterator[list[str]]:
     finally:
         for tmp in temps:
             Path(tmp).unlink(missing_ok=True)
+        for fd in held:
+            os.close(fd)
 
 
 def strict_json(value: object) -> object:

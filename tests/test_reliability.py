@@ -136,6 +136,54 @@ def test_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, after):
 
 # -- outputs ----------------------------------------------------------------------------------
 
+def temporaries(folder, name="r.csv"):
+    return sorted(p.name for p in folder.iterdir() if p.name.startswith(f".{name}.") and p.name.endswith(".tmp"))
+
+
+def backdate(folder, names, seconds=3600):
+    past = time.time() - seconds
+    for n in names:
+        os.utime(folder / n, (past, past))
+
+
+@pytest.mark.slow
+def test_a_run_killed_outright_leaves_temporaries_the_next_write_removes(tmp_path, monkeypatch, capsys):
+    """SIGKILL leaves the streamed CSV (and its JSON) under their temporary names: nothing in
+    the process can remove them. The next run to the same --out does, once no writer holds them."""
+    work = tmp_path / "work"
+    work.mkdir()
+    proc = start_teleop(["run", "free_space", "--engine", "python", "--stop-time", "1000", "--out", "r.csv"],
+                        work, tmp_path)
+    wait_for_the_loop(proc, work)
+    proc.kill()
+    proc.communicate(timeout=60)
+    left = temporaries(work)
+    assert len(left) == 1 and len(temporaries(work, "r.json")) == 1      # the bug's premise
+    backdate(work, left + temporaries(work, "r.json"))
+    monkeypatch.chdir(work)
+    assert main(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--out", "r.csv"]) == 0
+    assert sorted(p.name for p in work.iterdir()) == ["r.csv", "r.json"]
+
+
+def test_temporaries_a_writer_holds_or_just_made_are_kept(tmp_path, monkeypatch, capsys):
+    import fcntl
+    monkeypatch.chdir(tmp_path)
+    held, young, old = ".r.csv.held0000.tmp", ".r.csv.young000.tmp", ".r.csv.old00000.tmp"
+    other = ".r.csv.old.tmp"                      # no name mkstemp gives: not ours
+    for n in (held, young, old, other):
+        (tmp_path / n).write_text("x")
+    backdate(tmp_path, [held, old, other])
+    fd = os.open(tmp_path / held, os.O_RDONLY)
+    fcntl.flock(fd, fcntl.LOCK_EX)                # a writer still at work
+    try:
+        assert main(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--out", "r.csv"]) == 0
+        assert temporaries(tmp_path) == sorted([held, young, other])
+    finally:
+        os.close(fd)
+    assert main(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--out", "r.csv"]) == 0
+    assert temporaries(tmp_path) == sorted([young, other])
+
+
 def test_out_refuses_what_is_not_a_regular_file(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     fifo = tmp_path / "pipe.csv"
