@@ -45,8 +45,13 @@ SCENARIOS = {
 }
 
 
-def get_scenario(name: str) -> Scenario:
-    """The scenario called ``name``; a KeyError listing the scenarios otherwise."""
+def get_scenario(name: str | Scenario) -> Scenario:
+    """The scenario called ``name`` (a Scenario is itself); an InputError listing the
+    scenarios otherwise."""
+    if isinstance(name, Scenario):
+        return name
+    if not isinstance(name, str):
+        raise InputError(f"a scenario is a Scenario or one of {', '.join(SCENARIOS)}, not {type(name).__name__}")
     try:
         return SCENARIOS[name]
     except KeyError:

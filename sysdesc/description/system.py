@@ -7,6 +7,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -82,6 +83,9 @@ class System:
     def with_start_values(self, start_values: dict | None) -> "System":
         """This system with ``start_values`` ({"component.parameter": value}) bound, each
         checked against the component's parameters (see :func:`check_start_value`)."""
+        if start_values is not None and not isinstance(start_values, Mapping):
+            raise ParameterError("start values are a mapping of COMPONENT.PARAMETER to value, "
+                                 f"not a {type(start_values).__name__}")
         for key, value in (start_values or {}).items():
             comp_name, param, typed = check_start_value(self, key, value)
             self.component(comp_name).parameters[param] = typed
@@ -243,8 +247,7 @@ def teleop_system(scenario: Scenario | str, fmus: dict[str, Path] | None = None,
     >>> [c.name for c in s.components], s.component("slave").parameters["wall_k"]
     (['master', 'channel', 'slave'], 20000.0)
     """
-    if isinstance(scenario, str):
-        scenario = get_scenario(scenario)
+    scenario = get_scenario(scenario)
     fmus = fmus or {}
 
     def fmu(role):

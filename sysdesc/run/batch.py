@@ -38,6 +38,7 @@ import functools
 import math
 import time as _time
 import types
+from collections.abc import Iterable, Mapping
 
 import numpy as np
 
@@ -119,7 +120,7 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
         For a name the FMUs do not have or a value they refuse, and for what the batched
         engine cannot run yet (it names it).
     """
-    scenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    scenario = get_scenario(scenario)
     try:
         system = teleop_system(scenario, start_values=parameters, **features)
         values = {role: effective_parameters(system.component(role)) for role in (MASTER, CHANNEL, SLAVE)}
@@ -909,14 +910,14 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     for name in features:
         if name not in FEATURE_DEFAULTS:
             raise TypeError(f"run_batch() got an unexpected keyword argument {name!r}")
-    scenario = get_scenario(scenario) if isinstance(scenario, str) else scenario
+    scenario = get_scenario(scenario)
     h = check_positive("step size", step_size)
     stop = check_non_negative("stop time", scenario.stop_time if stop_time is None else stop_time)
     n = number_of_steps(stop, h)
     if n > max_steps:
         raise InputError(f"{n:.3g} steps of {h:g} s to reach {stop:g} s: more than the limit of {max_steps:.3g}")
     every = recording_stride(output_interval, h)
-    cases = [dict(c or {}) for c in cases]
+    cases = _cases(cases)
     rows = len(range(0, n + 1, every)) + (n % every != 0)
     _check_memory(len(cases), rows, len(cases) * len(COLUMNS))         # before building anything
     physics = [case_physics(scenario, c, h, **features) for c in cases]
@@ -931,6 +932,19 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
         for i, outcome in zip(members, done):
             outcomes[i] = outcome
     return outcomes
+
+
+def _cases(cases) -> list[dict]:
+    """The cases as dicts; ParameterError for what is no sequence of mappings."""
+    if isinstance(cases, (str, bytes, Mapping)) or not isinstance(cases, Iterable):
+        raise ParameterError(f"cases are a sequence of {{COMPONENT.PARAMETER: value}} mappings, not a "
+                             f"{type(cases).__name__}")
+    out = []
+    for i, c in enumerate(cases):
+        if c is not None and not isinstance(c, Mapping):
+            raise ParameterError(f"case {i} is a {type(c).__name__}, not a mapping of COMPONENT.PARAMETER to value")
+        out.append(dict(c or {}))
+    return out
 
 
 def _check_memory(cases: int, rows: int, columns: int) -> None:

@@ -117,8 +117,7 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
     """
     if algorithm not in ALGORITHMS:
         raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
-    if isinstance(scenario, str):
-        scenario = get_scenario(scenario)
+    scenario = get_scenario(scenario)
     # the remedies become the system's parameters, as for the FMUs, and are read back from them
     system = teleop_system(scenario, None, channel, start_values, network=network, wave_sampling=wave_sampling,
                            drift_compensation=drift_compensation, coupling=coupling)

@@ -19,7 +19,8 @@ import numpy as np
 from fmpy.util import read_csv
 from numpy.lib.stride_tricks import sliding_window_view
 
-from ..errors import CompareError
+from ..errors import CompareError, InputError
+from ..files import input_file
 
 # fmpy.util.validate_signal's num, dx and dy: points of the band, its width in time in points,
 # its height as a fraction of the reference's range
@@ -86,6 +87,10 @@ def read_table(path: str | os.PathLike) -> np.ndarray:
         two rows, or whose time is not finite or goes backwards (equal times, an event's
         two sides, are allowed).
     """
+    try:
+        input_file(path)
+    except InputError as e:
+        raise CompareError(str(e)) from None
     try:
         data = read_csv(path)
     except Exception as e:

@@ -1,0 +1,42 @@
+"""The Python API given what it does not take: one TeleopError naming the argument, as the
+command line gives, not an AttributeError from deep inside."""
+
+import pytest
+
+import sysdesc
+
+CALLS = {
+    "start values as a list": (lambda: sysdesc.run_python("free_space", stop_time=0.01,
+                                                          start_values=[("master.b", 1.0)]),
+                               sysdesc.ParameterError, "start values are a mapping of COMPONENT.PARAMETER to value, not a list"),
+    "no scenario": (lambda: sysdesc.run_python(None, stop_time=0.01),
+                    sysdesc.InputError, "a scenario is a Scenario or one of free_space, obstacle, bolt, handle, not NoneType"),
+    "a scenario's number": (lambda: sysdesc.teleop_system(3, None), sysdesc.InputError, "not int"),
+    "batch of nothing": (lambda: sysdesc.run_batch("free_space", None, stop_time=0.01),
+                         sysdesc.ParameterError, "cases are a sequence of {COMPONENT.PARAMETER: value} mappings, not a NoneType"),
+    "batch of one mapping": (lambda: sysdesc.run_batch("free_space", {"master.b": 1.0}, stop_time=0.01),
+                             sysdesc.ParameterError, "not a dict"),
+    "a case as a list": (lambda: sysdesc.run_batch("free_space", [{}, [("master.b", 1.0)]], stop_time=0.01),
+                         sysdesc.ParameterError, "case 1 is a list, not a mapping"),
+    "compare a missing file": (lambda: sysdesc.compare("missing.csv", "missing2.csv"),
+                               sysdesc.CompareError, "no such file 'missing.csv'"),
+}
+
+
+@pytest.mark.parametrize("call", list(CALLS))
+def test_what_the_api_does_not_take_is_named(call, tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    function, error, words = CALLS[call]
+    with pytest.raises(error) as e:
+        function()
+    assert words in str(e.value) and "\n" not in str(e.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_scenario_is_taken_by_name_or_as_itself():
+    """The control case: both spellings run the same scenario."""
+    by_name = sysdesc.run_python("obstacle", stop_time=0.02)
+    itself = sysdesc.run_python(sysdesc.get_scenario("obstacle"), stop_time=0.02)
+    assert (by_name.data == itself.data).all()
+    assert [r.data.tolist() for r in sysdesc.run_batch(sysdesc.SCENARIOS["obstacle"], [{}], stop_time=0.02)] == \
+        [by_name.data.tolist()]
