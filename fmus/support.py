@@ -93,6 +93,7 @@ class TeleopSlave(Fmi2Slave):
         self.start_time = 0.0
         self._state = INSTANTIATED
         self._failure = None              # first line of the first failure
+        self._discarded = False           # it was a doStep's (fmi2Discard): a saved state undoes it
         self._h = None                    # communication step, fixed by the first doStep
         self._k = 0                       # communication steps taken
         # outputs come in groups computed at most once per communication point, and only
@@ -171,6 +172,9 @@ class TeleopSlave(Fmi2Slave):
         self.log(message, Fmi2Status.error)
         if self._failure is None:
             self._failure = message.split("\n", 1)[0]
+            self._discarded = kind == "do_step"
+        elif kind != "do_step":           # refused since with fmi2Fatal: past undoing
+            self._discarded = False
         if kind == "do_step":
             return False
         keep_alive_through_error(self)
@@ -276,9 +280,9 @@ class TeleopSlave(Fmi2Slave):
     def _set_each(self, vrs, values):
         """setReal value by value, checking each; remembers a list of inputs for next time."""
         names = self._setters.get(self._state)
-        if names is None:       # parameters only before initialization ends (FMI 2.0 §4.2.4)
-            early = self._state in (INSTANTIATED, INITIALIZATION)
-            names = self._setters[self._state] = {
+        if names is None:       # parameters only before initialization ends, nothing after terminate
+            early = self._state in (INSTANTIATED, INITIALIZATION)     # (FMI 2.0 §4.2.4)
+            names = self._setters[self._state] = {} if self._state == TERMINATED else {
                 vr: v.local_name for vr, v in self.vars.items() if isinstance(v, Real) and v.setter is not None
                 and (vr in self._inputs or (early and vr in self._parameters))}
         d = self.__dict__
@@ -289,7 +293,7 @@ class TeleopSlave(Fmi2Slave):
             if not math.isfinite(value) and vr in self._inputs:
                 raise ValueError(f"input {name} = {value!r} is not finite (t = {self._time():g} s)")
             d[name] = value
-        if len(self._set_plans) < MAX_PLANS and all(vr in self._inputs for vr in vrs):   # inputs: in any state
+        if len(self._set_plans) < MAX_PLANS and all(vr in self._inputs for vr in vrs):   # until terminate
             self._set_plans[tuple(vrs)] = tuple(names[vr] for vr in vrs)
 
     @callback("set")
@@ -377,16 +381,29 @@ class TeleopSlave(Fmi2Slave):
         state = super()._get_fmu_state()
         state["__physics__"] = self.physics_state()
         state["__clock__"] = [self._state, self._h, self._k]
+        state["__fmu__"] = [self.FMU, P.__name__]      # the module names the build (its digest)
         return state
 
-    @callback("state")
     def _set_fmu_state(self, state):
-        state = dict(state)           # the importer may restore the same state again
-        physics = state.pop("__physics__")
-        self._state, self._h, self._k = state.pop("__clock__")
-        self._checked_step = None        # the step and the parameters may be others now
-        super()._set_fmu_state(state)
-        self.restore_physics(physics)
+        """Restore a state of this FMU (FMI 2.0 §4.2.4): allowed after a doStep that failed
+        (fmi2Discard, stepFailed), which it undoes; a state of another FMU or build is
+        refused before anything of it is applied."""
+        if self._failure is not None and not self._discarded:
+            return self._refused_after_failure("state", "_set_fmu_state")
+        try:
+            state = dict(state)           # the importer may restore the same state again
+            fmu, build = state.pop("__fmu__", (None, None))
+            if [fmu, build] != [self.FMU, P.__name__]:
+                raise ValueError(f"setFMUstate: the state is one of {fmu or 'another FMU'} ({build}), not of this "
+                                 f"{self.FMU} ({P.__name__})")
+            physics = state.pop("__physics__")
+            self._state, self._h, self._k = state.pop("__clock__")
+            self._checked_step = None        # the step and the parameters may be others now
+            super()._set_fmu_state(state)
+            self.restore_physics(physics)
+            self._failure, self._discarded = None, False
+        except Exception as e:
+            return self._caught("state", "_set_fmu_state", e)
 
     # -- life cycle -------------------------------------------------------------------------
     def _expect(self, *states):
@@ -425,12 +442,17 @@ class TeleopSlave(Fmi2Slave):
             # the checks of a step size depend on it, the first step and the parameters, all
             # fixed while stepping: a size that passed them once is not checked again
             checked = step_size == self._checked_step
-            if not checked and not self._step_size_valid(step_size):
-                return False
+            if not checked:
+                if self._remnant(current_time, step_size):
+                    return True
+                if not self._step_size_valid(step_size):
+                    return False
             h = self._h or step_size
             now = self.start_time + self._k * h
-            gap = abs(current_time - now)     # a NaN or an infinity passes neither test
-            if not (gap <= 1e-6 * h or gap <= 1e-12 * abs(now)):
+            # an importer that adds up its steps (tc += h, FMI 2.0 §4.2.2) drifts from t0 + k·h
+            # by rounding, k·h·1e-16 and more; a point within half a step of this one names
+            # this step, and a step repeated or skipped is a whole step away (NaN is neither)
+            if not abs(current_time - now) < 0.5 * h:
                 return self.fail(f"doStep refused: currentCommunicationPoint {current_time!r} s is not this "
                                  f"instance's time, {now!r} s")
             if not checked and not self._first_of_size(step_size):
@@ -440,6 +462,15 @@ class TeleopSlave(Fmi2Slave):
             return ok
         except Exception as e:
             return self._caught("do_step", "do_step", e)
+
+    def _remnant(self, current_time, step_size) -> bool:
+        """A step of less than a millionth of h at this instance's time: what an importer that
+        adds up its steps sends last to land on its stop time (OMSimulator: 7.6e-14 s after
+        1700 steps of 1 ms). Nothing happens in it: the step is taken as done, not as a
+        change of h."""
+        h = self._h
+        return (h is not None and 0.0 < step_size <= 1e-6 * h
+                and abs(current_time + step_size - (self.start_time + self._k * h)) <= 1e-6 * h)
 
     def _step_size_valid(self, step_size) -> bool:
         if not (math.isfinite(step_size) and step_size > 0.0):
@@ -469,6 +500,7 @@ class TeleopSlave(Fmi2Slave):
         if self._failure is None:
             self._expect(STEPPING)
         self._state = TERMINATED
+        self._set_plans.clear()             # inputs are set no more (FMI 2.0 §4.2.4)
 
     def max_step(self) -> float:
         """The longest internal integration step [s]."""
@@ -646,10 +678,16 @@ class ChannelComponent(TeleopSlave):
                                        line.to_master.delay_now * line.to_master.h)
 
     def advance(self):
-        self.line.step((self.s_in_master_x, self.s_in_master_y, self.s_in_master_theta),
-                       (self.s_in_slave_x, self.s_in_slave_y, self.s_in_slave_theta),
-                       payload_read(self, "payload_in_") if self._carries else None, None)
+        line = self.line
+        a, b = line.step((self.s_in_master_x, self.s_in_master_y, self.s_in_master_theta),
+                         (self.s_in_slave_x, self.s_in_slave_y, self.s_in_slave_theta),
+                         payload_read(self, "payload_in_") if self._carries else None, None)
         self.invalidate()
+        # finite inputs so large that h·½|s|² overflows make the energy infinite and the
+        # passive scaling 0/0: refused as the sides refuse a state that is no longer finite
+        if not math.isfinite(a[0] + a[1] + a[2] + b[0] + b[1] + b[2] + line.energy):
+            return self.fail(f"the channel's waves or energy in transit are no longer finite at "
+                             f"t = {self._time() + line.to_slave.h:g} s (waves too large for h·½|s|²?)")
         return True
 
     def physics_state(self):

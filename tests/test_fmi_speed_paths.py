@@ -177,3 +177,125 @@ def test_an_importer_reading_ever_other_lists_keeps_a_bounded_number_of_plans():
         vrs = [outputs[i % len(outputs)], outputs[(7 * i + 1) % len(outputs)], outputs[i // len(outputs)]]
         assert bits(slave.get_real(vrs)) == bits([float(slave.vars[vr].getter()) for vr in vrs])
     assert len(slave._get_plans) == support.MAX_PLANS
+
+
+def started_at(cls, t0, name="a"):
+    slave = cls(instance_name=name, resources=None)
+    slave.setup_experiment(t0)
+    slave.enter_initialization_mode()
+    slave.exit_initialization_mode()
+    return slave
+
+
+def test_an_importer_that_adds_up_its_steps_is_followed():
+    """FMI 2.0 §4.2.2: the master's time is tc + h, summed. From t0 = 1000 s at h = 1 ms the
+    sum is 1e-9 s off t0 + k·h after 44 159 steps (worked out here, not taken from the FMU);
+    the instance steps on as one given t0 + k·h, bit for bit (its physics runs on t0 + k·h)."""
+    h, t0, steps = 1e-3, 1000.0, 45_000
+    summed, exact = started_at(Master, t0, "s"), started_at(Master, t0, "e")
+    t, drift = t0, 0.0
+    for k in range(steps):
+        assert summed.do_step(t, h), summed.log_queue[-1].msg
+        assert exact.do_step(t0 + k * h, h)
+        t += h
+        drift = max(drift, abs(t - (t0 + (k + 1) * h)))
+    assert drift > 1e-6 * h                       # the premise: beyond the old millionth of h
+    outputs = refs(summed, "output")
+    assert bits(summed.get_real(outputs)) == bits(exact.get_real(outputs))
+
+
+def test_a_step_repeated_or_skipped_is_refused_at_any_start_time():
+    """At t0 = 1e9 s a twelfth-digit tolerance was a whole step: a repeated step passed."""
+    h, t0 = 1e-3, 1e9
+    for wrong in (t0 + h, t0 + 3 * h):            # the instance is at t0 + 2h
+        slave = started_at(Master, t0)
+        assert slave.do_step(t0, h) and slave.do_step(t0 + h, h)
+        assert not slave.do_step(wrong, h)
+        assert "is not this instance's time" in slave.log_queue[-1].msg
+
+
+def test_the_remnant_a_summing_importer_sends_last_is_taken_as_done():
+    """OMSimulator, summing 1 ms 1700 times, lands 7.6e-14 s short of 1.7 s and steps that
+    remnant: nothing happens in it, and the step after it is the next whole one."""
+    h = 1e-3
+    slave, exact = started(Master, "r"), started(Master, "x")
+    t = 0.0
+    for k in range(1700):
+        assert slave.do_step(t, h) and exact.do_step(k * h, h)
+        t += h
+    remnant = 1.7 - t
+    assert 0.0 < remnant < 1e-12
+    assert slave.do_step(t, remnant), slave.log_queue[-1].msg
+    outputs = refs(slave, "output")
+    assert bits(slave.get_real(outputs)) == bits(exact.get_real(outputs))
+    assert slave.do_step(1.7, h) and exact.do_step(1.7, h)
+    assert bits(slave.get_real(outputs)) == bits(exact.get_real(outputs))
+    assert not slave.do_step(1.7 + h + 0.4 * h, 0.2 * h)          # a short step is no remnant
+    assert "differs from the first" in slave.log_queue[-1].msg
+
+
+@pytest.mark.parametrize("cls", [Master, Channel])
+def test_no_input_is_set_after_terminate(cls):
+    """FMI 2.0 §4.2.4: fmi2SetReal is not allowed once terminated, not even for a list of
+    inputs set at every step before (the fast path)."""
+    for first in (True, False):                  # the list set before, and one never set
+        slave = started(cls)
+        inputs = refs(slave, "input")
+        for k in range(3):
+            slave.set_real(inputs, [0.1] * len(inputs))
+            assert slave.do_step(k * 1e-3, 1e-3)
+        slave.terminate()
+        vrs = inputs if first else inputs[:1]
+        with pytest.raises(support.CallRefused, match="^setReal: input .* set after terminate$"):
+            slave.set_real(vrs, [0.2] * len(vrs))
+
+
+def test_waves_too_large_for_the_energy_fail_the_channel_not_its_outputs():
+    """Waves of 1e155 √W are finite, but h·½|s|² overflows: the energy in transit would be
+    infinite and the passive scaling 0/0 (NaN outputs with fmi2OK). Refused instead, as a
+    side refuses a state that is no longer finite; 1e100 √W (energies near 1e197 J) runs."""
+    for s, fails in ((1e100, False), (1e155, True)):
+        slave = started(Channel)
+        inputs = refs(slave, "input")
+        waves = [vr for vr in inputs if slave.vars[vr].name.startswith("s_in_")]
+        slave.set_real(waves, [s] * len(waves))
+        ok = [slave.do_step(k * 1e-3, 1e-3) for k in range(5)]
+        outputs = slave.get_real(refs(slave, "output"))
+        if fails:
+            assert False in ok and "no longer finite" in slave.log_queue[-1].msg
+        else:
+            assert all(ok) and all(math.isfinite(v) for v in outputs)
+
+
+def test_a_saved_state_undoes_a_step_that_failed():
+    """FMI 2.0 §4.2.4 allows fmi2SetFMUstate in stepFailed: rolling back a discarded step is
+    what canGetAndSetFMUstate is for. After it, the instance steps as one that never failed."""
+    rolled, clean = started(Master, "r"), started(Master, "c")
+    for slave in (rolled, clean):
+        assert slave.do_step(0.0, 1e-3)
+    saved = rolled._get_fmu_state()
+    assert not rolled.do_step(1e-3, 2e-3)                       # fmi2Discard: another step size
+    rolled._set_fmu_state(saved)
+    for k in range(1, 4):
+        assert rolled.do_step(k * 1e-3, 1e-3) and clean.do_step(k * 1e-3, 1e-3)
+    outputs = refs(rolled, "output")
+    assert bits(rolled.get_real(outputs)) == bits(clean.get_real(outputs))
+
+
+def test_no_state_undoes_a_refusal_that_was_fatal():
+    slave = started(Master)
+    saved = slave._get_fmu_state()
+    inputs = refs(slave, "input")
+    with pytest.raises(support.CallRefused, match="not finite"):
+        slave.set_real(inputs[:1], [math.nan])                 # answered fmi2Fatal
+    with pytest.raises(support.CallRefused, match="failed before"):
+        slave._set_fmu_state(saved)
+
+
+def test_a_state_of_another_fmu_is_refused_before_any_of_it_is_applied():
+    master, line = started(Master), started(Channel)
+    before = dict(vars(line))
+    with pytest.raises(support.CallRefused, match="^setFMUstate: the state is one of MasterSide .* not of this Channel"):
+        line._set_fmu_state(master._get_fmu_state())
+    after = vars(line)
+    assert set(after) == set(before) and after["_k"] == before["_k"] and after["line"] is before["line"]

@@ -94,11 +94,12 @@ def test_the_ssd_carries_the_annotation_omsimulator_needs_first(tmp_path):
         assert pkg.step == STEP and "channel.energy" in pkg.system.outputs
 
 
-def run_and_compare(omsimulator, folder, name, options, argv=(), run_argv=()):
+def run_and_compare(omsimulator, folder, name, options, argv=(), run_argv=(), remnant=False):
     """Write ``name``'s archive (``teleop ssp`` with ``argv``), run it in OMSimulator with
     ``options`` and check its .mat (full doubles, unlike its .csv) against ``teleop run
     --engine python`` with the same ``argv`` (and ``run_argv``), column by column at the same
-    points t_k."""
+    points t_k. ``remnant``: OMSimulator's summed time misses the stop time, and its last row
+    is after a step of less than a nanosecond, in which no output may change."""
     ssp = folder / f"{name}.ssp"
     assert main(["ssp", name, "--out", str(ssp), *argv]) == 0
     ref_csv = folder / "ref.csv"
@@ -115,6 +116,11 @@ def run_and_compare(omsimulator, folder, name, options, argv=(), run_argv=()):
     # names are model.system.component.variable; the model and the system are the ssd's
     got = {k.split(".", 2)[2]: v for k, v in result.items() if k.count(".") >= 2}
     t = result["time"]
+    if remnant:
+        assert 0.0 < t[-1] - t[-2] < 1e-9, t[-3:]
+        for column in ref.dtype.names[1:]:             # outputs (an input takes the exchange after it)
+            assert got[column][-1] == got[column][-2], column
+        t, got = t[:-1], {k: v[:-1] for k, v in got.items()}
     assert len(t) == len(ref["time"]) and np.all(np.diff(t) > 0)
     np.testing.assert_allclose(t, ref["time"], rtol=0, atol=1e-9)
     for column in ref.dtype.names[1:]:
@@ -152,3 +158,27 @@ def test_fmu_compliance_checker_finds_no_error(fmus, tmp_path, fmu):
     assert int(checker.group(2)) == 0, log[-3000:]
     assert int(reported.group(1)) == 0, log[-3000:]
     assert "Simulation finished successfully" in log
+
+
+@pytest.mark.slow
+@needs_libpython
+def test_omsimulator_lands_on_a_stop_time_its_summed_steps_miss(omsimulator, tmp_path):
+    """OMSimulator adds up its steps: 1700 of 1 ms end 7.6e-14 s short of 1.7 s, and it
+    steps that remnant. The FMUs take it as done (they refused it as a change of step)."""
+    run_and_compare(omsimulator, tmp_path, "free_space", [f"--stepSize={STEP!r}"], [], ["--stop-time", "1.7"],
+                    remnant=True)
+
+
+@pytest.mark.slow
+@needs_libpython
+@pytest.mark.skipif(not FMUCHECK.is_file(), reason=f"no {FMUCHECK}")
+def test_the_compliance_checkers_summed_time_is_followed_over_a_long_run(fmus, tmp_path):
+    """The checker's time is t += h: at h = 0.1 ms it is 1e-10 s off t0 + k·h by t = 36.9 s,
+    where the Channel used to refuse its currentCommunicationPoint."""
+    proc = subprocess.run([str(FMUCHECK), "-k", "cs", "-h", "0.0001", "-s", "40", "-o", "out.csv",
+                           str(fmus["Channel"])], cwd=tmp_path, env=host_env(), capture_output=True, text=True,
+                          timeout=300)
+    log = proc.stdout + proc.stderr
+    assert proc.returncode == 0 and "Simulation finished successfully" in log, log[-3000:]
+    assert "refused" not in log, log[-3000:]
+    assert float(read_csv(str(tmp_path / "out.csv"))["time"][-1]) == pytest.approx(40.0, abs=1e-9)
