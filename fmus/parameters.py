@@ -158,7 +158,7 @@ def _side_rows(role: str) -> list[Parameter]:
     rows += _rows_of(master_slave.IPCParameters, "", IPC_RENAME)
     rows.append(Parameter("b", "Real", 10.0, "N.s/m", "wave impedance of the line, all three components (eq. 3)",
                           0.0, None, True))
-    rows += [Parameter(f"q0_{i + 1}", "Real", float(Q0[i]), "rad", f"initial angle of joint {i + 1} (MODEL §7)")
+    rows += [Parameter(f"q0_{i + 1}", "Real", float(Q0[i]), "rad", f"initial angle of joint {i + 1} (docs/model.md §8)")
              for i in range(3)]
     rows.append(Parameter("max_internal_step", "Real", 1e-3, "s", "largest RK4 step inside a communication step",
                           0.0, None, True))
@@ -166,7 +166,7 @@ def _side_rows(role: str) -> list[Parameter]:
     names = ", ".join(f"{k} {getattr(c, 'kind')}" for k, c in codes.items())
     default = 1 if role == "master" else 0     # the master is pushed by the default wrench
     rows.append(Parameter(SELECTOR[role], "Integer", default, "",
-                          f"{'operator' if role == 'master' else 'environment'} model: {names} (MODEL §6)",
+                          f"{'operator' if role == 'master' else 'environment'} model: {names} (docs/model.md §7)",
                           min(codes), max(codes)))
     for cls in codes.values():
         if cls is not master_slave.NoContact:

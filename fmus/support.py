@@ -134,7 +134,8 @@ class TeleopSlave(Fmi2Slave):
 
     def output(self, name, unit="", description="", group=None, index=0):
         """An output read from ``group``'s values at ``index`` (see :meth:`outputs_of`)."""
-        # initial=exact: without it PythonFMU's model description fails fmpy validate
+        # initial=exact for PythonFMU (without one its description fails fmpy validate);
+        # to_xml declares them calculated
         var = Real(name, causality=Fmi2Causality.output, variability=Fmi2Variability.continuous,
                    initial=Fmi2Initial.exact, description=description,
                    getter=lambda: self._value(group, index))
@@ -363,11 +364,31 @@ class TeleopSlave(Fmi2Slave):
                 typed.set("min", repr(float(lo)) if typed.tag == "Real" else str(int(lo)))
             if typed is not None and hi is not None:
                 typed.set("max", repr(float(hi)) if typed.tag == "Real" else str(int(hi)))
-        outputs = root.find("ModelStructure/Outputs")
+        self._calculated_outputs(root)
+        return root
+
+    @staticmethod
+    def _calculated_outputs(root) -> None:
+        """Every output is calculated at initialization from the parameters (an end-effector
+        pose from q0, a wave from the IPC's impedances): ``initial="calculated"``, no start
+        value, and each an InitialUnknown depending on every known (FMI 2.0 §2.2.7–2.2.8).
+        PythonFMU writes them ``exact`` with the start value of the defaults, which is
+        untrue once a parameter is set."""
+        structure = root.find("ModelStructure")
+        unknowns = Element("InitialUnknowns")
+        outputs = structure.find("Outputs")
+        for index, sv in enumerate(root.find("ModelVariables"), 1):
+            if sv.get("causality") == "output":
+                sv.set("initial", "calculated")
+                for typed in sv:
+                    typed.attrib.pop("start", None)
+                SubElement(unknowns, "Unknown", index=str(index))
         if outputs is not None:
             for unknown in outputs:
                 unknown.set("dependencies", "")
-        return root
+        if len(unknowns):
+            # after Outputs and Derivatives (the schema's order)
+            structure.append(unknowns)
 
     # -- FMU state --------------------------------------------------------------------------
     def physics_state(self) -> dict:

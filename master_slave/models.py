@@ -166,6 +166,16 @@ class GripHandle:
     def wrench(self, t, pose, twist):
         return handle_wrench(t, pose, twist, self, FLOAT_OPS)
 
+    def check_start(self, pose) -> None:
+        """Refuse an end effector that starts at the centre (within a billionth of r): the
+        crank's angle is undefined there, and the moment's reaction M/ρ unbounded near it
+        (the FMU's default q0 puts the end effector 4e-16 m from the default centre)."""
+        rho = math.hypot(pose[0] - self.cx, pose[1] - self.cy)
+        if not rho > 1e-9 * self.r:
+            raise ValueError(f"the end effector starts {rho:.3g} m from the grip handle's centre ({self.cx:g}, "
+                             f"{self.cy:g}), where the crank's angle is undefined: start it on the handle's "
+                             f"circle, r = {self.r:g} m (q0), or move the centre")
+
 
 # -- the equations, once, for floats and arrays alike -------------------------------------------
 # (t, pose, twist, p, ops): time [s], end-effector pose and twist, the model's fields as

@@ -128,6 +128,9 @@ class Side:
         self.w_in = (0.0, 0.0, 0.0)
         q = [float(v) for v in q0]
         pose = self.arm.forward_kinematics(q)
+        check_start = getattr(self.model, "check_start", None)
+        if check_start is not None:      # a model that cannot start everywhere says why
+            check_start(pose)
         # q, q̇, p_M, v_M, p_n (the port node is massless: no velocity state), energy flows
         self.y = q + [0.0] * n + list(pose) + [0.0] * 3 + list(pose) + [0.0] * self.N_ENERGY
         if self.features:

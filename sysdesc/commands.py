@@ -9,6 +9,7 @@ for a run that failed; no traceback and no result file.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import math
 import os
 import sys
@@ -355,9 +356,23 @@ def _check_channel_options(args) -> None:
         raise UsageError("--delay and --delay-profile both set the channel's delay; give one")
     if args.seed is not None and not args.jitter:
         raise UsageError("--seed seeds the jitter; it needs --jitter STD > 0")
-    given = {f"channel.{key}": option for option, key in (("--delay", "delay"), ("--delay-profile", "delay_profile"),
-                                                          ("--jitter", "jitter"), ("--seed", "seed"))
-             if getattr(args, key) not in (None, "")}
+    given = {}
+    for option, key in (("--delay", "delay"), ("--delay-profile", "delay_profile"), ("--jitter", "jitter"),
+                        ("--seed", "seed")):
+        if getattr(args, key) not in (None, ""):
+            # a constant delay and a profile are one choice: either option makes both
+            for k in (("delay", "delay_profile") if key in ("delay", "delay_profile") else (key,)):
+                given.setdefault(f"channel.{k}", option)
+    network = [f"--{name.replace('_', '-')}" for name in NETWORK_OPTIONS if getattr(args, name) not in (None, False)]
+    if network:
+        # the network options make the whole NetworkConfig, every parameter of it
+        from channel import NetworkConfig
+        from fmus.parameters import NETWORK_RENAME, NETWORK_SHARED
+        label = network[0] if len(network) == 1 else f"the network options ({', '.join(network)})"
+        for f in dataclasses.fields(NetworkConfig):
+            if f.name not in NETWORK_SHARED:
+                given.setdefault(f"channel.{NETWORK_RENAME.get(f.name, f.name)}", label)
+        given.setdefault("channel.network", label)
     for key in _start_values(args.set):
         if key in given:
             raise UsageError(f"--set {key} and {given[key]} both set {key}; give one")

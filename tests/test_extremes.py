@@ -49,12 +49,16 @@ def test_substeps_are_counted_or_refused():
 @pytest.mark.parametrize("argv", [["--step", "1e6"], ["--set", "master.max_internal_step=1e-12"]])
 @pytest.mark.parametrize("engine", ["python", "fmu"])
 def test_a_step_of_a_billion_substeps_is_refused_not_run(tmp_path, monkeypatch, capsys, argv, engine):
-    """The in-process engine ran these for hours; the FMU refused them. Both refuse them now,
-    for the same reason, and write nothing."""
+    """The in-process engine ran these for hours; the FMU refused them at its first doStep.
+    Both refuse them before the run now, as bad input (exit 2), in one line, the same
+    line, and write nothing."""
     monkeypatch.chdir(tmp_path)
     code = main(["run", "free_space", "--engine", engine, "--stop-time", "0.2", *argv])
     err = capsys.readouterr().err
-    assert code != 0 and "1e+09 RK4 substeps" in err and "Traceback" not in err, err
+    assert code == 2 and err == ("teleop: error: a step of 1e+06 s needs 1e+09 RK4 substeps of at most 0.001 s; "
+                                 "the limit is 1e+06\n" if argv[0] == "--step" else
+                                 "teleop: error: a step of 0.001 s needs 1e+09 RK4 substeps of at most 1e-12 s; "
+                                 "the limit is 1e+06\n"), err
     assert list(tmp_path.iterdir()) == []
 
 
@@ -93,3 +97,22 @@ def test_a_network_setting_beyond_the_fmus_types_is_refused_by_the_in_process_en
     from channel import NetworkConfig
     with pytest.raises(InputError, match="channel.send_period is a 32-bit Integer"):
         run_python("free_space", stop_time=0.01, network=NetworkConfig(send_period=2 ** 40))
+
+
+@pytest.mark.parametrize("engine", ["python", "fmu", "batch"])
+def test_a_grip_handle_around_the_end_effector_is_refused_with_its_reason(tmp_path, monkeypatch, capsys, engine):
+    """The SlaveSide's defaults put the end effector at (1, −1.1e-16): 4.6e-16 m from the
+    default crank centre (1, 0), where the crank's angle is undefined and M/ρ is about 1e18 N
+    (it used to run away at the second step, "no longer finite"). Each engine names the cause."""
+    monkeypatch.chdir(tmp_path)
+    words = "from the grip handle's centre (1, 0), where the crank's angle is undefined"
+    if engine == "batch":
+        with pytest.raises(InputError, match="grip handle's centre"):
+            run_batch("free_space", [{"slave.environment_model": 3}], stop_time=0.1)
+        return
+    code = main(["run", "free_space", "--engine", engine, "--stop-time", "0.1", "--set", "slave.environment_model=3"])
+    err = capsys.readouterr().err
+    assert code != 0 and words in err and err.count("\n") == 1, err
+    assert list(tmp_path.iterdir()) == []
+    # the handle task itself starts on the circle, and runs
+    assert main(["run", "handle", "--engine", engine, "--stop-time", "0.05"]) == 0

@@ -46,6 +46,29 @@ def test_model_structure_declares_no_feedthrough(fmus, name):
     assert all(v.unit in units for v in md.modelVariables if v.unit)
 
 
+@pytest.mark.parametrize("name", ["MasterSide", "SlaveSide", "Channel"])
+def test_outputs_are_declared_calculated_at_initialization(fmus, name):
+    """FMI 2.0 §2.2.7: ``exact`` says an output equals its start value after initialization.
+    Here they are computed from the parameters (the pose from q0, the wave from the IPC), so
+    each is ``calculated``, has no start value, and is an InitialUnknown (§2.2.8)."""
+    md = read_model_description(fmus[name])
+    outputs = [v for v in md.modelVariables if v.causality == "output"]
+    assert outputs and all(v.initial == "calculated" and v.start is None for v in outputs)
+    assert [u.variable for u in md.initialUnknowns] == outputs
+
+
+def test_an_output_after_initialization_follows_the_parameters(fmus):
+    """The premise of the test above: with q0 = (0, 0, 0) the arm lies along x, its end
+    effector at a1 + a2 + a3 = 3 m (Table 1), not at the default pose's 1 m."""
+    fmu, vr = _instance(fmus["MasterSide"], "m")
+    fmu.setReal([vr["q0_1"], vr["q0_2"], vr["q0_3"]], [0.0, 0.0, 0.0])
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    assert fmu.getReal([vr["ee_x"], vr["ee_y"]]) == pytest.approx([3.0, 0.0], abs=1e-12)
+    fmu.terminate()
+    fmu.freeInstance()
+
+
 def test_variables_cover_the_model(fmus):
     md = {n: {v.name: v for v in read_model_description(fmus[n]).modelVariables} for n in fmus}
     m, s, c = md["MasterSide"], md["SlaveSide"], md["Channel"]

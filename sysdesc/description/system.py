@@ -16,6 +16,7 @@ from fmus.parameters import (CHANNEL_COUNTS, PARAMETERS, PAYLOAD_SUFFIXES, SIDE_
                              format_profile, model_parameters, network_config, network_parameters, parse_profile,
                              side_options)
 from master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, as_compensation
+from master_slave.side import substeps_of
 
 from ..errors import InputError, ParameterError
 from ..files import input_file
@@ -426,6 +427,27 @@ def check_parameter_name(system: System, key: str):
     if v is None:
         raise ParameterError(f"{key}: component {comp_name!r} has no parameter {param!r}")
     return comp_name, param, v, model
+
+
+def check_step(system: System, h: float) -> None:
+    """Refuse before a run a communication step h [s] that a side of this project cannot take
+    (more RK4 substeps than ``master_slave.side.substeps_of`` allows): its FMU refuses it only
+    at the first doStep, as a failed run.
+
+    Raises
+    ------
+    InputError
+        The substeps' reason, as the in-process engine gives it.
+    """
+    for comp in system.components:
+        if _parameters_of(comp)[1] in ("MasterSide", "SlaveSide"):
+            largest = effective_parameters(comp).get("max_internal_step")
+            if not (isinstance(largest, float) and largest > 0.0):
+                continue                  # not a step at all: the parameter's own check says so
+            try:
+                substeps_of(h * comp.step_multiple, largest)
+            except ValueError as e:
+                raise InputError(str(e)) from None
 
 
 def check_start_value(system: System, key: str, value: object) -> tuple[str, str, object]:

@@ -34,7 +34,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2Discard, fmi2Real, fmi2ValueReference, fmi2
 
 from channel import whole_steps
 
-from ..description.system import DEFAULT_STEP_SIZE, System, check_value, complete_remedies
+from ..description.system import DEFAULT_STEP_SIZE, System, check_step, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
 from .results import Result
 from .engine import ALGORITHMS
@@ -484,6 +484,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         with DeferredSignals() as signals, RunScaffold(
                 names, step_size=step_size, start_time=system.start_time, stop_time=stop,
                 output_interval=output_interval, progress=progress, out=out, max_steps=max_steps) as run:
+            check_step(system, run.h)
             instances, digests = _load(system, work, extract_cache, logs)
             links, columns, exchanged = _wire(system, instances, run.h, run.n)
             _initialize(instances, run.t0, exchanged, logs)
