@@ -123,7 +123,7 @@ def test_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, after):
     """A real SIGINT while `teleop` starts (the import of the library took 0.3–0.6 s):
     no traceback, an interrupted status, nothing written."""
     proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "run", "free_space", "--engine", "python",
-                             "--out", "r.csv"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                             "--stop-time", "600", "--out", "r.csv"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True)
     time.sleep(after)
     proc.send_signal(signal.SIGINT)
