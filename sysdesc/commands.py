@@ -514,7 +514,12 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from . import plot_result
     input_file(args.result)
     out = _check_out(args.out, Path(args.result).with_suffix(".png"), (".png",))
+    from .run.results import sidecar_path
+    sidecar = sidecar_path(args.result)
     plot_result(args.result, out)
+    if not sidecar.exists():
+        _say(f"teleop: warning: no {sidecar.name} beside {Path(args.result).name}: the task and the channel are "
+             "unknown; drawn as free_space")
     _report(f"wrote {out}")
     return 0
 

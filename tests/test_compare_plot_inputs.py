@@ -117,7 +117,7 @@ GOOD = [(0.0, 1.0, 1.0), (1.0, 1.1, 1.05), (2.0, 1.2, 1.1)]
 
 
 @pytest.mark.parametrize("rows, words", [
-    ([(0.0, 1.0, 1.0)], "at least two rows"),
+    ([(0.0, 1.0, 1.0)], "1 row (a run of no step?): a comparison or a figure needs at least two"),
     ([(0.0, 1.0, 1.0), (float("nan"), 1.0, 1.0), (2.0, 1.0, 1.0)], "not a finite number"),
     ([(0.0, 1.0, 1.0), (2.0, 1.0, 1.0), (1.0, 1.0, 1.0)], "time goes backwards at row 3"),
 ])

@@ -88,9 +88,11 @@ def test_a_varying_delay_is_drawn_and_a_constant_one_is_not(runs):
     varying = sysdesc.run_python("free_space", stop_time=1.0, output_interval=0.01,
                                  channel=sysdesc.ChannelConfig(profile=((0.0, 0.05), (1.0, 0.3))))
     fig = sysdesc.plot_result(varying)
-    delay = lines_by_label(panel(fig, "delay"))["to the slave"].get_ydata()
-    np.testing.assert_array_equal(delay, varying["channel.delay_to_slave"])
-    assert "varying delay" in fig._suptitle.get_text()
+    delay = lines_by_label(panel(fig, "delay"))["to the slave"]
+    # from the first step: at t0 nothing is delivered, and the column reads 0 there
+    np.testing.assert_array_equal(delay.get_ydata(), varying["channel.delay_to_slave"][1:])
+    np.testing.assert_array_equal(delay.get_xdata(), varying["time"][1:])
+    assert "delay profile" in fig._suptitle.get_text()
 
 
 def test_result_plot_and_path_give_the_same_figure(runs, tmp_path):
@@ -110,3 +112,72 @@ def test_a_csv_that_is_no_result_is_refused(tmp_path):
     with pytest.raises(sysdesc.InputError, match="not a teleoperation result"):
         sysdesc.plot_result(other)
     assert not (tmp_path / "o.png").exists()
+
+
+# -- what the figure says about its run (a review found titles that hid the run's settings) -----
+
+@pytest.mark.parametrize("kwargs, words", [
+    (dict(step_size=0.01, channel=sysdesc.ChannelConfig(delay=0.015)), "delay 0.02 s (asked 0.015 s)"),
+    (dict(channel=sysdesc.ChannelConfig(delay=0.1, jitter=0.02)), "delay 0.1 s ± 0.02 s jitter"),
+    (dict(coupling="power"), "; power coupling"),
+    (dict(drift_compensation=True, wave_sampling="average"), "; drift compensation, average wave sampling"),
+])
+def test_the_title_says_how_the_channel_ran(kwargs, words):
+    r = sysdesc.run_python("free_space", stop_time=0.3, output_interval=0.01 if "step_size" not in kwargs else None,
+                           **kwargs)
+    assert words in sysdesc.plot_result(r)._suptitle.get_text()
+
+
+def test_a_network_run_names_its_loss_and_draws_its_packets_and_tank():
+    from channel import NetworkConfig
+    r = sysdesc.run_python("obstacle", stop_time=0.5, output_interval=0.01, drift_compensation=True,
+                           network=NetworkConfig(delay=0.1, loss="bernoulli", loss_probability=0.1, send_period=2))
+    fig = sysdesc.plot_result(r)
+    assert "network: delay 0.1 s, 10 % loss, a packet every 2 steps; drift compensation" in fig._suptitle.get_text()
+    lost = lines_by_label(panel(fig, "packets lost"))["lost to the slave"].get_ydata()
+    np.testing.assert_array_equal(lost, r["channel.lost_to_slave"])
+    assert lost[-1] > 0                                    # 10 % of some 125 packets
+    tank = lines_by_label(panel(fig, "energy tank"))["slave's tank"].get_ydata()
+    np.testing.assert_array_equal(tank, r["slave.tank_energy"])
+
+
+def test_the_master_delayed_by_t_is_drawn_where_the_slave_should_be(runs):
+    """p_master(t − T), the reference the sweep's errors are taken against: the master's
+    samples shifted by the end-to-end delay, 0.2 s (200 steps of 1 ms)."""
+    r = runs["free_space"]
+    line = lines_by_label(panel(sysdesc.plot_result(r), "position along x"))["master, 0.2 s later"]
+    keep = r["time"] + 0.2 <= r["time"][-1]
+    np.testing.assert_allclose(line.get_xdata(), r["time"][keep] + 0.2, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(line.get_ydata(), r["master.ee_x"][keep])
+    varying = sysdesc.run_python("free_space", stop_time=0.5, output_interval=0.01,
+                                 channel=sysdesc.ChannelConfig(delay=0.1, jitter=0.02))
+    assert not [k for k in lines_by_label(panel(sysdesc.plot_result(varying), "position along x")) if "later" in k]
+
+
+def test_obstacle_draws_the_penetration_and_bolt_its_force_and_centre(runs):
+    r = runs["obstacle"]
+    depth = lines_by_label(panel(sysdesc.plot_result(r), "penetration"))["slave"].get_ydata()
+    by_hand = [max(x - 1.3, 0.0) * 1000.0 for x in r["slave.ee_x"]]     # the wall at 1.3 m, in mm
+    np.testing.assert_allclose(depth, by_hand, rtol=0, atol=1e-9)
+    assert max(by_hand) > 0.5                                          # it did touch the wall
+    bolt = sysdesc.plot_result(runs["bolt"])
+    force = lines_by_label(panel(bolt, "force the bolt holds"))
+    np.testing.assert_array_equal(force["bolt fx"].get_ydata(), runs["bolt"]["slave.env_fx"])
+    assert "bolt centre, x = 1 m" in lines_by_label(panel(bolt, "position along x"))
+    assert "Fig. 4" not in " ".join(titles(bolt))
+    assert panel(sysdesc.plot_result(runs["handle"]), "orientation")
+
+
+def test_a_csv_without_its_sidecar_says_the_task_is_a_guess(runs, tmp_path, capsys):
+    from sysdesc.cli import main
+    path = sysdesc.write_result(tmp_path / "o.csv", runs["obstacle"])
+    (tmp_path / "o.json").unlink()
+    assert "(no o.json: drawn as free_space)" in sysdesc.plot_result(path)._suptitle.get_text()
+    assert main(["plot", str(path)]) == 0
+    assert "teleop: warning: no o.json beside o.csv" in capsys.readouterr().err
+
+
+def test_a_run_of_one_row_is_named_as_such(tmp_path):
+    path = sysdesc.write_result(tmp_path / "z.csv", sysdesc.run_python("bolt", stop_time=0.0))
+    with pytest.raises(sysdesc.InputError, match="z.csv: 1 row .* needs at least two"):
+        sysdesc.plot_result(path)

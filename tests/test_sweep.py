@@ -360,3 +360,19 @@ def test_heat_map_title_annotations_booleans_and_zero_delay(tmp_path):
     assert [t.get_text() for t in ax.get_legend().get_texts()] == ["true", "false"]
     assert ax.images[0].cmap.N == 2 and len(fig.axes) == 1            # two colours, no colour bar
     assert sorted(t.get_text() for t in ax.texts) == ["false", "false", "true", "true"]
+
+
+def test_a_heat_map_says_what_it_averages_over_and_refuses_an_empty_metric(tmp_path, capsys):
+    """A cell over T and b of a T × b × k sweep is the mean over k: the title says so. A
+    metric no run has (a network's count, without a network) is refused, not drawn blank."""
+    from sysdesc.tools.sweep import heat_map
+    rows = [{"id": f"{T}-{b}-{k}", "T": T, "b": b, "k": k, "peak_force": 10.0 * k + T, "lost": None, "error": ""}
+            for T in (0.1, 0.2) for b in (1.0, 10.0) for k in (1.0, 3.0)]
+    path = tmp_path / "t3.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    ax = heat_map(path, "T", "b", "peak_force").axes[0]
+    assert ax.get_title().endswith("over T and b, the mean over k")
+    assert sorted(t.get_text() for t in ax.texts) == ["20.1", "20.1", "20.2", "20.2"]     # (10 + 30) / 2 + T
+    assert main(["sweep-plot", str(path), "--x", "T", "--y", "b", "--metric", "lost"]) == 2
+    assert "no run has a value of 'lost'" in capsys.readouterr().err
+    assert not (tmp_path / "t3-lost.png").exists()

@@ -95,8 +95,11 @@ def read_table(path: str | os.PathLike) -> np.ndarray:
         data = read_csv(path)
     except Exception as e:
         raise CompareError(f"{path}: not a result CSV ({type(e).__name__}: {e})") from None
-    if data.dtype.names is None or data.dtype.names[0] != "time" or data.size < 2:
+    if data.dtype.names is None or data.dtype.names[0] != "time":
         raise CompareError(f"{path}: not a result CSV (time first, at least two rows)")
+    if data.size < 2:
+        raise CompareError(f"{path}: {data.size} row{'s' * (data.size != 1)} (a run of no step?): a comparison or "
+                           "a figure needs at least two")
     t = np.asarray(data["time"], dtype=float)
     if not np.all(np.isfinite(t)):
         raise CompareError(f"{path}: its time column holds a value that is not a finite number")

@@ -6,9 +6,13 @@ per side with its residual; a run whose delay varies also gets the delay over ti
 | task | panels |
 |---|---|
 | free space (Fig. 4) | x and y against time, the operator's force |
-| obstacle (Fig. 5) | x against time with the wall, the force on the wall (the paper's sign: pushing is positive) and the operator's force |
-| bolt (Fig. 6 left) | the orientation, the operator's moment and the moment at the port |
-| handle (Fig. 6 right) | the path with the handle's circle, the force magnitudes, the radius error |
+| obstacle (Fig. 5) | x against time with the wall, the force on the wall (the paper's sign: pushing is positive) and the operator's force, the penetration, y |
+| bolt (Fig. 6 left) | the orientation, the moments, x with the bolt's centre, the bolt's force and the operator's |
+| handle (Fig. 6 right) | the path with the handle's circle, the force magnitudes, the radius error, the orientation |
+
+With a constant delay T the position panels add the master T later (the slave's reference);
+the tank and the network's counts get panels when the result has them; the title names the
+channel as it ran and the remedies that were on.
 
 A CSV is read as :func:`sysdesc.compare` reads it, and refused for the same reasons (fewer
 than two rows, a time that is not finite or goes backwards). What the figure takes from the
@@ -30,7 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
-from master_slave import GripHandle, Wall
+from master_slave import Bolt, GripHandle, Wall
 
 from ..errors import InputError
 from ..files import atomic_files
@@ -85,7 +89,8 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
         raise InputError(f"{r.path or 'the result'} is not a teleoperation result: it has no column {missing[0]!r}")
     _check(r)
     task = task_of(r)
-    panels = PANELS[task] + ([_delay] if _delay_varies(r) else []) + [_balance, _residual]
+    panels = (PANELS[task] + ([_delay] if _delay_varies(r) else []) + [p for c, p in OPTIONAL if c in r]
+              + [_balance, _residual])
     rows = 2
     cols = -(-len(panels) // rows)
     fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 8.5), constrained_layout=True, squeeze=False)
@@ -94,7 +99,10 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
     for a in list(axes.flat)[len(panels):]:
         a.set_visible(False)
     label = r.meta.get("scenario") or r.meta.get("system") or (r.path.stem if r.path else "result")
-    fig.suptitle(f"{label}{_delay_label(r.meta)} (engine {r.meta.get('engine', '?')}): master solid, slave dashed")
+    if not r.meta:          # no sidecar: the task is a guess, and the figure says so
+        label += f" (no {sidecar_path(r.path).name if r.path else 'metadata'}: drawn as {task})"
+    fig.suptitle(f"{label}{_delay_label(r.meta)}{_remedies_label(r.meta)} (engine {r.meta.get('engine', '?')}): "
+                 "master solid, slave dashed")
     if out is None:
         return fig
     return save_figure(fig, out)
@@ -133,13 +141,24 @@ def _check(r: Result) -> None:
     channel = mapping("channel", r.meta.get("channel"))
     if channel.get("kind") is not None and not isinstance(channel["kind"], str):
         refuse("channel.kind", channel["kind"], "a string")
-    if channel.get("kind") == "constant":
+    if channel.get("kind") in ("constant", "jitter", "network"):
         if channel.get("delay") is None:
-            raise InputError(f"{where}: channel.delay is missing, and channel.kind is 'constant'")
+            raise InputError(f"{where}: channel.delay is missing, and channel.kind is {channel['kind']!r}")
         number("channel.delay", channel["delay"])
+    for name in ("delay_realised", "jitter" if channel.get("kind") == "jitter" else "jitter_std",
+                 "loss_probability", "send_period"):
+        number(f"channel.{name}", channel.get(name))
+    for name in ("coupling", "wave_sampling", "loss") + (("jitter",) if channel.get("kind") == "network" else ()):
+        if channel.get(name) is not None and not isinstance(channel[name], str):
+            refuse(f"channel.{name}", channel[name], "a string")
+    if channel.get("drift_compensation") is not None:
+        mapping("channel.drift_compensation", channel["drift_compensation"])
+    end_to_end = mapping("end_to_end_delay", r.meta.get("end_to_end_delay"))
+    if not end_to_end.get("varying"):
+        number("end_to_end_delay.to_slave_seconds", end_to_end.get("to_slave_seconds"))
     slave = mapping("parameters.slave", mapping("parameters", r.meta.get("parameters")).get("slave"))
     number("parameters.slave.environment_model", slave.get("environment_model"))
-    for name in ("wall_x", "handle_cx", "handle_cy"):
+    for name in ("wall_x", "bolt_cx", "handle_cx", "handle_cy"):
         number(f"parameters.slave.{name}", slave.get(name))
     number("parameters.slave.handle_r", slave.get("handle_r"), positive=True)
     task = task_of(r)
@@ -158,10 +177,51 @@ def _check(r: Result) -> None:
 
 
 def _delay_label(meta: dict) -> str:
+    """The channel as it ran: the delay realised (whole steps), its jitter or profile, and
+    over a packet network its loss and send period."""
     ch = meta.get("channel") or {}
-    if ch.get("kind") == "constant":
-        return f" — delay {ch['delay']:g} s"
-    return " — varying delay" if ch.get("kind") in ("profile", "jitter") else ""
+    kind = ch.get("kind")
+    if kind == "constant":
+        used = _field(ch, "delay_realised", ch["delay"])
+        asked = "" if used == ch["delay"] else f" (asked {ch['delay']:g} s)"
+        return f" — delay {used:g} s{asked}"
+    if kind == "jitter":
+        return f" — delay {ch['delay']:g} s ± {_field(ch, 'jitter', 0.0):g} s jitter"
+    if kind == "profile":
+        return " — delay profile"
+    if kind != "network":
+        return ""
+    parts = ["delay profile" if ch.get("profile") else f"delay {ch['delay']:g} s"]
+    if ch.get("jitter") not in (None, "none"):
+        parts[0] += f" ± {_field(ch, 'jitter_std', 0.0):g} s {ch['jitter']} jitter"
+    if ch.get("trace"):
+        parts = ["delays of a trace"]
+    if ch.get("loss") == "bernoulli":
+        parts.append(f"{100 * _field(ch, 'loss_probability', 0.0):g} % loss")
+    elif ch.get("loss") not in (None, "none"):
+        parts.append(f"{ch['loss'].replace('_', '–').title()} loss")
+    if _field(ch, "send_period", 1) != 1:
+        parts.append(f"a packet every {ch['send_period']:g} steps")
+    return " — network: " + ", ".join(parts)
+
+
+def _remedies_label(meta: dict) -> str:
+    """The remedies that were on, named (they change what the figure shows)."""
+    ch = meta.get("channel") or {}
+    on = []
+    if ch.get("coupling") == "power":
+        on.append("power coupling")
+    if isinstance(ch.get("drift_compensation"), dict) and ch["drift_compensation"].get("enabled", True):
+        on.append("drift compensation")
+    if ch.get("wave_sampling") == "average":
+        on.append("average wave sampling")
+    return "; " + ", ".join(on) if on else ""
+
+
+def _field(ch: dict, name: str, default):
+    """A number of the sidecar's channel (checked by _check), or ``default`` without one."""
+    value = ch.get(name)
+    return default if value is None else value
 
 
 def _delay_varies(r: Result) -> bool:
@@ -180,17 +240,31 @@ def _finish(a, xlabel, ylabel, title):
         a.legend(fontsize=8)
 
 
-def _pair(a, r: Result, var: str, ylabel: str, title: str):
+def _pair(a, r: Result, var: str, ylabel: str, title: str, delayed: bool = False):
     for side, style in SIDES:
         if f"{side}.{var}" in r:
             a.plot(r["time"], r[f"{side}.{var}"], style, label=side, lw=1.4)
+    late = _constant_delay(r) if delayed and f"master.{var}" in r else None
+    if late:
+        # p_master(t − T): what the slave should track, and what the sweep's errors compare with
+        t = r["time"] + late
+        keep = t <= r["time"][-1]
+        a.plot(t[keep], r[f"master.{var}"][keep], ":", color="grey", lw=1.2, label=f"master, {late:g} s later")
     _finish(a, "time [s]", ylabel, title)
 
 
-def _columns(a, r: Result, title: str, ylabel: str, lines):
-    """Lines (label, style, values) against time."""
-    for label, style, values in lines:
-        a.plot(r["time"], values, linestyle=style, label=label, lw=1.4)
+def _constant_delay(r: Result) -> float | None:
+    """The end-to-end delay to the slave [s] when it is one for the whole run."""
+    e2e = r.meta.get("end_to_end_delay") or {}
+    value = e2e.get("to_slave_seconds")
+    return value if not e2e.get("varying") and isinstance(value, numbers.Real) and value > 0 else None
+
+
+def _columns(a, r: Result, title: str, ylabel: str, lines, colours=None, start: int = 0):
+    """Lines (label, style, values) against time, from row ``start``."""
+    for i, (label, style, values) in enumerate(lines):
+        a.plot(r["time"][start:], values[start:], linestyle=style, label=label, lw=1.4,
+               **({"color": colours[i]} if colours else {}))
     _finish(a, "time [s]", ylabel, title)
 
 
@@ -199,17 +273,38 @@ def _slave_parameter(r: Result, name: str, default):
 
 
 def _x(a, r):
-    _pair(a, r, "ee_x", "end-effector x [m]", "position along x (Fig. 4)")
+    _pair(a, r, "ee_x", "end-effector x [m]", "position along x (Fig. 4)", delayed=True)
 
 
 def _y(a, r):
-    _pair(a, r, "ee_y", "end-effector y [m]", "position along y")
+    _pair(a, r, "ee_y", "end-effector y [m]", "position along y", delayed=True)
 
 
 def _x_and_wall(a, r):
     x_w = _slave_parameter(r, "wall_x", Wall().x_w)
     a.axhline(x_w, color="grey", lw=1.0, label=f"wall, x = {x_w:g} m")
-    _pair(a, r, "ee_x", "end-effector x [m]", "position along x, and the wall (Fig. 5)")
+    _pair(a, r, "ee_x", "end-effector x [m]", "position along x, and the wall (Fig. 5)", delayed=True)
+
+
+def _penetration(a, r):
+    x_w = _slave_parameter(r, "wall_x", Wall().x_w)
+    depth = np.maximum(r["slave.ee_x"] - x_w, 0.0) * 1e3
+    _columns(a, r, f"slave's penetration into the wall (largest {depth.max():.3g} mm)", "x − x_w [mm]",
+             [("slave", "--", depth)], colours=["C1"])
+
+
+def _bolt_position(a, r):
+    """Where the bolt holds the slave: its position against the bolt's centre, and the master's."""
+    _pair(a, r, "ee_x", "end-effector x [m]", "position along x (the bolt holds the slave)")
+    cx = _slave_parameter(r, "bolt_cx", Bolt().cx)
+    a.axhline(cx, color="grey", lw=1.0, label=f"bolt centre, x = {cx:g} m")
+    a.legend(fontsize=8)
+
+
+def _bolt_force(a, r):
+    _columns(a, r, "force the bolt holds the slave with (env), and the operator's", "force [N]",
+             [(f"operator {c}", "-", r[f"master.op_{c}"]) for c in ("fx", "fy")]
+             + [(f"bolt {c}", "--", r[f"slave.env_{c}"]) for c in ("fx", "fy")])
 
 
 def _operator_force(a, r):
@@ -218,16 +313,17 @@ def _operator_force(a, r):
 
 
 def _wall_force(a, r):
+    # master's colour and line first, as in every panel
     _columns(a, r, "force on the wall and operator's force (Fig. 5)", "force [N]",
-             [("on the wall, Fx (= −env_fx)", "--", -r["slave.env_fx"]), ("operator on master, Fx", "-", r["master.op_fx"])])
+             [("operator on master, Fx", "-", r["master.op_fx"]), ("on the wall, Fx (= −env_fx)", "--", -r["slave.env_fx"])])
 
 
 def _theta(a, r):
-    _pair(a, r, "ee_theta", "end-effector orientation θ [rad]", "orientation (Fig. 6 left)")
+    _pair(a, r, "ee_theta", "end-effector orientation θ [rad]", "orientation (Fig. 6)")
 
 
 def _moments(a, r):
-    _columns(a, r, "moments", "moment [N m]",
+    _columns(a, r, "moments (the bolt leaves the rotation free)", "moment [N m]",
              [("operator on master", "-", r["master.op_m"]), ("environment on slave", "--", r["slave.env_m"])])
 
 
@@ -260,9 +356,22 @@ def _radius_error(a, r):
 
 
 def _delay(a, r):
+    # from the first step: at t0 no wave has been delivered, and the delay reads 0
     _columns(a, r, "end-to-end delay of the wave delivered", "delay [s]",
-             [(f"to the {d}", style, r[f"channel.delay_to_{d}"]) for d, style in (("slave", "--"), ("master", "-"))
-              if f"channel.delay_to_{d}" in r])
+             [(f"to the {d}", style, r[f"channel.delay_to_{d}"]) for d, style in (("master", "-"), ("slave", "--"))
+              if f"channel.delay_to_{d}" in r], start=1)
+
+
+def _tank(a, r):
+    _columns(a, r, "energy tank of the drift compensation", "energy [J]", [("slave's tank", "--", r["slave.tank_energy"])],
+             colours=["C1"])
+
+
+def _packets(a, r):
+    lines = [(f"{what} to the {d}", style, r[f"channel.{what}_to_{d}"])
+             for d, style in (("master", "-"), ("slave", "--")) for what in ("lost", "late", "held")
+             if f"channel.{what}_to_{d}" in r]
+    _columns(a, r, "packets lost, too late, and steps held (so far)", "count", lines)
 
 
 def _balance_terms(r, side):
@@ -289,20 +398,22 @@ def _residual(a, r):
         if f"{side}.energy_stored" in r:
             stored, supplied = _balance_terms(r, side)
             lines.append((side, style, stored - supplied))
-    _columns(a, r, "residual of eq. (2): stored − stored(0) − (work − port − dissipated)", "energy [J]", lines)
+    _columns(a, r, "residual of eq. (2):\nstored − stored(0) − (work − port − dissipated)", "energy [J]", lines)
 
 
 PANELS = {
     "free_space": [_x, _y, _operator_force],
-    "obstacle": [_x_and_wall, _wall_force, _y],
-    "bolt": [_theta, _moments, _x],
-    "handle": [_path, _force_magnitudes, _radius_error],
+    "obstacle": [_x_and_wall, _wall_force, _penetration, _y],
+    "bolt": [_theta, _moments, _bolt_position, _bolt_force],
+    "handle": [_path, _force_magnitudes, _radius_error, _theta],
 }
+# panels a result gets when it has the column: the remedies' tank, the network's counts
+OPTIONAL = (("slave.tank_energy", _tank), ("channel.lost_to_slave", _packets))
 # the columns each task's panels cannot be drawn without (the others skip a missing column)
 NEEDS = {
     "free_space": (),
     "obstacle": ("slave.env_fx", "master.op_fx"),
-    "bolt": ("master.op_m", "slave.env_m"),
+    "bolt": ("master.op_m", "slave.env_m", "master.op_fx", "master.op_fy", "slave.env_fx", "slave.env_fy"),
     "handle": ("master.ee_y", "slave.ee_y", "master.op_fx", "master.op_fy", "slave.env_fx", "slave.env_fy"),
 }
 

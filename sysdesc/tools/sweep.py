@@ -915,8 +915,14 @@ def heat_map(results, x, y, metric):
     boolean = metric in ("passive", "bounded") or data[metric].dtype == bool
     data[metric] = data[metric].astype(float)
     grid = data.pivot_table(index=y, columns=x, values=metric, aggfunc="mean", dropna=False)
-    fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
     values = grid.values
+    if not np.isfinite(values.astype(float)).any():
+        raise SpecError(f"{results}: no run has a value of {metric!r} (failed runs, or a metric these runs do not "
+                        "have, such as a network's count without a network)")
+    # the cells average over every other parameter the sweep varies: say which
+    others = [str(c) for c in data.columns if c not in (x, y) and c not in RESERVED
+              and data[c].nunique(dropna=False) > 1]
+    fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
     if boolean:
         cmap = matplotlib.colors.ListedColormap(["#d62728", "#2ca02c"])
         im = ax.imshow(np.round(values), origin="lower", aspect="auto", cmap=cmap, vmin=0, vmax=1)
@@ -937,5 +943,6 @@ def heat_map(results, x, y, metric):
                 text = ("true" if v >= 0.5 else "false") if boolean else f"{v:.3g}"
                 ax.text(j, i, text, ha="center", va="center", fontsize=8,
                         color=_text_colour(im.cmap(im.norm(round(v) if boolean else v))))
-    ax.set_title(f"{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}")
+    mean = f", the mean over {', '.join(others)}" if others else ""
+    ax.set_title(f"{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}{mean}")
     return fig
