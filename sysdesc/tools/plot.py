@@ -235,6 +235,8 @@ def _delay_varies(r: Result) -> bool:
 def _finish(a, xlabel, ylabel, title):
     a.set(xlabel=xlabel, ylabel=ylabel, title=title)
     a.grid(alpha=0.3)
+    # a short run moves little: "1e-5+1.047" above an axis reads as nothing, the values do
+    a.ticklabel_format(useOffset=False)
     # a panel whose columns the result lacks is left empty, and an empty legend is a warning
     if a.get_legend_handles_labels()[0]:
         a.legend(fontsize=8)
