@@ -33,6 +33,7 @@ __all__ = [
 # the packages an attribute of sysdesc may name before they are imported
 _SUBPACKAGES = ("commands", "description", "errors", "files", "run", "tools")
 _lock = threading.RLock()
+_loading = False                  # _load is importing: a submodule's import must not start it again
 
 
 def _load() -> None:
@@ -40,31 +41,38 @@ def _load() -> None:
     ``import sysdesc``, so that the command line starts with nothing heavy imported (a
     Ctrl-C in the first half second is then one line, not a traceback; see ``cli``). All of
     it at once, so that ``Result.plot`` finds the plotting tool as before."""
+    global _loading
     with _lock:
-        if "run_python" in globals():
+        if "run_python" in globals() or _loading:
             return
-        from channel import DEFAULT_DELAY, ChannelConfig
-        from fmus.build import build_fmus, fmu_dir
+        _loading = True
+        try:
+            from channel import DEFAULT_DELAY, ChannelConfig
+            from fmus.build import build_fmus, fmu_dir
 
-        from .description.scenarios import SCENARIOS, Scenario, get_scenario
-        from .description.ssp import Package, read_ssd, write_ssp
-        from .description.system import COLUMNS, Component, Connection, System, read_delay_profile, teleop_system
-        from .errors import (CompareError, ComponentFailure, InputError, ParameterError, RunFailure, SpecError,
-                             SSPError, SystemDescriptionError, TeleopError)
-        from .run.batch import run_batch
-        from .run.engine import run_python
-        from .run.orchestrator import ALGORITHMS, simulate
-        from .run.results import Result, read_result, write_result
-        from .tools.compare import ColumnComparison, Comparison, compare
-        from .tools.plot import plot_result
-        from .tools.sweep import load_spec, metrics, run_sweep, sweep_plot
-        globals().update({k: v for k, v in locals().items() if k in __all__})
+            from .description.scenarios import SCENARIOS, Scenario, get_scenario
+            from .description.ssp import Package, read_ssd, write_ssp
+            from .description.system import COLUMNS, Component, Connection, System, read_delay_profile, teleop_system
+            from .errors import (CompareError, ComponentFailure, InputError, ParameterError, RunFailure, SpecError,
+                                 SSPError, SystemDescriptionError, TeleopError)
+            from .run.batch import run_batch
+            from .run.engine import run_python
+            from .run.orchestrator import ALGORITHMS, simulate
+            from .run.results import Result, read_result, write_result
+            from .tools.compare import ColumnComparison, Comparison, compare
+            from .tools.plot import plot_result
+            from .tools.sweep import load_spec, metrics, run_sweep, sweep_plot
+            globals().update({k: v for k, v in locals().items() if k in __all__})
+        finally:
+            _loading = False
 
 
 def __getattr__(name: str):
     if name in _SUBPACKAGES:
         import importlib
-        return importlib.import_module(f"{__name__}.{name}")
+        module = importlib.import_module(f"{__name__}.{name}")
+        _load()           # and the modules in it, as an eager `import sysdesc` gave them
+        return module
     if name in __all__:
         _load()
         return globals()[name]

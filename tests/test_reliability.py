@@ -118,6 +118,17 @@ def test_ctrl_c_while_the_library_is_imported_is_one_line(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_the_package_imports_its_api_when_first_used():
+    """`import sysdesc` imports nothing heavy (what keeps an early Ctrl-C to one line), and
+    the API and the modules under it are there as an eager import gave them."""
+    code = ("import sys, sysdesc\n"
+            "light = 'numpy' not in sys.modules\n"
+            "print(light, callable(sysdesc.tools.sweep.load_results), sysdesc.RunFailure.__mro__[1].__name__,\n"
+            "      'run_python' in dir(sysdesc))\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert out.stdout.split() == ["True", "True", "TeleopError", "True"], out.stderr
+
+
 @pytest.mark.parametrize("after", [0.15, 0.3, 0.45])
 def test_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, after):
     """A real SIGINT while `teleop` starts (the import of the library took 0.3–0.6 s):
