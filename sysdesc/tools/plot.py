@@ -383,15 +383,19 @@ def _balance_terms(r, side):
 
 
 def _balance(a, r):
-    lines = []
-    for side, style in SIDES:
+    # the two sides of eq. (2) lie on each other: the supplied energy as markers on the line
+    # of the stored one, in its colour, so that both are seen and the legend says which is which
+    t = r["time"]
+    every = max(1, len(t) // 25)
+    for (side, style), colour in zip(SIDES, ("C0", "C1")):
         if f"{side}.energy_stored" in r:
             stored, supplied = _balance_terms(r, side)
-            lines += [(f"{side}: stored − stored(0)", style, stored),
-                      (f"{side}: work − port − dissipated", ":" if side == "master" else "-.", supplied)]
+            a.plot(t, stored, linestyle=style, color=colour, lw=1.4, label=f"{side}: stored − stored(0)")
+            a.plot(t, supplied, linestyle="none", marker="o" if side == "master" else "x", markevery=every,
+                   color=colour, ms=4, label=f"{side}: work − port − dissipated")
     if "channel.energy" in r:
-        lines.append(("in the channel", (0, (1, 3)), r["channel.energy"]))
-    _columns(a, r, "energy balance of each side (eq. 2)", "energy [J]", lines)
+        a.plot(t, r["channel.energy"], linestyle=(0, (1, 3)), color="C2", lw=1.4, label="in the channel")
+    _finish(a, "time [s]", "energy [J]", "energy balance of each side (eq. 2)")
 
 
 def _residual(a, r):
