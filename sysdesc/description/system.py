@@ -440,7 +440,11 @@ def check_step(system: System, h: float) -> None:
         The substeps' reason, as the in-process engine gives it.
     """
     for comp in system.components:
-        if _parameters_of(comp)[1] in ("MasterSide", "SlaveSide"):
+        try:
+            model = _parameters_of(comp)[1]
+        except ParameterError:            # no FMU, or none readable: the run's loading says so
+            continue
+        if model in ("MasterSide", "SlaveSide"):
             largest = effective_parameters(comp).get("max_internal_step")
             if not (isinstance(largest, float) and largest > 0.0):
                 continue                  # not a step at all: the parameter's own check says so
