@@ -148,7 +148,7 @@ def remove_stale(target: Path) -> list[Path]:
 
 
 @contextmanager
-def atomic_files(*paths: str | os.PathLike) -> Iterator[list[str]]:
+def atomic_files(*paths: str | os.PathLike, clean: bool = True) -> Iterator[list[str]]:
     """Temporary files beside each of ``paths``, renamed onto them (last path last) only
     when the block completes, and removed otherwise.
 
@@ -156,6 +156,10 @@ def atomic_files(*paths: str | os.PathLike) -> Iterator[list[str]]:
     ----------
     *paths : str or os.PathLike
         The files to write: new paths, regular files or symbolic links to them.
+    clean : bool
+        Remove the targets' stale temporary files first (:func:`remove_stale`, which lists
+        the folder). False for a writer of many files into one folder that cleans up after
+        itself (a sweep's row files: each write would list them all).
 
     Yields
     ------
@@ -176,7 +180,8 @@ def atomic_files(*paths: str | os.PathLike) -> Iterator[list[str]]:
     temps, held = [], []
     try:
         for t, path in zip(targets, paths):
-            remove_stale(t)
+            if clean:
+                remove_stale(t)
             try:
                 fd, tmp = tempfile.mkstemp(prefix=f".{t.name}.", suffix=".tmp", dir=folder_of(t))
             except OSError as e:                # named by the output, not the temporary file

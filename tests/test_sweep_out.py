@@ -90,3 +90,19 @@ def test_a_parameters_name_the_grid_leaves_out_is_checked_too(tmp_path, no_runs)
     (tmp_path / "s.toml").write_text(SPEC.replace('T = ["channel.delay"]', 'T = ["channel.delay"]\nB = ["master.bb"]'))
     with pytest.raises(SpecError, match="component 'master' has no parameter 'bb'"):
         run_sweep(tmp_path / "s.toml", tmp_path / "r.parquet", workers=1, progress=False)
+
+
+@pytest.mark.slow
+def test_row_files_are_written_without_listing_the_rows_folder(tmp_path, monkeypatch):
+    """A row file for each run (a sweep may have 10⁵): listing the folder for stale temporary files
+    at each write would be quadratic. Only the table's write looks for them; the rows'
+    strays are removed when a sweep starts."""
+    import sysdesc.files as files
+    looked = []
+    real = files.remove_stale
+    monkeypatch.setattr(files, "remove_stale", lambda target: looked.append(target.name) or real(target))
+    s = tmp_path / "s.toml"
+    s.write_text(SPEC)
+    run_sweep(s, tmp_path / "r.csv", workers=1, progress=False)
+    assert looked == ["r.csv"]
+    assert len(pd.read_csv(tmp_path / "r.csv")) == 2

@@ -576,7 +576,8 @@ def _check_out(out: Path) -> None:
 
 
 def _write_part(parts: Path, row: dict):
-    with atomic_files(parts / f"{row['id']}.json") as (tmp,):
+    # a stray temporary file among the rows is removed when the rows are read back (resume)
+    with atomic_files(parts / f"{row['id']}.json", clean=False) as (tmp,):
         Path(tmp).write_text(json.dumps(strict_json(row), sort_keys=True, allow_nan=False))
 
 
