@@ -464,6 +464,10 @@ class NetworkConfig:
         _choice("loss", self.loss, LOSSES)
         for name in ("loss_probability", "p_good_bad", "p_bad_good", "loss_good", "loss_bad"):
             _probability(name, getattr(self, name))
+        if self.loss != "bernoulli" and self.loss_probability != 0.0:
+            # a probability no model reads: the run would lose nothing, silently
+            raise ValueError(f"loss_probability = {self.loss_probability!r} is read by loss 'bernoulli' only, "
+                             f"and loss is {self.loss!r}: set loss 'bernoulli' (loss_model 1)")
         _choice("receiver", self.receiver, RECEIVERS)
         _non_negative("playout_delay", self.playout_delay)
         _choice("missing", self.missing, MISSING)

@@ -409,6 +409,16 @@ def test_bad_setting_raises_one_line_naming_it(setting, value):
     assert "\n" not in text and text.startswith(f"{setting} = ") and repr(value)[:20] in text
 
 
+@pytest.mark.parametrize("loss", ["none", "gilbert_elliott"])
+def test_a_loss_probability_no_model_reads_is_refused(loss):
+    """Only the Bernoulli model reads loss_probability: with another it would lose nothing
+    (a sweep of it did, silently). 0 is every model's default, and passes."""
+    with pytest.raises(ValueError, match=f"^loss_probability = 0.2 is read by loss 'bernoulli' only, and loss is '{loss}'"):
+        NetworkConfig(loss=loss, loss_probability=0.2)
+    NetworkConfig(loss=loss, loss_probability=0.0)
+    NetworkConfig(loss="bernoulli", loss_probability=0.2)
+
+
 def test_bad_model_arguments_raise():
     for make in (lambda: BernoulliLoss(1.2), lambda: GilbertElliottLoss(0.1, 0.1, -0.2, 0.5),
                  lambda: GilbertElliottLoss(1.5), lambda: AR1Jitter(ConstantDelay(0.1), -0.01),

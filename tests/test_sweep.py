@@ -376,3 +376,17 @@ def test_a_heat_map_says_what_it_averages_over_and_refuses_an_empty_metric(tmp_p
     assert main(["sweep-plot", str(path), "--x", "T", "--y", "b", "--metric", "lost"]) == 2
     assert "no run has a value of 'lost'" in capsys.readouterr().err
     assert not (tmp_path / "t3-lost.png").exists()
+
+
+def test_a_network_name_sets_what_it_needs_unless_set_says_otherwise(tmp_path):
+    """A grid of `loss` with no loss model lost nothing, run after run, and the table looked
+    fine. Each network name brings the network and the model that reads it; [set] wins."""
+    s = load_spec(spec(tmp_path, 'scenario = "obstacle"\n[grid]\nloss = [0.0, 0.2]\njitter_std = [0.01]\n'
+                                 'correlation_time = [0.05]\nplayout = [0.3]\n'))
+    for run in s["runs"]:
+        p = run["parameters"]
+        assert (p["channel.network"], p["channel.loss_model"], p["channel.jitter_model"], p["channel.receiver"]) == \
+            (1, 1, 3, 1)                                   # bernoulli, ar1 (it reads both), playout
+    s = load_spec(spec(tmp_path, 'scenario = "obstacle"\n[set]\n"channel.loss_model" = 2\n[grid]\nloss = [0.0]\n',
+                       "ge.toml"))
+    assert s["runs"][0]["parameters"]["channel.loss_model"] == 2

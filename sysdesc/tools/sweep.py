@@ -57,12 +57,20 @@ SCHEDULER_TIMEOUT = 5.0             # to reach a --scheduler before giving up [s
 IN_FLIGHT_PER_THREAD = 16           # tasks submitted ahead of the results, per worker thread
 DEFAULT_OUTPUT_INTERVAL = 0.002     # the resolution the metrics are computed at [s]
 BUILT_IN = {"step": None, "delay": ["channel.delay"], "jitter": ["channel.jitter"], "seed": ["channel.seed"],
-            # the packet network and the remedies (with "channel.network" = 1 set)
+            # the packet network and the remedies (IMPLIED: what they need set with them)
             "send_period": ["channel.send_period"], "jitter_std": ["channel.jitter_std"],
             "correlation_time": ["channel.correlation_time"], "loss": ["channel.loss_probability"],
             "receiver": ["channel.receiver"], "playout": ["channel.playout_delay"],
             "wave_sampling": ["master.wave_sampling", "slave.wave_sampling"],
             "compensation": ["slave.drift_compensation"], "coupling": ["master.coupling", "slave.coupling"]}
+# what a built-in name of the network needs to mean anything: the network on, and the model
+# that reads it (a loss probability with no loss model loses nothing). [set] may choose others.
+IMPLIED = {"send_period": {"channel.network": 1},
+           "loss": {"channel.network": 1, "channel.loss_model": 1},                 # bernoulli
+           "jitter_std": {"channel.network": 1, "channel.jitter_model": 1},         # gaussian
+           "correlation_time": {"channel.network": 1, "channel.jitter_model": 3},   # ar1
+           "receiver": {"channel.network": 1},
+           "playout": {"channel.network": 1, "channel.receiver": 1}}                # playout
 MAX_RUNS = 100_000                  # runs in one sweep, and values in one range
 METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_theta", "peak_force",
            "channel_energy_min", "energy_created", "passive", "bounded", "delay_used",
@@ -167,6 +175,16 @@ def _axes(spec, aliases, where) -> dict:
     return axes
 
 
+def _implied(axes: dict, fixed: dict) -> dict:
+    """[set] with what the built-in network names of the grid need (:data:`IMPLIED`), where
+    [set] does not say otherwise; ar1 before gaussian when both jitter names are swept."""
+    out = dict(fixed)
+    for name in sorted(axes, key=lambda n: n != "correlation_time"):
+        for key, value in IMPLIED.get(name, {}).items():
+            out.setdefault(key, value)
+    return out
+
+
 def _check_targets(axes: dict, aliases: dict, fixed: dict, where) -> None:
     """Each parameter is set by one name: two names of the grid on one parameter (or a name
     of the grid on one of [set]) would give runs that are the same run, their rows merged
@@ -246,6 +264,7 @@ def load_spec(path) -> dict:
         if not isinstance(v, (int, float, str)):          # a TOML date, array or table is no parameter's
             raise SpecError(f"{where}: set {k!r}: {v!r} is not a number, a string or a boolean")
     _check_targets(axes, aliases, fixed, where)
+    fixed = _implied(axes, fixed)
     stop = spec.get("stop_time")
     interval = spec.get("output_interval", DEFAULT_OUTPUT_INTERVAL)
     for label, v in (("stop_time", stop), ("output_interval", interval)):
