@@ -54,6 +54,8 @@ def main():
     ap.add_argument("--prefix", default="network_study")
     args = ap.parse_args()
     table = sysdesc.tools.sweep.load_results(args.results)
+    if "drift" not in table:
+        ap.error(f"{args.results}: no sweep results with a drift column here (run examples/network_study.py first)")
     for metric in ("drift", "pos_rmse", "force_rmse"):
         print("wrote", maps(table, metric, Path(args.folder) / f"{args.prefix}_{metric}.png"))
 

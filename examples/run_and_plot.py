@@ -26,8 +26,8 @@ print(f"contact force: peak {peak:.1f} N at impact, {holding:.1f} N at t = 1.9 s
       f" real-time factor {result.meta['real_time_factor']:.1f}")
 print(f"wrote {out / 'obstacle.csv'} and {out / 'obstacle.png'}")
 
-# the in-process engine with the default wall differs only by the wall
-reference = sysdesc.run_python("obstacle", output_interval=2e-3)
-print("master x at 6 s: co-simulation", round(result["master.ee_x"][-1], 4),
-      "| in-process (K_w = 1e4):", round(reference["master.ee_x"][-1], 4),
-      "| max |difference| of slave x:", f"{np.abs(result['slave.ee_x'] - reference['slave.ee_x']).max():.2e} m")
+# the check: the in-process engine on the same parameters gives the same numbers
+reference = sysdesc.run_python("obstacle", output_interval=2e-3, start_values=stiff)
+worst = max(np.abs(result[c] - reference[c]).max() for c in result.names if c != "time")
+print(f"co-simulation against the in-process engine, same parameters: largest difference {worst:.1e}"
+      f" ({'equal' if worst <= 1e-9 else 'NOT equal'} to 1e-9)")

@@ -532,7 +532,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path(f"{spec.stem}.parquet")
     if out.suffix not in (".parquet", ".csv"):
         raise UsageError(f"--out: {str(out)!r} must end in .parquet or .csv")
-    done = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers)
+    try:
+        done = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers)
+    except KeyboardInterrupt:
+        parts = out.with_name(out.name + ".parts")
+        kept = len(list(parts.glob("*.json"))) if parts.is_dir() else 0
+        if kept:
+            _say(f"teleop: {kept} finished runs kept in {parts}; the same command resumes")
+        raise
     if done["redone"]:
         _say(f"teleop: warning: {len(done['redone'])} unreadable rows in {out}.parts were run again: "
              + ", ".join(done["redone"]))

@@ -76,7 +76,8 @@ def test_a_signal_stops_the_fmu_engine_cleanly(tmp_path, sig, target, fmus):
 def test_ctrl_c_on_a_sweep_is_one_line_and_it_resumes(tmp_path):
     """A terminal's Ctrl-C reaches the whole process group, the Dask workers too: each
     printed its KeyboardInterrupt, and the scheduler its cancelled tasks (dozens of lines).
-    Now the sweep alone takes it, says so in one line, and the runs it finished are kept."""
+    Now the sweep alone takes it, says how many runs it keeps and that they resume, and
+    "interrupted": two lines, not dozens."""
     (tmp_path / "s.toml").write_text('scenario = "obstacle"\nengine = "python"\nstop_time = 1.0\n'
                                      '[grid]\ndelay = {start = 0.0, stop = 0.5, num = 40}\n')
     proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "sweep", "s.toml", "--workers", "2", "--out",
@@ -88,9 +89,10 @@ def test_ctrl_c_on_a_sweep_is_one_line_and_it_resumes(tmp_path):
         time.sleep(0.1)
     os.killpg(proc.pid, signal.SIGINT)
     out, err = proc.communicate(timeout=120)
-    assert proc.returncode == 130 and err == "teleop: interrupted\n", err
     kept = len(list(parts.glob("*.json")))
     assert 0 < kept < 40
+    assert proc.returncode == 130 and err == (f"teleop: {kept} finished runs kept in r.parquet.parts; the same "
+                                              "command resumes\nteleop: interrupted\n"), err
     done = subprocess.run([sys.executable, "-m", "sysdesc.cli", "sweep", "s.toml", "--workers", "2", "--out",
                            "r.parquet"], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == 0 and f"{40 - kept} ran" in done.stdout, done.stderr

@@ -579,9 +579,11 @@ def _read_table(out: Path):
         table = pd.read_parquet(out) if out.suffix != ".csv" else pd.read_csv(out, keep_default_na=False,
                                                                               na_values=[""])
     except Exception as e:
-        raise SpecError(f"{out}: not a table of results ({type(e).__name__}); remove it or choose another --out") from None
+        raise SpecError(f"{out}: not a table of results ({type(e).__name__}); as --out, remove it or choose "
+                        "another") from None
     if "id" not in table:
-        raise SpecError(f"{out}: not a table of sweep results (no column 'id'); remove it or choose another --out")
+        raise SpecError(f"{out}: not a table of sweep results (no column 'id'; a result of `teleop run` is drawn by "
+                        "`teleop plot`); as --out, remove it or choose another")
     return table
 
 
