@@ -390,3 +390,6 @@ def test_a_network_name_sets_what_it_needs_unless_set_says_otherwise(tmp_path):
     s = load_spec(spec(tmp_path, 'scenario = "obstacle"\n[set]\n"channel.loss_model" = 2\n[grid]\nloss = [0.0]\n',
                        "ge.toml"))
     assert s["runs"][0]["parameters"]["channel.loss_model"] == 2
+    own = load_spec(spec(tmp_path, 'scenario = "obstacle"\n[parameters]\nloss = ["slave.wall_k"]\n[grid]\nloss = [1e3]\n',
+                         "own.toml"))
+    assert own["runs"][0]["parameters"] == {"slave.wall_k": 1e3}        # a name of its own brings nothing

@@ -175,11 +175,14 @@ def _axes(spec, aliases, where) -> dict:
     return axes
 
 
-def _implied(axes: dict, fixed: dict) -> dict:
+def _implied(axes: dict, aliases: dict, fixed: dict) -> dict:
     """[set] with what the built-in network names of the grid need (:data:`IMPLIED`), where
-    [set] does not say otherwise; ar1 before gaussian when both jitter names are swept."""
+    [set] does not say otherwise; ar1 before gaussian when both jitter names are swept. A
+    name [parameters] gives other targets is the specification's own, and needs nothing."""
     out = dict(fixed)
     for name in sorted(axes, key=lambda n: n != "correlation_time"):
+        if aliases.get(name) != BUILT_IN.get(name):
+            continue
         for key, value in IMPLIED.get(name, {}).items():
             out.setdefault(key, value)
     return out
@@ -264,7 +267,7 @@ def load_spec(path) -> dict:
         if not isinstance(v, (int, float, str)):          # a TOML date, array or table is no parameter's
             raise SpecError(f"{where}: set {k!r}: {v!r} is not a number, a string or a boolean")
     _check_targets(axes, aliases, fixed, where)
-    fixed = _implied(axes, fixed)
+    fixed = _implied(axes, aliases, fixed)
     stop = spec.get("stop_time")
     interval = spec.get("output_interval", DEFAULT_OUTPUT_INTERVAL)
     for label, v in (("stop_time", stop), ("output_interval", interval)):
