@@ -535,7 +535,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     try:
         done = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers)
     except KeyboardInterrupt:
-        parts = out.with_name(out.name + ".parts")
+        from .tools.sweep import parts_folder
+        parts = parts_folder(out)
         kept = len(list(parts.glob("*.json"))) if parts.is_dir() else 0
         if kept:
             _say(f"teleop: {kept} finished runs kept in {parts}; the same command resumes")

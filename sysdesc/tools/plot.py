@@ -283,13 +283,13 @@ def _y(a, r):
 
 
 def _x_and_wall(a, r):
-    x_w = _slave_parameter(r, "wall_x", Wall().x_w)
+    x_w = _wall_x(r)
     a.axhline(x_w, color="grey", lw=1.0, label=f"wall, x = {x_w:g} m")
     _pair(a, r, "ee_x", "end-effector x [m]", "position along x, and the wall (Fig. 5)", delayed=True)
 
 
 def _penetration(a, r):
-    x_w = _slave_parameter(r, "wall_x", Wall().x_w)
+    x_w = _wall_x(r)
     depth = np.maximum(r["slave.ee_x"] - x_w, 0.0) * 1e3
     _columns(a, r, f"slave's penetration into the wall (largest {depth.max():.3g} mm)", "x − x_w [mm]",
              [("slave", "--", depth)], colours=["C1"])
@@ -337,6 +337,10 @@ def _path(a, r):
     a.plot(c[0] + rad * np.cos(phi), c[1] + rad * np.sin(phi), color="grey", lw=0.8, label="handle circle")
     a.set_aspect("equal", adjustable="datalim")
     _finish(a, "x [m]", "y [m]", "path in the plane (Fig. 6 right)")
+
+
+def _wall_x(r) -> float:
+    return _slave_parameter(r, "wall_x", Wall().x_w)
 
 
 def _handle(r):

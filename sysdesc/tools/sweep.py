@@ -518,7 +518,9 @@ def _simulate_case(case, work):
 
 # -- the table ----------------------------------------------------------------------------------
 
-def _parts(out: Path) -> Path:
+def parts_folder(out: str | os.PathLike) -> Path:
+    """The folder beside ``out`` that holds a sweep's finished runs until the table is written."""
+    out = Path(out)
     return out.with_name(out.name + ".parts")
 
 
@@ -559,7 +561,7 @@ def load_results(out, unreadable: list | None = None):
     import pandas as pd
     out = Path(out)
     frames = [_read_table(out)] if out.is_file() else []
-    parts = _parts(out)
+    parts = parts_folder(out)
     if parts.is_dir():
         rows, bad = _read_parts(parts)
         if unreadable is not None:
@@ -652,7 +654,7 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
         raise SpecError(f"--out: folder {str(folder)!r} does not exist")
     check_spec(spec)
     _check_out(out)
-    parts = _parts(out)
+    parts = parts_folder(out)
     try:
         parts.mkdir(exist_ok=True)
     except OSError as e:
