@@ -87,6 +87,52 @@ def test_ssp_file_runs_and_matches_the_scenario(obstacle_ssp, tmp_path, capsys):
     assert json.loads(a.with_suffix(".json").read_text())["source"] == str(obstacle_ssp)
 
 
+WALL_K_SSD = '<ssv:Parameter name="wall_k">\n                    <ssv:Real value="10000.0"/>'
+WALL_K_SSV = '<ssv:Parameter name="slave.wall_k">\n      <ssv:Real value="10000.0"/>'
+
+
+def _stiffer(text, anchor):
+    assert text.count(anchor) == 1
+    return text.replace(anchor, anchor.replace("10000.0", "20000.0"))
+
+
+def _unbound(text, anchor):
+    start = text.index(anchor)
+    end = text.index("</ssv:Parameter>", start) + len("</ssv:Parameter>")
+    return text[:start] + text[end:]
+
+
+@pytest.mark.parametrize("edit, edit_ssv, words", [
+    (None, lambda s: _stiffer(s, WALL_K_SSV), "sets slave.wall_k to 20000.0 and SystemStructure.ssd binds 10000.0"),
+    (lambda s: _stiffer(s, WALL_K_SSD), None, "sets slave.wall_k to 10000.0 and SystemStructure.ssd binds 20000.0"),
+    (None, lambda s: _unbound(s, WALL_K_SSV), "sets slave.wall_k to nothing and SystemStructure.ssd binds 10000.0"),
+    (lambda s: _unbound(s, WALL_K_SSD), None, "sets slave.wall_k to 10000.0 and SystemStructure.ssd binds nothing"),
+], ids=["ssv edited", "ssd edited", "dropped from the ssv", "dropped from the ssd"])
+def test_archive_edited_in_one_place_is_refused(obstacle_ssp, tmp_path, capsys, edit, edit_ssv, words):
+    """fmpy runs the .ssv, this project and libcosim the ssd's bindings: an archive whose two
+    disagree would give each tool another wall, so it is refused before anything runs."""
+    p = rewrite(obstacle_ssp, tmp_path / "edited.ssp", edit=edit, edit_ssv=edit_ssv)
+    code, _, err = run(["run", str(p), "--stop-time", "0.1", "--out", str(tmp_path / "r.csv")], capsys)
+    assert code == 2 and err.count("\n") == 1 and words in err and "Traceback" not in err
+    assert sorted(f.name for f in tmp_path.iterdir()) == ["edited.ssp"]
+
+
+def test_archive_edited_alike_runs_the_edit(obstacle_ssp, tmp_path, capsys):
+    """The same wall stiffness edited in both places is the run of --set slave.wall_k."""
+    p = rewrite(obstacle_ssp, tmp_path / "edited.ssp", edit=lambda s: _stiffer(s, WALL_K_SSD),
+                edit_ssv=lambda s: _stiffer(s, WALL_K_SSV))
+    a, b, c = tmp_path / "a.csv", tmp_path / "b.csv", tmp_path / "c.csv"
+    assert main(["run", str(p), "--stop-time", "3", "--out", str(a)]) == 0
+    assert main(["run", "obstacle", "--engine", "python", "--set", "slave.wall_k=2e4", "--stop-time", "3",
+                 "--out", str(b)]) == 0
+    assert main(["run", "obstacle", "--engine", "python", "--stop-time", "3", "--out", str(c)]) == 0
+    ra, rb, rc = read_csv(a), read_csv(b), read_csv(c)
+    for name in rb.dtype.names:
+        np.testing.assert_allclose(ra[name], rb[name], rtol=0, atol=1e-9, err_msg=name)
+    # and the edit took: the stiffer wall lets the slave less far in
+    assert rb["slave.ee_x"].max() < rc["slave.ee_x"].max()
+
+
 def test_set_delay_and_profile_and_jitter(tmp_path, capsys):
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     assert main(["run", "bolt", "--set", "channel.delay=0.1", "--stop-time", "0.5", "--out", str(a)]) == 0
@@ -115,8 +161,8 @@ def test_plot_writes_a_picture(tmp_path, capsys):
 
 # -- bad input ------------------------------------------------------------------------------------
 
-def rewrite(src, dst, edit=None, drop=(), add=()):
-    """Copy an archive, editing its ssd text and dropping or adding entries."""
+def rewrite(src, dst, edit=None, drop=(), add=(), edit_ssv=None):
+    """Copy an archive, editing its ssd text (and its .ssv's) and dropping or adding entries."""
     with zipfile.ZipFile(src) as zin, zipfile.ZipFile(dst, "w") as zout:
         for item in zin.infolist():
             if item.filename in drop:
@@ -124,6 +170,8 @@ def rewrite(src, dst, edit=None, drop=(), add=()):
             data = zin.read(item.filename)
             if item.filename == "SystemStructure.ssd" and edit:
                 data = edit(data.decode()).encode()
+            if item.filename == "resources/parameters.ssv" and edit_ssv:
+                data = edit_ssv(data.decode()).encode()
             zout.writestr(item, data)
         for name, data in add:
             zout.writestr(name, data)

@@ -507,13 +507,17 @@ class Package:
         try:
             # the description first: only what it refers to is extracted after it
             safe_extract(self.path, self.folder, only=[SSD_NAME])
-            ssd = self.folder / SSD_NAME
+            ssd, copy = self.folder / SSD_NAME, None
             if ssd.is_file():
                 root = _read_xml(ssd, SSD_NAME)
                 check_counts(root)
                 validate(root)
-                safe_extract(self.path, self.folder, only=_referenced(root))
+                referenced = _referenced(root)
+                safe_extract(self.path, self.folder, only=referenced | {SSV_NAME})
+                copy = self.folder / SSV_NAME if entry_name(SSV_NAME) not in map(entry_name, referenced) else None
             self.system, self.step = read_ssd(self.folder)
+            if copy is not None and copy.is_file():
+                check_ssv_copy(copy, self.system)
         except SSPError as e:
             self.close()
             text = str(e)
@@ -530,6 +534,43 @@ class Package:
 
     def __exit__(self, *exc):
         self.close()
+
+
+def check_ssv_copy(path: Path, system: System) -> None:
+    """Refuse an archive whose unreferenced ``resources/parameters.ssv`` (the copy of the
+    bindings written for fmpy, :func:`parameters_ssv`) disagrees with the ssd's bindings.
+
+    This project and libcosim run the bindings, fmpy the copy: an archive edited in one
+    place only would run differently in each, so it runs nowhere until both agree. String
+    values, which the copy leaves out, are not compared.
+
+    Raises
+    ------
+    SSPError
+        Naming the first parameter whose values differ, or that only one of the two sets.
+    """
+    root = _read_xml(path, SSV_NAME)
+    if etree.QName(root).localname != "ParameterSet":
+        return                                         # not a copy of the bindings: none of ours
+    validate(root, "SystemStructureParameterValues.xsd", SSV_NAME)
+    copy = _read_parameter_set(root, SSV_NAME)
+    bound = {f"{c.name}.{k}": v for c in system.components for k, v in c.parameters.items()
+             if not isinstance(v, str)}
+    for name in sorted(set(copy) | set(bound)):
+        if name in bound and name in copy and _same_value(bound[name], copy[name]):
+            continue
+        ssd = repr(bound[name]) if name in bound else "nothing"
+        ssv = repr(copy[name]) if name in copy else "nothing"
+        raise SSPError(f"{SSV_NAME} sets {name} to {ssv} and {SSD_NAME} binds {ssd}: this project runs "
+                       f"the ssd's bindings, fmpy the .ssv; edit both alike, or write the archive again "
+                       f"with teleop ssp")
+
+
+def _same_value(a, b) -> bool:
+    """Whether two parameter values read from SSP agree (a Real 1.0 and an Integer 1 do)."""
+    if isinstance(a, str) or isinstance(b, str):
+        return a == b
+    return float(a) == float(b) or (math.isnan(float(a)) and math.isnan(float(b)))
 
 
 def read_ssd(folder: str | os.PathLike) -> tuple[System, float | None]:
