@@ -18,6 +18,11 @@ CHANNEL_CASES = [{"channel.delay": 0.0}, {"channel.delay": 0.05}, {"channel.dela
                  {"channel.jitter": 0.02, "channel.seed": 3}]
 
 
+def what_the_rows_saw(meta) -> dict:
+    """The metadata a run records from its rows, and the versions it ran on."""
+    return {k: meta.get(k) for k in ("end_to_end_delay", "packets", "versions")}
+
+
 def largest_difference(a, b) -> float:
     assert a.names == b.names and a.data.shape == b.data.shape
     return float(np.max(np.abs(a.data - b.data)))
@@ -30,6 +35,8 @@ def test_each_case_is_the_scalar_engines_run(scenario):
     for case, result in zip(CHANNEL_CASES, out):
         ref = sysdesc.run_python(scenario, stop_time=STOP, output_interval=EVERY, start_values=case)
         assert largest_difference(result, ref) <= 1e-12, case
+        assert what_the_rows_saw(result.meta) == what_the_rows_saw(ref.meta), case
+    assert out[4].meta["end_to_end_delay"]["varying"] and out[4].meta["versions"]["numpy"] == np.__version__
     delays = [r["channel.delay_to_slave"] for r in out]
     assert delays[0].max() == pytest.approx(1e-3) and delays[2].max() == pytest.approx(0.2)
     assert len(set(np.round(delays[4][50:], 4))) > 5          # the jitter moved the delay
@@ -206,6 +213,8 @@ def test_every_network_setting_is_the_scalar_engines_too(monkeypatch, remedy):
     for case, result in zip(NETWORK_CASES, out):
         ref = sysdesc.run_python("obstacle", stop_time=0.9, output_interval=0.003, start_values=case, **options)
         assert largest_difference(result, ref) == 0.0, case
+        assert what_the_rows_saw(result.meta) == what_the_rows_saw(ref.meta), case
+        assert result.meta["packets"]["lost_to_slave"] == result["channel.lost_to_slave"][-1]
     # in order, no packet comes after a newer one: only those overtaken in their own step are late
     assert 0 < out[2]["channel.late_to_slave"][-1] < out[1]["channel.late_to_slave"][-1]
     # the trace's lost row is held from 0.1 s to its next row at 0.2 s: 100 packets of 1 ms

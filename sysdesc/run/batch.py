@@ -59,7 +59,7 @@ from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, S
 from ..errors import InputError, ParameterError, RunFailure
 from .results import Result
 from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, number_of_steps,
-                       recording_stride, run_record)
+                       observed, recording_stride, run_record, summary_of, versions)
 
 ENGINE = "batch"
 def _elementwise(function):
@@ -886,7 +886,9 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     -------
     list
         Per case, in order: a :class:`Result` with the columns of ``run_python``, the
-        remedies' included (its ``data`` a view into the batch's arrays), or the
+        remedies' included (its ``data`` a view into the batch's arrays), and its metadata
+        (what ran, what the rows saw: a varying delay's range, the packet counts; the
+        versions), with the batch's size and wall time, ``wall_time`` its share; or the
         :class:`~sysdesc.errors.RunFailure` saying why that case failed (its state stopped
         being finite).
 
@@ -975,17 +977,19 @@ def _run_group(physics, cases, scenario, h, n, every, progress):
                 bar.update(k)
     bar.close()
     wall = _time.perf_counter() - started
-    return [_outcome(batch, i, data[i], columns, case, p.system, scenario, h, n, every, wall)
+    common = {"versions": versions()}
+    return [_outcome(batch, i, data[i], columns, case, p.system, scenario, h, n, every, wall, common)
             for i, (case, p) in enumerate(zip(cases, physics))]
 
 
-def _outcome(batch, i, data, columns, case, system, scenario, h, n, every, wall):
+def _outcome(batch, i, data, columns, case, system, scenario, h, n, every, wall, common):
     if i in batch.failed:
         role, t = batch.failed[i]
         return RunFailure(str(not_finite(role, t)))
     meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm="jacobi", h=h),
             "start_values": dict(case), "batch_size": batch.n, "step": h, "steps": n, "start_time": 0.0,
             "stop_time": n * h, "output_interval": every * h, "rows": len(data),
-            "wall_time": wall / batch.n, "batch_wall_time": wall}
-    return Result(columns, data, meta)
+            "wall_time": wall / batch.n, "batch_wall_time": wall,
+            "real_time_factor": n * h * batch.n / wall if wall > 0 else None, **common}
+    return Result(columns, data, observed(meta, columns, data[-1], summary_of(columns, data)))
 

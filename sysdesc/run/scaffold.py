@@ -96,6 +96,34 @@ def versions() -> dict:
     return out
 
 
+def observed(meta: dict, names, last, summary: dict) -> dict:
+    """``meta`` completed with what the rows saw: under a varying delay, the min, mean and
+    max of each way's delay [s] over the rows after the first (``summary``, by column), and
+    over the packet network the counts in the last row ``last``."""
+    meta = dict(meta)
+    if meta.get("end_to_end_delay") is None and summary:
+        meta["end_to_end_delay"] = {"varying": True, **{
+            "to_" + name.rsplit("_", 1)[1] + "_seconds": stats for name, stats in summary.items()}}
+    packets = {name.split(".", 1)[1]: float(value) for name, value in zip(names, last if last is not None else ())
+               if name.startswith("channel.") and name.split("_to_")[0][8:] in PACKET_COUNTS}
+    if packets:
+        meta["packets"] = packets
+    return meta
+
+
+def summary_of(names, data) -> dict:
+    """min, mean and max [s] of the delay columns of rows ``data`` after the first, as
+    :meth:`Recorder.summary` keeps them for a run recorded in memory."""
+    out = {}
+    if len(data) > 1:
+        for name in DELAY_COLUMNS:
+            if name in names:
+                values = data[1:, list(names).index(name)]
+                out[name] = {"min": float(values.min()), "mean": float(values.sum()) / len(values),
+                             "max": float(values.max())}
+    return out
+
+
 PACKET_COUNTS = ("sent", "lost", "late", "held")
 DELAY_COLUMNS = ("channel.delay_to_slave", "channel.delay_to_master")
 CAUGHT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
@@ -280,14 +308,7 @@ class RunScaffold:
                 "rows": self.recorder.rows, "wall_time": self.wall,
                 "real_time_factor": (simulated / self.wall) if self.wall > 0 else None, "versions": versions()}
         data = self.recorder.finish()
-        if meta.get("end_to_end_delay") is None and self.recorder.summary():
-            # a varying delay: what the recorded rows saw, each way [s]
-            meta["end_to_end_delay"] = {"varying": True, **{
-                "to_" + name.rsplit("_", 1)[1] + "_seconds": stats for name, stats in self.recorder.summary().items()}}
-        packets = {name.split(".", 1)[1]: float(value) for name, value in zip(self.names, self.recorder.last or ())
-                   if name.startswith("channel.") and name.split("_to_")[0][8:] in PACKET_COUNTS}
-        if packets:
-            meta["packets"] = packets           # over the packet network: the counts at the end
+        meta = observed(meta, self.names, self.recorder.last, self.recorder.summary())
         if self.sink is not None:
             self.sink.commit(meta)
             return Result(self.names, None, meta, self.sink.path)
