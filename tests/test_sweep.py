@@ -160,6 +160,9 @@ def test_sweep_command_csv_and_heat_map(tmp_path, monkeypatch, capsys):
     assert set(zip(table["delay"], table["step"])) == {(0.05, 0.001), (0.05, 0.002), (0.1, 0.001), (0.1, 0.002)}
     assert main(["sweep-plot", "r.csv", "--x", "delay", "--y", "step", "--metric", "pos_rmse"]) == 0
     assert (tmp_path / "r-pos_rmse.png").read_bytes()[:4] == b"\x89PNG"
+    from sysdesc.tools.sweep import heat_map                 # the rows name their task, and so does the map
+    assert (table["scenario"] == "bolt").all()
+    assert heat_map(tmp_path / "r.csv", "delay", "step", "pos_rmse").axes[0].get_title().startswith("bolt: ")
     assert main(["sweep-plot", "r.csv", "--x", "delay", "--y", "step", "--metric", "nothing"]) == 2
     assert "no column 'nothing'" in capsys.readouterr().err
     assert main(["sweep", "missing.toml"]) == 2
@@ -280,7 +283,7 @@ T = [0.2, 0.05, 0.1]
     assert list(table["id"]) == [r["id"] for r in load_spec(path)["runs"]]
     assert list(zip(table["mass"], table["T"])) == [(0.1, 0.2), (0.1, 0.05), (0.1, 0.1),
                                                     (1e-9, 0.2), (1e-9, 0.05), (1e-9, 0.1)]
-    assert (table["engine"] == "batch").all()
+    assert (table["engine"] == "batch").all() and (table["scenario"] == "obstacle").all()
     assert table["error"].iloc[3:].str.contains("master side's state is no longer finite").all()
     again = run_sweep(path, tmp_path / "r.csv", progress=False)       # everything is done: nothing runs
     assert (again["ran"], again["skipped"], again["failed"]) == (0, 6, 3)

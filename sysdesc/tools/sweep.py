@@ -77,7 +77,7 @@ METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_th
            "lost", "late", "held", "tank_min", "wall_time")
 # what a run over the packet network and with drift compensation adds to its metrics
 NETWORK_COUNTS = ("lost", "late", "held")
-RESERVED = {"id", "error", "engine", *METRICS}
+RESERVED = {"id", "error", "engine", "scenario", *METRICS}
 SPEC_KEYS = {"scenario", "engine", "mode", "parameters", "set", "grid", "stop_time", "output_interval", "batch_size"}
 
 
@@ -428,7 +428,7 @@ def run_case(case: dict) -> dict:
     engine = case.get("ran_on", case["engine"])
     if "handed_over" in case:
         engine += f" (handed over: {case['handed_over']})"
-    row = {"id": case["id"], **case["values"], "error": "", "engine": engine}
+    row = {"id": case["id"], **case["values"], "error": "", "engine": engine, "scenario": case["scenario"]}
     start = time.perf_counter()
     try:
         with tempfile.TemporaryDirectory(prefix="teleop_run_") as work:
@@ -463,7 +463,7 @@ def run_batch_cases(cases: list) -> list:
     wall = (time.perf_counter() - start) / len(cases)
     rows = []
     for case, outcome in zip(cases, outcomes):
-        row = {"id": case["id"], **case["values"], "error": "", "engine": "batch"}
+        row = {"id": case["id"], **case["values"], "error": "", "engine": "batch", "scenario": case["scenario"]}
         try:
             if isinstance(outcome, Exception):
                 raise outcome
@@ -912,7 +912,7 @@ def sweep_plot(results, x, y, metric, out) -> Path:
 def heat_map(results, x, y, metric):
     """The heat map of :func:`sweep_plot` as a matplotlib Figure.
 
-    The title is the metric's description; a true/false metric is drawn in two colours with
+    The title is the scenario and the metric's description; a true/false metric is drawn in two colours with
     a legend; each cell is annotated in black or white, whichever reads on its colour (by
     its luminance); a delay of 0 is labelled with the delay the runs really had.
     """
@@ -971,5 +971,8 @@ def heat_map(results, x, y, metric):
                 ax.text(j, i, text, ha="center", va="center", fontsize=8,
                         color=_text_colour(im.cmap(im.norm(round(v) if boolean else v))))
     mean = f", the mean over {', '.join(others)}" if others else ""
-    ax.set_title(f"{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}{mean}")
+    # a table written before rows named their scenario has no such column
+    scenarios = sorted(set(data["scenario"].dropna().astype(str))) if "scenario" in data else []
+    task = f"{', '.join(scenarios)}: " if scenarios else ""
+    ax.set_title(f"{task}{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}{mean}")
     return fig
