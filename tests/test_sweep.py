@@ -360,9 +360,27 @@ def test_heat_map_title_annotations_booleans_and_zero_delay(tmp_path):
     assert {mcolors.to_hex(t.get_color()) for t in ax.texts} == {"#000000", "#ffffff"}
     fig = heat_map(table, "T", "b", "passive")
     ax = fig.axes[0]
-    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["true", "false"]
-    assert ax.images[0].cmap.N == 2 and len(fig.axes) == 1            # two colours, no colour bar
+    assert [t.get_text() for t in ax.get_legend().get_texts()] == ["true", "some runs", "false"]
+    assert ax.images[0].cmap.N == 3 and len(fig.axes) == 1            # three colours, no colour bar
     assert sorted(t.get_text() for t in ax.texts) == ["false", "false", "true", "true"]
+
+
+def test_a_true_false_cell_over_runs_that_disagree_says_how_many_hold(tmp_path):
+    """A cell of T × b averaged over k holds runs passive and not: it is neither the colour
+    of true nor of false, and it says "1 of 2"; a zero delay whose runs used two different
+    delays (at two steps) is labelled with both."""
+    from sysdesc.tools.sweep import heat_map
+    rows = [{"id": f"{T}-{b}-{k}", "T": T, "b": b, "k": k, "passive": not (b == 10.0 and k == 3.0),
+             "delay_used": max(T, k * 1e-3), "error": ""}
+            for T in (0.0, 0.2) for b in (1.0, 10.0) for k in (1.0, 3.0)]
+    path = tmp_path / "t.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    ax = heat_map(path, "T", "b", "passive").axes[0]
+    cells = {(round(t.get_position()[0]), round(t.get_position()[1])): t.get_text() for t in ax.texts}
+    assert cells == {(0, 0): "true", (1, 0): "true", (0, 1): "1 of 2", (1, 1): "1 of 2"}
+    shown = ax.images[0].get_array()
+    assert shown[1, 0] != shown[0, 0] and shown[1, 0] == shown[1, 1]           # b = 10: the "some" colour
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["0 (used 0.001–0.003)", "0.2"]
 
 
 def test_a_heat_map_says_what_it_averages_over_and_refuses_an_empty_metric(tmp_path, capsys):

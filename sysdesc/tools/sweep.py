@@ -859,7 +859,7 @@ DESCRIPTIONS = {
     "peak_force": "largest environment force |F_env|",
     "channel_energy_min": "least energy in transit in the channel",
     "energy_created": "energy created: max of stored + in transit − work done",
-    "passive": "passive: no energy in transit below zero, none created",
+    "passive": "passive: no energy in transit below zero, none created (to 1 % of the work)",
     "bounded": "bounded: finite, stored energy within 1000 × (1 J + work)",
     "delay_used": "the delay the run had",
     "wall_time": "wall time of the run",
@@ -884,7 +884,8 @@ def _tick_labels(values, name, data):
         if name in DELAY_NAMES and v == 0 and "delay_used" in data:
             used = data.loc[data[name] == v, "delay_used"].astype(float).dropna()
             if len(used):
-                text = f"0 (used {used.median():.3g})"
+                low, high = used.min(), used.max()
+                text = f"0 (used {low:.3g})" if low == high else f"0 (used {low:.3g}–{high:.3g})"
         labels.append(text)
     return labels
 
@@ -912,8 +913,9 @@ def sweep_plot(results, x, y, metric, out) -> Path:
 def heat_map(results, x, y, metric):
     """The heat map of :func:`sweep_plot` as a matplotlib Figure.
 
-    The title is the scenario and the metric's description; a true/false metric is drawn in two colours with
-    a legend; each cell is annotated in black or white, whichever reads on its colour (by
+    The title is the scenario and the metric's description; a true/false metric is drawn in
+    three colours with a legend: true where every run of the cell holds it, false where none
+    does, and "k of n" between; each cell is annotated in black or white, whichever reads on its colour (by
     its luminance); a delay of 0 is labelled with the delay the runs really had.
     """
     import matplotlib
@@ -951,10 +953,17 @@ def heat_map(results, x, y, metric):
               and data[c].nunique(dropna=False) > 1]
     fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
     if boolean:
-        cmap = matplotlib.colors.ListedColormap(["#d62728", "#2ca02c"])
-        im = ax.imshow(np.round(values), origin="lower", aspect="auto", cmap=cmap, vmin=0, vmax=1)
+        # a cell over runs that disagree is neither: it says how many of them hold
+        counts = data.pivot_table(index=y, columns=x, values=metric, aggfunc="count", dropna=False)
+        counts = counts.reindex(index=grid.index, columns=grid.columns).values
+        held = np.round(values * counts)
+        state = np.where(held == counts, 2.0, np.where(held == 0, 0.0, 1.0))
+        state[~np.isfinite(values)] = np.nan
+        cmap = matplotlib.colors.ListedColormap(["#d62728", "#ff7f0e", "#2ca02c"])
+        im = ax.imshow(state, origin="lower", aspect="auto", cmap=cmap, vmin=0, vmax=2)
         from matplotlib.patches import Patch
-        ax.legend(handles=[Patch(color="#2ca02c", label="true"), Patch(color="#d62728", label="false")],
+        ax.legend(handles=[Patch(color="#2ca02c", label="true"), Patch(color="#ff7f0e", label="some runs"),
+                           Patch(color="#d62728", label="false")],
                   loc="upper left", bbox_to_anchor=(1.01, 1.0), title=metric)
     else:
         im = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
@@ -967,9 +976,12 @@ def heat_map(results, x, y, metric):
         for j in range(grid.shape[1]):
             v = values[i, j]
             if np.isfinite(v):
-                text = ("true" if v >= 0.5 else "false") if boolean else f"{v:.3g}"
-                ax.text(j, i, text, ha="center", va="center", fontsize=8,
-                        color=_text_colour(im.cmap(im.norm(round(v) if boolean else v))))
+                if boolean:
+                    cell = state[i, j]
+                    text = {2.0: "true", 0.0: "false"}.get(cell, f"{held[i, j]:.0f} of {counts[i, j]:.0f}")
+                else:
+                    cell, text = v, f"{v:.3g}"
+                ax.text(j, i, text, ha="center", va="center", fontsize=8, color=_text_colour(im.cmap(im.norm(cell))))
     mean = f", the mean over {', '.join(others)}" if others else ""
     # a table written before rows named their scenario has no such column
     scenarios = sorted(set(data["scenario"].dropna().astype(str))) if "scenario" in data else []
