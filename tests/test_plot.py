@@ -168,6 +168,16 @@ def test_obstacle_draws_the_penetration_and_bolt_its_force_and_centre(runs):
     assert panel(sysdesc.plot_result(runs["handle"]), "orientation")
 
 
+def test_a_scenario_whose_environment_was_changed_is_drawn_as_the_environment_that_ran():
+    """obstacle with the slave's environment set to the bolt runs a bolt: the figure is the
+    bolt's (its centre, its force), not a wall at the bolt's x, and the title says why."""
+    r = sysdesc.run_python("obstacle", stop_time=0.5, output_interval=0.01,
+                           start_values={"slave.environment_model": 2, "slave.wall_x": 1.2})
+    fig = sysdesc.plot_result(r)
+    assert panel(fig, "force the bolt holds") and not [t for t in titles(fig) if "wall" in t]
+    assert "obstacle with the slave's environment_model 2 (bolt)" in fig._suptitle.get_text()
+
+
 def test_a_csv_without_its_sidecar_says_the_task_is_a_guess(runs, tmp_path, capsys):
     from sysdesc.cli import main
     path = sysdesc.write_result(tmp_path / "o.csv", runs["obstacle"])

@@ -48,13 +48,14 @@ REQUIRED = ("master.ee_x", "slave.ee_x")
 
 
 def task_of(r: Result) -> str:
-    """``free_space``, ``obstacle``, ``bolt`` or ``handle``: the scenario, or what the
-    slave's environment model says it is."""
-    scenario = r.meta.get("scenario")
-    if scenario in ("free_space", "obstacle", "bolt", "handle"):
-        return scenario
+    """``free_space``, ``obstacle``, ``bolt`` or ``handle``: what the slave's environment
+    model that ran says it is (a scenario whose environment a run changed is drawn as the
+    environment it had), else the scenario's name."""
     model = ((r.meta.get("parameters") or {}).get("slave") or {}).get("environment_model")
-    return ENVIRONMENTS.get(model, "free_space")
+    if model is not None:
+        return ENVIRONMENTS.get(model, "free_space")
+    scenario = r.meta.get("scenario")
+    return scenario if scenario in ("free_space", "obstacle", "bolt", "handle") else "free_space"
 
 
 def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | None = None) -> object:
@@ -101,6 +102,8 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
     label = r.meta.get("scenario") or r.meta.get("system") or (r.path.stem if r.path else "result")
     if not r.meta:          # no sidecar: the task is a guess, and the figure says so
         label += f" (no {sidecar_path(r.path).name if r.path else 'metadata'}: drawn as {task})"
+    elif r.meta.get("scenario") in PANELS and r.meta["scenario"] != task:
+        label += f" with the slave's environment_model {r.meta['parameters']['slave']['environment_model']} ({task})"
     fig.suptitle(f"{label}{_delay_label(r.meta)}{_remedies_label(r.meta)} (engine {r.meta.get('engine', '?')}): "
                  "master solid, slave dashed")
     if out is None:
