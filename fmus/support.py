@@ -105,6 +105,7 @@ class TeleopSlave(Fmi2Slave):
         self._get_plans = {}              # tuple of value references -> plan of get_real
         self._set_plans = {}              # tuple of input value references -> their attributes
         self._checked_step = None         # a step size do_step has found valid (see there)
+        self._unbuilt = False             # parameters set since the physics was built (before it runs)
         for row in P.PARAMETERS[self.FMU]:
             self.parameter(row)
 
@@ -202,6 +203,8 @@ class TeleopSlave(Fmi2Slave):
         # an importer asks for the same lists of outputs again and again: each list read once
         # becomes a plan, runs of outputs of one group picked at once
         try:
+            if self._unbuilt:
+                self._rebuild()
             plan = self._get_plans.get(tuple(vrs))
             if plan is None:
                 plan = self._get_plan(vrs)
@@ -235,6 +238,14 @@ class TeleopSlave(Fmi2Slave):
         plan = self._get_plans[tuple(vrs)] = tuple(
             (group, itemgetter(*at) if len(at) > 1 else lambda v, i=at[0]: (v[i],)) for group, at in runs)
         return plan
+
+    def _rebuild(self):
+        """Build the physics of the parameters set so far: outputs read before initialization
+        ends are the initial unknowns of those (FMI 2.0 §4.2.4), not of the defaults."""
+        self._unbuilt = False
+        for name, value in self.parameter_values().items():
+            setattr(self, name, P.check_parameter(self.FMU, name, value))
+        self._build(DEFAULT_STEP)
 
     def _get_each(self, vrs):
         """getReal value by value, for any Real variable."""
@@ -294,6 +305,8 @@ class TeleopSlave(Fmi2Slave):
             if not math.isfinite(value) and vr in self._inputs:
                 raise ValueError(f"input {name} = {value!r} is not finite (t = {self._time():g} s)")
             d[name] = value
+            if vr in self._parameters:
+                self._unbuilt = True
         if len(self._set_plans) < MAX_PLANS and all(vr in self._inputs for vr in vrs):   # until terminate
             self._set_plans[tuple(vrs)] = tuple(names[vr] for vr in vrs)
 
@@ -304,11 +317,13 @@ class TeleopSlave(Fmi2Slave):
             if isinstance(value, bool) or not isinstance(value, int) or not P.INT_MIN <= value <= P.INT_MAX:
                 raise ValueError(f"{var.name} = {value!r} does not fit FMI's 32-bit Integer")
             var.setter(value)
+            self._unbuilt = True
 
     @callback("set")
     def set_string(self, vrs, values):
         for vr, value in zip(vrs, values):
             self._settable(vr, String, "setString").setter(value)
+            self._unbuilt = True
 
     @callback("set")
     def set_boolean(self, vrs, values):
@@ -440,6 +455,7 @@ class TeleopSlave(Fmi2Slave):
         if not math.isfinite(start_time):
             raise ValueError(f"start time {start_time!r} is not finite")
         self.start_time = float(start_time)
+        self._unbuilt = True                # a model of time (the operator's switch) reads it
 
     @callback("init")
     def enter_initialization_mode(self):
@@ -449,9 +465,7 @@ class TeleopSlave(Fmi2Slave):
     @callback("init")
     def exit_initialization_mode(self):
         self._expect(INITIALIZATION)
-        for name, value in self.parameter_values().items():
-            setattr(self, name, P.check_parameter(self.FMU, name, value))
-        self._build(DEFAULT_STEP)
+        self._rebuild()
         self._state = STEPPING
 
     def do_step(self, current_time, step_size):

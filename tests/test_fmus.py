@@ -215,6 +215,35 @@ def test_two_instances_keep_separate_state(fmus):
         f.freeInstance()
 
 
+def test_outputs_read_in_initialization_mode_are_those_of_the_parameters_set(fmus):
+    """The outputs are initial unknowns calculated from the parameters (initial="calculated"):
+    read in Initialization Mode, after the parameters are set, they are of those values, by
+    hand: the 3R arm's forward kinematics, and a wall's spring on an arm at rest inside it."""
+    import math
+    fmu, vr = _instance(fmus["MasterSide"], "m")
+    fmu.enterInitializationMode()
+    q = (0.3, 1.1, -0.4)
+    fmu.setReal([vr[f"q0_{i}"] for i in (1, 2, 3)], list(q))
+    a1, a2, a3 = fmu.getReal([vr["arm_a1"], vr["arm_a2"], vr["arm_a3"]])
+    x = a1 * math.cos(q[0]) + a2 * math.cos(q[0] + q[1]) + a3 * math.cos(sum(q))
+    y = a1 * math.sin(q[0]) + a2 * math.sin(q[0] + q[1]) + a3 * math.sin(sum(q))
+    np.testing.assert_allclose(fmu.getReal([vr["ee_x"], vr["ee_y"], vr["ee_theta"]]), [x, y, sum(q)],
+                               rtol=0, atol=1e-12)
+    fmu.exitInitializationMode()
+    np.testing.assert_allclose(fmu.getReal([vr["ee_x"], vr["ee_y"]]), [x, y], rtol=0, atol=1e-12)
+    fmu.terminate()
+    fmu.freeInstance()
+    fmu, vr = _instance(fmus["SlaveSide"], "s")
+    fmu.enterInitializationMode()
+    before = fmu.getReal([vr["ee_x"], vr["env_fx"]])
+    fmu.setInteger([vr["environment_model"]], [1])
+    fmu.setReal([vr["wall_x"], vr["wall_k"]], [before[0] - 0.5, 1e4])
+    assert fmu.getReal([vr["env_fx"]]) == pytest.approx([-1e4 * 0.5], abs=1e-9)    # at rest: −k·depth
+    fmu.exitInitializationMode()
+    fmu.terminate()
+    fmu.freeInstance()
+
+
 @pytest.mark.parametrize("name,params", [("MasterSide", {}), ("Channel", {"jitter": 0.004, "delay": 0.01, "seed": 3})])
 def test_state_get_set_and_serialize(fmus, name, params):
     """Run, save, run on, restore, run again: the same outputs, bit for bit; and the same
