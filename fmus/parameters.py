@@ -179,7 +179,8 @@ def _channel_rows() -> list[Parameter]:
                       "one-way delay T1 = T2, rounded to whole communication steps (at least one)", 0.0),
             Parameter("delay_profile", "String", "", "",
                       "optional (time delay) rows 't0 d0; t1 d1; …' [s]; overrides delay"),
-            Parameter("jitter", "Real", 0.0, "s", "standard deviation of Gaussian delay jitter drawn each step", 0.0),
+            Parameter("jitter", "Real", 0.0, "s", "standard deviation of Gaussian delay jitter drawn each step, "
+                      "on the delay lines (refused with network 1, whose jitter is jitter_model's)", 0.0),
             Parameter("seed", "Integer", 0, "", "seed of the random generators: the jitter, and the network's "
                       "delay and loss", 0, INT_MAX)]
 
@@ -438,6 +439,11 @@ def network_config(values: Mapping):
     with ``network`` 0 (the delay lines)."""
     if not _value("Channel", values, "network"):
         return None
+    if _value("Channel", values, "jitter"):
+        # the delay lines' jitter: a network run with it would ignore it, yet record it
+        raise ValueError(f"Channel.jitter = {_value('Channel', values, 'jitter')!r} is the delay lines' jitter, "
+                         "which the packet network (network 1) does not use: set it 0, and give jitter_model "
+                         "and jitter_std")
     kwargs = {}
     for f in dataclasses.fields(channel.NetworkConfig):
         v = _value("Channel", values, NETWORK_RENAME.get(f.name, f.name))

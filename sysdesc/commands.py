@@ -262,7 +262,9 @@ def _channel_start_values(config: ChannelConfig, args) -> dict:
     """The channel parameters that --delay, --delay-profile, --jitter and --seed give."""
     from .description.system import channel_parameters
     params = channel_parameters(config)
-    keys = [key for key in ("delay", "delay_profile", "jitter", "seed") if getattr(args, key) is not None]
+    # on the packet network --jitter is its jitter_std (or mean), not the lines' jitter
+    own = ("delay", "delay_profile", "seed") if _network_given(args) else ("delay", "delay_profile", "jitter", "seed")
+    keys = [key for key in own if getattr(args, key) is not None]
     return {f"channel.{key}": params[key] for key in keys}
 
 
@@ -292,9 +294,14 @@ NETWORK_OPTIONS = ("send_period", "jitter_model", "correlation_time", "trace", "
                    "playout", "missing")
 
 
+def _network_given(args) -> bool:
+    """Whether any option of the packet network was given."""
+    return any(getattr(args, name) is not None and getattr(args, name) is not False for name in NETWORK_OPTIONS)
+
+
 def _network_config(args, config: ChannelConfig):
     """The packet network the options ask for (a NetworkConfig), or None for the delay lines."""
-    if all(getattr(args, name) is None or getattr(args, name) is False for name in NETWORK_OPTIONS):
+    if not _network_given(args):
         return None
     from channel import NetworkConfig
     if args.loss is not None and args.gilbert_elliott is not None:
@@ -307,7 +314,9 @@ def _network_config(args, config: ChannelConfig):
     if args.jitter_model:
         if not config.jitter:
             raise UsageError("--jitter-model needs --jitter STD (the mean, for exponential) > 0")
-        settings.update(jitter=args.jitter_model, jitter_std=config.jitter, jitter_mean=config.jitter)
+        # the one of the two the model draws from: an exponential's mean, the others' deviation
+        settings.update({"jitter": args.jitter_model,
+                         "jitter_mean" if args.jitter_model == "exponential" else "jitter_std": config.jitter})
         if args.correlation_time is not None:
             settings["correlation_time"] = args.correlation_time
     elif config.jitter:

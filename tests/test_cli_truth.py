@@ -182,3 +182,33 @@ def test_network_options_mean_the_same_on_both_engines(capsys):
     capsys.readouterr()
     code, _, err = run(["run", "o.ssp", "--loss", "0.2", "--out", "s.csv"], capsys)
     assert code == 2 and "an archive carries" in err
+
+
+@pytest.mark.parametrize("engine", ["python", "fmu", "batch"])
+def test_the_lines_jitter_on_the_packet_network_is_refused_not_ignored(engine, fmus):
+    """channel.jitter is the delay lines' jitter; with network 1 nothing draws from it, so a
+    run with it would record a jitter it never had: each engine refuses it, naming it."""
+    import sysdesc
+    values = {"channel.network": 1, "channel.jitter": 0.05}
+    with pytest.raises((sysdesc.TeleopError, ValueError), match="Channel.jitter = 0.05 is the delay lines' jitter"):
+        if engine == "python":
+            sysdesc.run_python("free_space", stop_time=0.05, start_values=values)
+        elif engine == "batch":
+            sysdesc.run_batch("free_space", [values], stop_time=0.05)
+        else:
+            sysdesc.simulate(sysdesc.teleop_system("free_space", fmus, start_values=values), stop_time=0.05)
+
+
+@pytest.mark.parametrize("model,drawn,unused", [("gaussian", "jitter_std", "jitter_mean"),
+                                                 ("ar1", "jitter_std", "jitter_mean"),
+                                                 ("exponential", "jitter_mean", "jitter_std")])
+def test_jitter_on_the_network_is_the_models_own_parameter(model, drawn, unused, capsys):
+    """--jitter with a network option sets the one parameter the jitter model draws from,
+    not the lines' jitter, nor the other model's parameter (left at its default)."""
+    from fmus.parameters import PARAMETERS
+    default = {row.name: row.default for row in PARAMETERS["Channel"]}
+    code, _, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--loss", "0.1",
+                        "--jitter", "0.02", "--jitter-model", model, "--out", "j.csv"], capsys)
+    assert code == 0, err
+    p = meta_of("j.csv")["parameters"]["channel"]
+    assert p["jitter"] == 0.0 and p[drawn] == 0.02 and p[unused] == default[unused]
