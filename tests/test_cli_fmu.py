@@ -133,6 +133,31 @@ def test_archive_edited_alike_runs_the_edit(obstacle_ssp, tmp_path, capsys):
     assert rb["slave.ee_x"].max() < rc["slave.ee_x"].max()
 
 
+STEP_COPIES = {"teleop": 'step="0.001"', "osp": 'baseStepSize="0.001"', "oms": 'stepSize="0.001"'}
+
+
+@pytest.mark.parametrize("edited", list(STEP_COPIES))
+def test_an_archive_whose_copies_of_the_step_differ_is_refused(obstacle_ssp, tmp_path, capsys, edited):
+    """This project reads its own step annotation, libcosim the OSP one, OMSimulator its own:
+    one edited alone would give each tool another step, so the archive is refused."""
+    old = STEP_COPIES[edited]
+    p = rewrite(obstacle_ssp, tmp_path / "s.ssp", edit=lambda s: s.replace(old, old.replace("0.001", "0.002"), 1))
+    code, _, err = run(["run", str(p), "--stop-time", "0.1", "--out", str(tmp_path / "r.csv")], capsys)
+    assert code == 2 and "the base step is written 3 times and they differ" in err and "0.002 s" in err
+    assert not (tmp_path / "r.csv").exists()
+
+
+def test_an_archive_with_every_copy_of_the_step_edited_runs_at_it(obstacle_ssp, tmp_path, capsys):
+    def edit(text):
+        for old in STEP_COPIES.values():
+            text = text.replace(old, old.replace("0.001", "0.002"), 1)
+        return text
+    p = rewrite(obstacle_ssp, tmp_path / "s.ssp", edit=edit)
+    assert main(["run", str(p), "--stop-time", "0.1", "--out", str(tmp_path / "r.csv")]) == 0
+    assert json.loads((tmp_path / "r.json").read_text())["step"] == 0.002
+    assert len(read_csv(tmp_path / "r.csv")) == 51                        # 0.1 s in steps of 2 ms, and t = 0
+
+
 def test_set_delay_and_profile_and_jitter(tmp_path, capsys):
     a, b = tmp_path / "a.csv", tmp_path / "b.csv"
     assert main(["run", "bolt", "--set", "channel.delay=0.1", "--stop-time", "0.5", "--out", str(a)]) == 0

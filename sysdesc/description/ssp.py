@@ -615,7 +615,7 @@ def read_ssd(folder: str | os.PathLike) -> tuple[System, float | None]:
                    for el in sysel.findall("ssd:Connections/ssd:Connection", NS)]
     _check_one_source_per_input(connections, SSD_NAME)
     outputs = _read_outputs(sysel, connectors, names, SSD_NAME)
-    start, stop, step = _read_experiment(root.find("ssd:DefaultExperiment", NS), SSD_NAME)
+    start, stop, step = _read_experiment(root.find("ssd:DefaultExperiment", NS), SSD_NAME, sysel)
     return System(components, connections, outputs, start, stop, sysel.get("name") or root.get("name")), step
 
 
@@ -774,19 +774,31 @@ def _read_outputs(sysel, connectors, names, where: str) -> dict:
     return outputs
 
 
-def _read_experiment(exp, where: str) -> tuple[float, float, float | None]:
-    """Start and stop time and base step [s] of the DefaultExperiment (0, 1, None without one)."""
+def _read_experiment(exp, where: str, sysel=None) -> tuple[float, float, float | None]:
+    """Start and stop time and base step [s] of the DefaultExperiment (0, 1, None without one).
+
+    The step is this project's annotation, else the OSP one libcosim reads; OMSimulator reads
+    its own on the system. Where more than one is written they must agree, or each tool
+    would run another step: SSPError naming them."""
+    oms = sysel.find("ssd:Annotations/ssc:Annotation[@type='org.openmodelica']/oms:Annotations/"
+                     "oms:SimulationInformation/oms:FixedStepMaster", NS) if sysel is not None else None
+    osp = exp.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS) if exp is not None \
+        else None
+    copies = {"the org.ipc-teleop step": _settings(exp).get("step") if exp is not None else None,
+              "the OSP baseStepSize": osp.get("baseStepSize") if osp is not None else None,
+              "the OMSimulator stepSize": oms.get("stepSize") if oms is not None else None}
+    steps = {name: _number(text, name, where) for name, text in copies.items() if text is not None}
+    if len(set(steps.values())) > 1:
+        raise SSPError(f"{where}: the base step is written {len(steps)} times and they differ ("
+                       + ", ".join(f"{name} {v:g} s" for name, v in steps.items())
+                       + "): each tool would run another step; make them agree")
+    step = next(iter(steps.values()), None)
+    if step is not None and step <= 0:
+        raise SSPError(f"{where}: the base step must be positive, not {step!r}")
     if exp is None:
-        return 0.0, 1.0, None
+        return 0.0, 1.0, step
     start = _number(exp.get("startTime", "0"), "startTime", where)
     stop = _number(exp.get("stopTime", "1"), "stopTime", where)
     if stop < start:
         raise SSPError(f"{where}: stopTime {stop:g} is before startTime {start:g}")
-    s = _settings(exp).get("step")
-    if s is None:
-        osp = exp.find("ssd:Annotations/ssc:Annotation/osp:Algorithm/osp:FixedStepAlgorithm", NS)
-        s = osp.get("baseStepSize") if osp is not None else None
-    step = _number(s, "step", where) if s is not None else None
-    if step is not None and step <= 0:
-        raise SSPError(f"{where}: the base step must be positive, not {s!r}")
     return start, stop, step
