@@ -209,7 +209,7 @@ def _field_row(f, name: str) -> Parameter:
                          0, len(choices) - 1)
     if f.name == "trace":
         return Parameter(name, "String", "", "", "optional per-packet rows 't0 d0; t1 ; …' [s], an empty "
-                         "delay = lost; replaces delay, delay_profile and jitter_model (network 1)")
+                         "delay = lost; replaces delay (network 1; with a delay_profile or a jitter_model it is refused)")
     if isinstance(f.default, bool):
         return Parameter(name, "Integer", int(f.default), "", f"{m['description']}: 0 no, 1 yes", 0, 1)
     if isinstance(f.default, int):

@@ -674,7 +674,8 @@ class ChannelComponent(TeleopSlave):
         self.physics = physics
         super().__init__(**kwargs)
         self.description = ("Communication channel of a bilateral teleoperator: wave delay lines both ways with "
-                            "constant, profiled or jittered delay; the delay counts the one-step exchange latency.")
+                            "constant, profiled or jittered delay, or a packet network (network 1) with loss, "
+                            "jitter and a playout buffer; the delay counts the one-step exchange latency.")
         for side in ("master", "slave"):
             for c in ("x", "y", "theta"):
                 self.input(f"s_in_{side}_{c}", "sqrt(W)", f"wave sent by the {side} side, {c} component")
@@ -682,8 +683,10 @@ class ChannelComponent(TeleopSlave):
             (f"s_out_{side}_{c}", "sqrt(W)", f"wave delivered to the {side} side, {c} component")
             for side in ("master", "slave") for c in ("x", "y", "theta")] + [
             ("energy", "J", "energy in transit in both directions, never negative"),
-            ("delay_to_slave", "s", "end-to-end delay of the wave now delivered to the slave"),
-            ("delay_to_master", "s", "end-to-end delay of the wave now delivered to the master")])
+            ("delay_to_slave", "s", "delay of the wave now delivered to the slave, exchange latency included "
+             "(end to end under Jacobi)"),
+            ("delay_to_master", "s", "delay of the wave now delivered to the master, exchange latency included "
+             "(end to end under Jacobi)")])
         for suffix, unit, text in payload_variables("from the master"):
             self.input("payload_in_" + suffix, unit, text)
         self.outputs_of("payload", lambda: payload_values(self.line.to_slave.payload_out), [

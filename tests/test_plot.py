@@ -118,7 +118,10 @@ def test_a_csv_that_is_no_result_is_refused(tmp_path):
 
 @pytest.mark.parametrize("kwargs, words", [
     (dict(step_size=0.01, channel=sysdesc.ChannelConfig(delay=0.015)), "delay 0.02 s (asked 0.015 s)"),
-    (dict(channel=sysdesc.ChannelConfig(delay=0.1, jitter=0.02)), "delay 0.1 s ± 0.02 s jitter"),
+    (dict(channel=sysdesc.ChannelConfig(delay=0.1, jitter=0.02)), "delay 0.1 s, jitter σ 0.02 s"),
+    (dict(step_size=0.004, channel=sysdesc.ChannelConfig(delay=0.01), algorithm="gauss-seidel"),
+     # 3 steps in the channel; the exchange latencies take 2 off to the slave, none back
+     "delay 0.012 s (asked 0.01 s) in the channel; Gauss–Seidel: 0.004 s to the slave, 0.012 s to the master"),
     (dict(coupling="power"), "; power coupling"),
     (dict(drift_compensation=True, wave_sampling="average"), "; drift compensation, average wave sampling"),
 ])
@@ -139,6 +142,22 @@ def test_a_network_run_names_its_loss_and_draws_its_packets_and_tank():
     assert lost[-1] > 0                                    # 10 % of some 125 packets
     tank = lines_by_label(panel(fig, "energy tank"))["slave's tank"].get_ydata()
     np.testing.assert_array_equal(tank, r["slave.tank_energy"])
+
+
+def test_a_network_title_names_what_sets_the_delay():
+    """The playout buffer sets the delay the packets have: the title says it, with the
+    jitter's model and its parameters, the ordering and what a missing sample becomes."""
+    from channel import NetworkConfig
+    r = sysdesc.run_python("free_space", stop_time=0.3, output_interval=0.01,
+                           network=NetworkConfig(delay=0.1, jitter="ar1", jitter_std=0.02, correlation_time=0.05,
+                                                 in_order=True, missing="zero", receiver="playout",
+                                                 playout_delay=0.3))
+    title = sysdesc.plot_result(r)._suptitle.get_text()
+    assert ("network: delay 0.1 s, AR(1) jitter σ 0.02 s, τ 0.05 s, in order, a missing sample zeroed, "
+            "playout buffer 0.3 s") in title
+    r = sysdesc.run_python("free_space", stop_time=0.3, output_interval=0.01,
+                           network=NetworkConfig(delay=0.1, jitter="exponential", jitter_mean=0.01))
+    assert "network: delay 0.1 s, exponential jitter of mean 0.01 s (engine" in sysdesc.plot_result(r)._suptitle.get_text()
 
 
 def test_the_master_delayed_by_t_is_drawn_where_the_slave_should_be(runs):

@@ -180,23 +180,31 @@ def _check(r: Result) -> None:
 
 
 def _delay_label(meta: dict) -> str:
-    """The channel as it ran: the delay realised (whole steps), its jitter or profile, and
-    over a packet network its loss and send period."""
+    """The channel as it ran: the delay realised (whole steps), its jitter (σ, its standard
+    deviation; an exponential's mean) or profile, and over a packet network its loss, send
+    period, ordering, missing samples and playout buffer; under Gauss–Seidel the end-to-end
+    delays, shorter than the channel's by the exchange latencies."""
     ch = meta.get("channel") or {}
     kind = ch.get("kind")
     if kind == "constant":
         used = _field(ch, "delay_realised", ch["delay"])
         asked = "" if used == ch["delay"] else f" (asked {ch['delay']:g} s)"
-        return f" — delay {used:g} s{asked}"
+        return f" — delay {used:g} s{asked}{_end_to_end_label(meta, used)}"
     if kind == "jitter":
-        return f" — delay {ch['delay']:g} s ± {_field(ch, 'jitter', 0.0):g} s jitter"
+        return f" — delay {ch['delay']:g} s, jitter σ {_field(ch, 'jitter', 0.0):g} s"
     if kind == "profile":
         return " — delay profile"
     if kind != "network":
         return ""
     parts = ["delay profile" if ch.get("profile") else f"delay {ch['delay']:g} s"]
-    if ch.get("jitter") not in (None, "none"):
-        parts[0] += f" ± {_field(ch, 'jitter_std', 0.0):g} s {ch['jitter']} jitter"
+    jitter = ch.get("jitter")
+    if jitter == "exponential":
+        parts[0] += f", exponential jitter of mean {_field(ch, 'jitter_mean', 0.0):g} s"
+    elif jitter == "ar1":
+        parts[0] += (f", AR(1) jitter σ {_field(ch, 'jitter_std', 0.0):g} s, "
+                     f"τ {_field(ch, 'correlation_time', 0.0):g} s")
+    elif jitter not in (None, "none"):
+        parts[0] += f", {jitter} jitter σ {_field(ch, 'jitter_std', 0.0):g} s"
     if ch.get("trace"):
         parts = ["delays of a trace"]
     if ch.get("loss") == "bernoulli":
@@ -205,7 +213,23 @@ def _delay_label(meta: dict) -> str:
         parts.append(f"{ch['loss'].replace('_', '–').title()} loss")
     if _field(ch, "send_period", 1) != 1:
         parts.append(f"a packet every {ch['send_period']:g} steps")
+    if ch.get("in_order"):
+        parts.append("in order")
+    if ch.get("missing") not in (None, "hold"):
+        parts.append(f"a missing sample {'zeroed' if ch['missing'] == 'zero' else ch['missing']}")
+    if ch.get("receiver") == "playout":
+        parts.append(f"playout buffer {_field(ch, 'playout_delay', 0.0):g} s")
     return " — network: " + ", ".join(parts)
+
+
+def _end_to_end_label(meta: dict, channel_delay: float) -> str:
+    """The end-to-end delays each way [s] when they are not the channel's (Gauss–Seidel)."""
+    e2e = meta.get("end_to_end_delay") or {}
+    ways = [e2e.get("to_slave_seconds"), e2e.get("to_master_seconds")]
+    if not all(isinstance(w, numbers.Real) for w in ways) or all(math.isclose(w, channel_delay) for w in ways):
+        return ""
+    algorithm = str(meta.get("algorithm", "")).replace("-", "–").title()
+    return f" in the channel; {algorithm}: {ways[0]:g} s to the slave, {ways[1]:g} s to the master end to end"
 
 
 def _remedies_label(meta: dict) -> str:
