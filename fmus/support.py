@@ -126,7 +126,9 @@ class TeleopSlave(Fmi2Slave):
         self._declare(var, row.default, row.unit if kind is Real else "")
         self._parameters[var.value_reference] = row
         if row.min is not None or row.max is not None:
-            self._ranges[row.name] = (row.min, row.max)
+            # FMI's min is inclusive: an open bound is declared as the next double above it
+            low = math.nextafter(row.min, math.inf) if row.open_min and row.min is not None else row.min
+            self._ranges[row.name] = (low, row.max)
 
     def input(self, name, unit="", description=""):
         self._declare(Real(name, causality=Fmi2Causality.input, variability=Fmi2Variability.continuous,

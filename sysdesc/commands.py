@@ -458,10 +458,24 @@ def cmd_params(args: argparse.Namespace) -> int:
     for comp in ([args.component] if args.component else list(FMU_NAMES)):
         lines.append(f"{comp} ({FMU_NAMES[comp]}.fmu):")
         for row in parameter_table(fmus[FMU_NAMES[comp]]):
-            rng = f"[{row['min'] if row['min'] is not None else '-inf'}, {row['max'] if row['max'] is not None else 'inf'}]"
+            rng = _range_text(row)
             lines.append(f"  {row['name']:<20} {row['start']!s:>12} {row['unit'] or '-':<10} {rng:<22} {row['description']}")
     _report("\n".join(lines))
     return 0
+
+
+def _range_text(row: dict) -> str:
+    """A parameter's declared range in interval notation: a String takes any text, and a
+    min of the smallest positive double is how the FMUs declare "above 0" (FMI's min is
+    inclusive)."""
+    if row["type"] == "String":
+        return "any text"
+    low, high = row["min"], row["max"]
+    if low is not None and float(low) == math.ulp(0.0):
+        left = "(0"
+    else:
+        left = "(-inf" if low is None else f"[{low}"
+    return f"{left}, {'inf)' if high is None else f'{high}]'}"
 
 
 def cmd_ssp(args: argparse.Namespace) -> int:

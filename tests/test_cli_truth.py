@@ -92,6 +92,11 @@ def test_discoverable(capsys):
     assert code == 0 and [line.split()[0] for line in out.splitlines()] == ["free_space", "obstacle", "bolt", "handle"]
     code, out, _ = run(["params", "channel"], capsys)
     assert code == 0 and "delay" in out and "jitter" in out and "seed" in out
+    rows = {line.split()[0]: line for line in out.splitlines()[1:]}
+    assert "any text" in rows["delay_profile"] and "[0, 1]" in rows["network"]
+    code, out, _ = run(["params", "master"], capsys)           # the range each parameter is checked against
+    rows = {line.split()[0]: line for line in out.splitlines()[1:]}
+    assert "(0, inf)" in rows["ipc_mass"] and "(-inf, inf)" in rows["arm_lc1"]
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     assert "examples:" in capsys.readouterr().out

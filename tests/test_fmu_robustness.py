@@ -153,6 +153,13 @@ def test_model_description_ranges_match_the_dataclass_metadata(fmus):
         for key in ("min", "max"):
             if meta[key] is None:
                 assert real.get(key) is None, (fmu, name, key)
+            elif key == "min" and meta["open_min"]:
+                # FMI's min is inclusive: the least value accepted, the next double above the bound
+                low = float(real.get(key))
+                assert low > meta[key] and math.nextafter(low, -math.inf) == meta[key], (fmu, name)
+                P.parameter(fmu, name).check(low)
+                with pytest.raises(ValueError):
+                    P.parameter(fmu, name).check(meta[key])
             else:
                 assert float(real.get(key)) == meta[key], (fmu, name, key)
     # the model selectors: FMI Integers bounded by the codes the MODEL defines (§6)
