@@ -414,3 +414,27 @@ def test_a_network_name_sets_what_it_needs_unless_set_says_otherwise(tmp_path):
     own = load_spec(spec(tmp_path, 'scenario = "obstacle"\n[parameters]\nloss = ["slave.wall_k"]\n[grid]\nloss = [1e3]\n',
                          "own.toml"))
     assert own["runs"][0]["parameters"] == {"slave.wall_k": 1e3}        # a name of its own brings nothing
+
+
+def test_the_table_has_a_record_of_what_every_run_shared(tmp_path, capsys):
+    """The rows say what was swept; what every run shared ([set], the runs' length, the
+    names' targets) is in RESULTS.json beside the table, named after the table's whole name
+    (a run's r.json beside it is not taken), and the heat map's title says it."""
+    import json
+    path = spec(tmp_path, 'scenario = "obstacle"\nengine = "python"\nstop_time = 0.2\n[parameters]\n'
+                          'T = ["channel.delay"]\nb = ["master.b", "slave.b"]\n[grid]\nT = [0.05, 0.1]\nb = [5.0, 10.0]\n'
+                          '[set]\n"slave.wall_k" = 2e4\n')
+    (tmp_path / "r.json").write_text("a run's own")
+    out = tmp_path / "r.parquet"
+    run_sweep(path, out, workers=1, progress=False)
+    record = json.loads((tmp_path / "r.parquet.json").read_text())
+    assert record["set"] == {"slave.wall_k": 2e4} and record["stop_time"] == 0.2 and record["scenario"] == "obstacle"
+    assert record["swept"]["T"] == ["channel.delay"] and record["runs"] == record["rows"] == 4
+    assert (tmp_path / "r.json").read_text() == "a run's own"
+    from sysdesc.tools.sweep import heat_map
+    title = heat_map(out, "T", "b", "pos_rmse").axes[0].get_title()
+    assert title.startswith("obstacle: ") and title.endswith("\n0.2 s runs, slave.wall_k = 20000")
+    (tmp_path / "r.parquet.json").write_text("{")
+    assert main(["sweep-plot", str(out), "--x", "T", "--y", "b", "--metric", "pos_rmse"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "r.parquet.json: not the record of a sweep" in err

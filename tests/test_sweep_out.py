@@ -64,7 +64,7 @@ def test_an_out_with_runs_of_another_specification_is_refused(tmp_path):
     (tmp_path / "s.toml").write_text(SPEC.replace("stop_time = 0.01", "stop_time = 0.02"))
     with pytest.raises(SpecError, match="holds 2 runs this specification does not have"):
         run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.parquet", "s.toml"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r.parquet", "r.parquet.json", "s.toml"]
 
 
 def test_a_swept_name_may_be_any_name_the_table_does_not_use(tmp_path):
@@ -95,8 +95,8 @@ def test_a_parameters_name_the_grid_leaves_out_is_checked_too(tmp_path, no_runs)
 @pytest.mark.slow
 def test_row_files_are_written_without_listing_the_rows_folder(tmp_path, monkeypatch):
     """A row file for each run (a sweep may have 10⁵): listing the folder for stale temporary files
-    at each write would be quadratic. Only the table's write looks for them; the rows'
-    strays are removed when a sweep starts."""
+    at each write would be quadratic. Only the table's write (with its record's) looks for
+    them; the rows' strays are removed when a sweep starts."""
     import sysdesc.files as files
     looked = []
     real = files.remove_stale
@@ -104,5 +104,5 @@ def test_row_files_are_written_without_listing_the_rows_folder(tmp_path, monkeyp
     s = tmp_path / "s.toml"
     s.write_text(SPEC)
     run_sweep(s, tmp_path / "r.csv", workers=1, progress=False)
-    assert looked == ["r.csv"]
+    assert looked == ["r.csv.json", "r.csv"]
     assert len(pd.read_csv(tmp_path / "r.csv")) == 2

@@ -240,7 +240,9 @@ def load_spec(path) -> dict:
     Returns
     -------
     dict
-        ``path``, ``scenario``, ``engine``, the swept ``names`` and the expanded ``runs``.
+        ``path``, ``scenario``, ``engine``, the swept ``names`` and their ``targets``, the
+        expanded ``runs``, and what every run shares: ``set`` (with the companions a built-in
+        name brings), ``stop_time`` (None: the scenario's), ``output_interval``.
 
     Raises
     ------
@@ -282,7 +284,8 @@ def load_spec(path) -> dict:
     unused = sorted({t for name, targets in aliases.items() if name not in axes and name not in BUILT_IN
                      for t in targets})
     return {"path": where, "scenario": scenario, "engine": engine, "names": list(axes), "runs": runs,
-            "batch_size": batch_size, "unused_targets": unused}
+            "batch_size": batch_size, "unused_targets": unused, "set": fixed, "stop_time": stop,
+            "output_interval": interval, "targets": {name: aliases.get(name, [name]) for name in axes}}
 
 
 def check_spec(spec: dict, fmus: dict | None = None) -> None:
@@ -597,8 +600,27 @@ def _check_out(out: Path) -> None:
     device in its place (a file that is no sweep's table is found as the runs done are read)."""
     try:
         writable_target(out)
+        writable_target(record_path(out))
     except InputError as e:
         raise SpecError(f"--out: {e}") from None
+
+
+def record_path(out) -> Path:
+    """The JSON beside a sweep's table that says what every run shared: ``OUT.json`` after
+    the table's whole name (``r.parquet.json``), so that no run's ``r.json`` is taken."""
+    out = Path(out)
+    return out.with_name(out.name + ".json")
+
+
+def _record(spec: dict, table) -> dict:
+    """What the table's rows do not say: the settings every run shared, what each swept name
+    sets, and the versions run on."""
+    from ..run.scaffold import versions
+    stop = spec["stop_time"] if spec["stop_time"] is not None else SCENARIOS[spec["scenario"]].stop_time
+    return {"specification": spec["path"], "scenario": spec["scenario"], "engine": spec["engine"],
+            "swept": spec["targets"], "set": spec["set"], "stop_time": stop,
+            "output_interval": spec["output_interval"], "runs": len(spec["runs"]), "rows": len(table),
+            "versions": versions()}
 
 
 def _write_part(parts: Path, row: dict):
@@ -607,8 +629,9 @@ def _write_part(parts: Path, row: dict):
         Path(tmp).write_text(json.dumps(strict_json(row), sort_keys=True, allow_nan=False))
 
 
-def _write_table(out: Path, table):
-    with atomic_files(out) as (tmp,):
+def _write_table(out: Path, table, record: dict):
+    with atomic_files(record_path(out), out) as (meta, tmp):
+        Path(meta).write_text(json.dumps(strict_json(record), indent=1, allow_nan=False) + "\n")
         if out.suffix == ".csv":
             table.to_csv(tmp, index=False)
         else:
@@ -727,7 +750,7 @@ def _finish_table(spec: dict, out: Path):
         table = table.sort_values("id", key=lambda ids: ids.map(order), kind="stable").reset_index(drop=True)
         first = ["id"] + [n for n in spec["names"] if n in table] + [m for m in METRICS if m in table] + ["error"]
         table = table[first + [c for c in table.columns if c not in first]]
-        _write_table(out, table)
+        _write_table(out, table, _record(spec, table))
     return table
 
 
@@ -896,6 +919,21 @@ def _text_colour(rgba) -> str:
     return "black" if 0.2126 * r + 0.7152 * g + 0.0722 * b > 0.5 else "white"
 
 
+def _shared_settings(results) -> str:
+    """What every run of the table shared and its rows do not say (the record beside it):
+    its [set] values and the runs' length; "" without a record."""
+    path = record_path(results)
+    if not path.is_file():
+        return ""
+    try:
+        record = json.loads(path.read_text())
+        fixed, stop = record["set"], float(record["stop_time"])
+        text = ", ".join(f"{k} = {v:g}" if _is_number(v) else f"{k} = {v!r}" for k, v in fixed.items())
+    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+        raise SpecError(f"{path}: not the record of a sweep (remove it to draw {Path(results).name} without it)") from None
+    return f"{stop:g} s runs" + (f", {text}" if text else "")
+
+
 def sweep_plot(results, x, y, metric, out) -> Path:
     """A heat map of ``metric`` over the parameters ``x`` and ``y`` (the mean over any other
     parameter) written to ``out``; failed runs are blank (see :func:`heat_map`).
@@ -986,5 +1024,6 @@ def heat_map(results, x, y, metric):
     # a table written before rows named their scenario has no such column
     scenarios = sorted(set(data["scenario"].dropna().astype(str))) if "scenario" in data else []
     task = f"{', '.join(scenarios)}: " if scenarios else ""
-    ax.set_title(f"{task}{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}{mean}")
+    fixed = _shared_settings(results)
+    ax.set_title(f"{task}{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}{mean}" + (f"\n{fixed}" if fixed else ""))
     return fig
