@@ -34,6 +34,7 @@ def test_the_sidecar_says_what_ran(engine, capsys):
     assert m["channel"]["kind"] == "constant" and m["channel"]["delay"] == 0.05
     assert m["end_to_end_delay"]["to_slave_seconds"] == 0.05 and m["parameters"]["channel"]["delay"] == 0.05
     assert m["algorithm"] == "jacobi" and m["engine"] == engine
+    assert m["versions"]["numpy"] and ("fmpy" in m["versions"]) == ("pythonfmu" in m["versions"]) == (engine == "fmu")
     code, _, err = run(["run", "bolt", "--engine", engine, "--jitter", "0.01", "--seed", "4", "--stop-time", "0.5",
                         "--out", "j.csv"], capsys)
     assert code == 0, err

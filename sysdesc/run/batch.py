@@ -977,7 +977,7 @@ def _run_group(physics, cases, scenario, h, n, every, progress):
                 bar.update(k)
     bar.close()
     wall = _time.perf_counter() - started
-    common = {"versions": versions()}
+    common = {"versions": versions(fmi=False)}
     return [_outcome(batch, i, data[i], columns, case, p.system, scenario, h, n, every, wall, common)
             for i, (case, p) in enumerate(zip(cases, physics))]
 

@@ -84,11 +84,12 @@ def recording_stride(output_interval: float | None, h: float) -> int:
     return steps
 
 
-def versions() -> dict:
-    """Versions of Python and of the packages a result depends on."""
+def versions(fmi: bool = True) -> dict:
+    """Versions of Python and of the packages a result depends on: fmpy and pythonfmu only
+    for a run through the FMUs (``fmi``)."""
     from importlib.metadata import PackageNotFoundError, version
     out = {"python": sys.version.split()[0]}
-    for pkg in ("ipc-teleop", "numpy", "fmpy", "pythonfmu"):
+    for pkg in ("ipc-teleop", "numpy") + (("fmpy", "pythonfmu") if fmi else ()):
         try:
             out[pkg] = version(pkg)
         except PackageNotFoundError:
@@ -306,7 +307,8 @@ class RunScaffold:
         meta = {**meta, "step": self.h, "steps": self.n, "start_time": self.t0,
                 "stop_time": self.t0 + simulated, "output_interval": self.every * self.h,
                 "rows": self.recorder.rows, "wall_time": self.wall,
-                "real_time_factor": (simulated / self.wall) if self.wall > 0 else None, "versions": versions()}
+                "real_time_factor": (simulated / self.wall) if self.wall > 0 else None,
+                "versions": versions(meta.get("engine") == "fmu")}
         data = self.recorder.finish()
         meta = observed(meta, self.names, self.recorder.last, self.recorder.summary())
         if self.sink is not None:

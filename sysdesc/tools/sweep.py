@@ -620,7 +620,7 @@ def _record(spec: dict, table) -> dict:
     return {"specification": spec["path"], "scenario": spec["scenario"], "engine": spec["engine"],
             "swept": spec["targets"], "set": spec["set"], "stop_time": stop,
             "output_interval": spec["output_interval"], "runs": len(spec["runs"]), "rows": len(table),
-            "versions": versions()}
+            "versions": versions(spec["engine"] == "fmu")}
 
 
 def _write_part(parts: Path, row: dict):
