@@ -219,17 +219,26 @@ def _check_time(name, value, positive=False):
     return value
 
 
-def _check_out(path_text, default, suffixes=None):
+def _check_out(path_text, default, suffixes=None, inputs=()):
     """The output path: a new file or a regular one, in a folder that exists, with one of
-    ``suffixes``."""
+    ``suffixes``, that is neither of the ``inputs`` ((option, path) pairs), nor is its
+    JSON sidecar (a result CSV's)."""
     from .files import writable_target
-    out = Path(path_text if path_text else default)
+    if path_text == "":
+        raise UsageError("--out '' names no file")
+    out = Path(default if path_text is None else path_text)
     if suffixes and out.suffix.lower() not in suffixes:
         raise UsageError(f"--out: {str(out)!r} must end in {' or '.join(suffixes)}")
     try:
         writable_target(out)
     except errors.InputError as e:
         raise UsageError(f"--out: {e}") from None
+    written = [out] + ([out.with_suffix(".json")] if out.suffix.lower() == ".csv" else [])
+    for option, given in inputs:
+        for target in written:
+            if given and target.exists() and Path(given).exists() and os.path.samefile(target, given):
+                raise UsageError(f"--out {out} would write over {option} {given}, which the run reads; "
+                                 "choose another --out")
     return out
 
 
@@ -254,6 +263,8 @@ def _start_values(sets) -> dict:
         name, eq, value = text.partition("=")
         if not (eq and "." in name):
             raise UsageError(f"--set {text!r}: expected COMPONENT.PARAMETER=VALUE")
+        if name.strip() in out:
+            raise UsageError(f"--set {name.strip()} is given twice ({out[name.strip()]} and {value.strip()}); give it once")
         out[name.strip()] = value.strip()
     return out
 
@@ -308,6 +319,8 @@ def _network_config(args, config: ChannelConfig):
         raise UsageError("--loss and --gilbert-elliott are two loss models; give one")
     if args.correlation_time is not None and args.jitter_model != "ar1":
         raise UsageError("--correlation-time is for --jitter-model ar1")
+    if args.trace and args.delay is not None:
+        raise UsageError("--trace gives every packet's delay, and --delay would go unused; give one")
     settings = dict(send_period=1 if args.send_period is None else args.send_period, delay=config.delay,
                     profile=config.profile, seed=config.seed, in_order=args.in_order,
                     missing=args.missing or "hold")
@@ -412,7 +425,9 @@ def cmd_run(args: argparse.Namespace) -> int:
     _check_time("--output-interval", args.output_interval, positive=True)
     _check_channel_options(args)
     config = _channel_config(args)
-    out = _check_out(args.out, f"{scenario.name if scenario else ssp_path.stem}.csv", (".csv",))
+    out = _check_out(args.out, f"{scenario.name if scenario else ssp_path.stem}.csv", (".csv",),
+                     inputs=(("--delay-profile", args.delay_profile), ("--trace", args.trace),
+                             ("the archive", ssp_path)))
     start_values = {**_channel_start_values(config, args), **_start_values(args.set)}
     options = dict(stop_time=args.stop_time, output_interval=args.output_interval, progress=True, out=out,
                    start_values=start_values, algorithm=args.algorithm,
@@ -520,7 +535,10 @@ def _tolerances(texts) -> dict | None:
             raise UsageError(f"--tolerance {text!r}: expected TOL or COLUMN=TOL, TOL a number") from None
         if not (tol >= 0 and math.isfinite(tol)):
             raise UsageError(f"--tolerance must be a non-negative number, not {value}")
-        out[column.strip() if eq else None] = tol
+        key = column.strip() if eq else None
+        if key in out:
+            raise UsageError(f"--tolerance {'for ' + key if key else 'for every column'} is given twice; give it once")
+        out[key] = tol
     return out or None
 
 

@@ -68,6 +68,10 @@ CONFLICTS = [
     (["run", "free_space", "--fmu-dir", "nowhere"], "does not exist"),
     (["run", "free_space", "--step", "1e-9", "--stop-time", "1"], "more than the limit"),
     (["compare", "a.csv", "a.csv", "--tolerance", "nothing=1"], "not a column"),
+    # the last of two would win, silently
+    (["run", "free_space", "--set", "slave.b=5", "--set", "slave.b=6"], "--set slave.b is given twice (5 and 6)"),
+    (["compare", "a.csv", "a.csv", "--tolerance", "1e-3", "--tolerance", "1e-4"], "for every column is given twice"),
+    (["run", "free_space", "--trace", "three.csv", "--delay", "0.1"], "--delay would go unused"),
 ]
 
 
@@ -218,3 +222,18 @@ def test_jitter_on_the_network_is_the_models_own_parameter(model, drawn, unused,
     assert code == 0, err
     p = meta_of("j.csv")["parameters"]["channel"]
     assert p["jitter"] == 0.0 and p[drawn] == 0.02 and p[unused] == default[unused]
+
+
+@pytest.mark.parametrize("option, name, out", [("--delay-profile", "p.csv", "p.csv"), ("--trace", "t.csv", "t.csv"),
+                                               ("--trace", "r.json", "r.csv")])     # the result's sidecar
+def test_the_output_never_replaces_an_input(option, name, out, capsys, tmp_path):
+    (tmp_path / name).write_text("0,0.1\n1,0.1\n")
+    code, _, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.05", option, name,
+                        "--out", out], capsys)
+    assert code == 2 and err.count("\n") == 1 and f"would write over {option} {name}" in err
+    assert (tmp_path / name).read_text() == "0,0.1\n1,0.1\n"
+
+
+def test_an_empty_out_is_refused_not_taken_for_the_default(capsys, tmp_path):
+    code, _, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--out", ""], capsys)
+    assert code == 2 and "--out '' names no file" in err and not (tmp_path / "free_space.csv").exists()
