@@ -549,6 +549,34 @@ def test_a_sweep_resumes_over_unreadable_rows(tmp_path, capsys, monkeypatch):
     assert not parts.exists()
 
 
+@pytest.mark.slow
+def test_a_sweep_resumes_over_a_row_of_the_wrong_kinds(tmp_path, capsys, monkeypatch):
+    """A row file edited by hand whose metric is text (or a number beyond 64 bits) would stop
+    the Parquet table being written, at every attempt: it is taken as unreadable, named, and
+    its run done again."""
+    import json
+
+    import pandas as pd
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text('scenario = "bolt"\nengine = "python"\nstop_time = 0.2\n'
+                                     '[grid]\ndelay = [0.05, 0.1]\n')
+    assert main(["sweep", "s.toml", "--out", "r.parquet", "--workers", "1"]) == 0
+    first = pd.read_parquet("r.parquet").set_index("id")
+    parts = tmp_path / "r.parquet.parts"
+    parts.mkdir()
+    ids = list(first.index)
+    (parts / f"{ids[0]}.json").write_text(json.dumps({"id": ids[0], "delay": 0.05, "pos_rmse": "small", "error": ""}))
+    (parts / f"{ids[1]}.json").write_text(json.dumps({"id": ids[1], "delay": 0.1, "pos_rmse": 10**20, "error": ""}))
+    (tmp_path / "r.parquet").unlink()
+    capsys.readouterr()
+    assert main(["sweep", "s.toml", "--out", "r.parquet", "--workers", "1"]) == 0
+    err = capsys.readouterr().err
+    assert "unreadable" in err and ids[0] in err and ids[1] in err
+    again = pd.read_parquet("r.parquet").set_index("id")
+    assert again.loc[ids, "pos_rmse"].tolist() == first.loc[ids, "pos_rmse"].tolist()
+    assert not parts.exists()
+
+
 @pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc, where no file can be made")
 def test_an_output_folder_that_takes_no_file_is_named_not_its_temporary(tmp_path, monkeypatch, capsys):
     """Making the temporary file beside the output failed with '[Errno 2] … /proc/.x.json.q1w2.tmp',

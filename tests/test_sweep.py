@@ -66,6 +66,11 @@ step = [0.001, 0.002]
     ('scenario = "bolt"\n[grid]\ndelay = [0.1]\n"channel.delay" = [0.3]\n', "channel.delay is set by both"),
     ('scenario = "bolt"\n[set]\n"channel.delay" = 0.5\n[grid]\ndelay = [0.1]\n', "by both [set] and 'delay'"),
     ('scenario = "bolt"\n[grid]\ndelay = ' + "[" * 1000 + "]" * 1000 + "\n", "nested too deeply"),
+    # a table's column holds 64 bits: the run went, the table could never be written
+    ('scenario = "bolt"\n[grid]\n"master.b" = [99999999999999999999]\n', "beyond a 64-bit whole number; write it as 1e+20"),
+    # one run twice: the summary counted it twice, the table held it once
+    ('scenario = "bolt"\n[grid]\n"master.b" = [10, 5, 10.0]\n', "run 3 (master.b = 10) is run 1 again"),
+    ('scenario = "bolt"\nmode = "list"\n[grid]\ndelay = [0.1, 0.2, 0.1]\n"master.b" = [1, 2, 1]\n', "run 3 ("),
 ])
 def test_bad_specs(tmp_path, text, words):
     with pytest.raises(SpecError) as e:

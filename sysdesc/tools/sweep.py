@@ -115,6 +115,9 @@ def _values(name, v, where):
         if isinstance(x, bool) or not isinstance(x, (int, float)) or not math.isfinite(x):
             shown = float(x) if isinstance(x, float) else x            # nan, not np.float64(nan)
             raise SpecError(f"{where}: grid {name!r}: {shown!r} is not a finite number")
+        if isinstance(x, int) and not -2**63 <= x < 2**63:       # a table's column holds 64 bits
+            raise SpecError(f"{where}: grid {name!r}: {x} is beyond a 64-bit whole number; write it as "
+                            f"{float(x):.6g}")
     return [float(x) if not isinstance(x, int) else x for x in vals]
 
 
@@ -208,8 +211,17 @@ def _combinations(axes: dict, mode: str, where) -> list:
     if mode == "list":
         if len({len(v) for v in axes.values()}) != 1:
             raise SpecError(f"{where}: mode 'list' needs the same number of values for every name")
-        return list(zip(*axes.values()))
-    return list(itertools.product(*axes.values()))
+        combos = list(zip(*axes.values()))
+    else:
+        combos = list(itertools.product(*axes.values()))
+    seen = {}
+    for i, combo in enumerate(combos):
+        key = tuple(float(v) for v in combo)            # 10 and 10.0 are one run
+        if key in seen:
+            shown = ", ".join(f"{n} = {v:g}" for n, v in zip(axes, combo))
+            raise SpecError(f"{where}: run {i + 1} ({shown}) is run {seen[key] + 1} again; give each value once")
+        seen[key] = i
+    return combos
 
 
 def _case(values: dict, fixed: dict, aliases: dict, common: dict, where) -> dict:
@@ -534,12 +546,26 @@ def _read_parts(parts: Path) -> tuple[list, list]:
     for p in sorted(parts.glob("*.json")):
         try:
             row = json.loads(p.read_text())
-            if not isinstance(row, dict) or row.get("id") != p.stem:
+            if not isinstance(row, dict) or row.get("id") != p.stem or not _row_fields_fit(row):
                 raise ValueError("not a row of this sweep")
             rows.append(row)
         except (OSError, ValueError):
             bad.append(p)
     return rows, bad
+
+
+def _row_fields_fit(row: dict) -> bool:
+    """Whether a row's fields are of the kinds a run writes (the text fields text, the
+    metrics numbers, true/false or empty, the rest numbers): an edited row that is not
+    would stop the table from being written, every time."""
+    for key, value in row.items():
+        if key in ("id", "error", "engine", "scenario"):
+            if not isinstance(value, str):
+                return False
+        elif value is not None and not (isinstance(value, (int, float)) and -2**63 <= value < 2**63 or
+                                        isinstance(value, float)):
+            return False
+    return True
 
 
 def load_results(out, unreadable: list | None = None):
