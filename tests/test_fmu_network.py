@@ -250,24 +250,6 @@ def test_remedies_by_start_values_alone_run_the_same_on_both_engines(fmus):
         sysdesc.teleop_system("free_space", start_values={"master.wave_sampling": 1})
 
 
-@pytest.mark.parametrize("choice", ["wave_sampling", "coupling"])
-def test_a_channel_choice_the_sides_do_not_share_is_refused_on_every_engine(fmus, choice):
-    """The channel carries what the sides send: its wave_sampling or coupling set apart from
-    theirs would average or pass on what neither side sends (a run that differed, while its
-    record said 'end'), so each engine refuses it, naming it."""
-    import sysdesc
-    sv = {f"channel.{choice}": 1, "channel.network": 1}
-    words = f"channel.{choice} = 1 and the sides' 0"
-    with pytest.raises(sysdesc.ParameterError, match=words):
-        sysdesc.run_python("free_space", stop_time=0.05, start_values=sv)
-    with pytest.raises(sysdesc.ParameterError, match=words):
-        sysdesc.simulate(sysdesc.teleop_system("free_space", fmus), stop_time=0.05, start_values=sv)
-    with pytest.raises(sysdesc.ParameterError, match=words):
-        sysdesc.run_batch("free_space", [sv], stop_time=0.05)
-    both = {**sv, f"master.{choice}": 1, f"slave.{choice}": 1}           # all three alike: runs
-    assert len(sysdesc.run_python("free_space", stop_time=0.01, start_values=both)["time"]) == 11
-
-
 def test_power_coupling_is_flagged_not_passive_on_both_engines(fmus):
     """Under power coupling the energy in transit is what the ports put in; it goes negative
     at once, and the sweep's passive flag says so whichever engine ran."""

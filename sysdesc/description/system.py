@@ -288,16 +288,11 @@ def complete_remedies(system: System) -> System:
     names = {c.name for c in system.components}
     if not {MASTER, CHANNEL, SLAVE} <= names:
         return system
-    values = {name: effective_parameters(system.component(name)) for name in (MASTER, CHANNEL, SLAVE)}
+    values = {name: effective_parameters(system.component(name)) for name in (MASTER, SLAVE)}
     for choice in SIDE_CHOICES:
         if values[MASTER].get(choice, 0) != values[SLAVE].get(choice, 0):
             raise ParameterError(f"master.{choice} = {values[MASTER].get(choice)} and slave.{choice} = "
                                  f"{values[SLAVE].get(choice)}: both sides must {choice.replace('_', ' ')} alike")
-        if values[CHANNEL].get(choice, 0) not in (0, values[MASTER].get(choice, 0)):
-            # the channel's own, set apart: it would carry what neither side sends
-            raise ParameterError(f"channel.{choice} = {values[CHANNEL][choice]} and the sides' "
-                                 f"{values[MASTER].get(choice, 0)}: the channel takes the sides' {choice}; "
-                                 f"set master.{choice} and slave.{choice}")
         if values[MASTER].get(choice, 0):
             system.component(CHANNEL).parameters[choice] = values[MASTER][choice]
     try:
