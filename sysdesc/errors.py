@@ -22,6 +22,11 @@ class ParameterError(InputError):
     """A parameter that a component does not have, or a value of the wrong type or range."""
 
 
+class NotBatchable(ParameterError):
+    """What the batched engine cannot run yet and the scalar engines can (a model without
+    an equation on arrays): a sweep hands such a case to the FMU engine."""
+
+
 class SSPError(InputError):
     """A system description (.ssd, .ssv, .ssp) that cannot be read."""
 

@@ -210,3 +210,18 @@ def test_a_run_of_one_row_is_named_as_such(tmp_path):
     path = sysdesc.write_result(tmp_path / "z.csv", sysdesc.run_python("bolt", stop_time=0.0))
     with pytest.raises(sysdesc.InputError, match="z.csv: 1 row .* needs at least two"):
         sysdesc.plot_result(path)
+
+
+def test_a_channel_mode_set_apart_from_the_sides_is_recorded_and_named():
+    """The channel's wave_sampling or coupling set alone changes what its lines do (its
+    packets carry their period's mean; its samples go unscaled): the record and the title say
+    so, where they used to give the sides' "end" and "wave" alone."""
+    net = {"channel.network": 1, "channel.send_period": 5}
+    plain = sysdesc.run_python("free_space", stop_time=0.3, output_interval=0.01, start_values=net)
+    for key, value, words in (("wave_sampling", "average", "the channel averaging its packets"),
+                              ("coupling", "power", "the channel passing samples unscaled")):
+        r = sysdesc.run_python("free_space", stop_time=0.3, output_interval=0.01,
+                               start_values={**net, f"channel.{key}": 1})
+        assert not np.array_equal(r.data, plain.data)                      # it did change the run
+        assert r.meta["channel"][f"channel_{key}"] == value and f"channel_{key}" not in plain.meta["channel"]
+        assert words in sysdesc.plot_result(r)._suptitle.get_text()

@@ -317,6 +317,23 @@ def test_a_case_the_batch_cannot_run_goes_to_the_fmu_engine_and_says_so(monkeypa
     assert [[c["id"] for c in arg] for _, arg in tasks[1:]] == [["0", "2"], ["3"]]
 
 
+def test_a_case_no_engine_runs_fails_its_row_on_the_batch_engine_not_handed_over():
+    """Power coupling with drift compensation is refused by every engine: the batch does not
+    hand it to the FMU engine as one it cannot run yet, and its row says the reason the
+    in-process engine gives."""
+    import sysdesc
+    from sysdesc.tools.sweep import plan_tasks, run_case
+    common = {"scenario": "obstacle", "engine": "batch", "step": 1e-3, "stop_time": 0.05, "output_interval": None}
+    bad = {"slave.drift_compensation": 1, "master.coupling": 1, "slave.coupling": 1}
+    case = {**common, "id": "x", "values": {"i": 0}, "parameters": bad}
+    (fn, arg), = plan_tasks([case], batch_size=10, workers=1)
+    assert fn is run_case and "handed_over" not in arg and "ran_on" not in arg
+    row = run_case(arg)
+    with pytest.raises(sysdesc.TeleopError) as scalar:
+        sysdesc.run_python("obstacle", stop_time=0.05, start_values=bad)
+    assert row["engine"] == "batch" and str(scalar.value) in row["error"]
+
+
 def test_a_batch_that_would_not_fit_fails_each_row_saying_why():
     """An hour of packets delayed beyond the run on 300 cases would need hundreds of GiB: each
     row of that batch holds the reason, and no run starts."""

@@ -56,7 +56,7 @@ from master_slave.side import _bind, feature_functions, generate_3r, generate_3r
 from ..description.scenarios import Scenario, get_scenario
 from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, SLAVE, channel_config,
                                   effective_parameters, feature_columns, remedies_of, teleop_system)
-from ..errors import InputError, ParameterError, RunFailure
+from ..errors import InputError, NotBatchable, ParameterError, RunFailure
 from .results import Result
 from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, number_of_steps,
                        observed, recording_stride, run_record, summary_of, versions)
@@ -117,8 +117,8 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
     Raises
     ------
     ParameterError
-        For a name the FMUs do not have or a value they refuse, and for what the batched
-        engine cannot run yet (it names it).
+        For a name the FMUs do not have or a value they refuse; its subclass NotBatchable
+        for what the batched engine cannot run yet (it names it).
     """
     scenario = get_scenario(scenario)
     try:
@@ -137,10 +137,10 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
         raise ParameterError(f"a case of {scenario.name}: {e}") from None
     for side in (master, slave):
         if type(side.model) not in WRENCH_EQUATIONS or side.arm.n != 3:
-            raise ParameterError(f"the batched engine cannot run the {side.role} side's "
-                                 f"{type(side.model).__name__} on {side.arm.n} links yet")
+            raise NotBatchable(f"the batched engine cannot run the {side.role} side's "
+                               f"{type(side.model).__name__} on {side.arm.n} links yet")
     if master.features != slave.features:
-        raise ParameterError("the batched engine cannot run one side with the remedies and the other without")
+        raise NotBatchable("the batched engine cannot run one side with the remedies and the other without")
     return CasePhysics(master, config, slave, remedies, system, network, modes)
 
 

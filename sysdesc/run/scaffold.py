@@ -346,19 +346,29 @@ def channel_record(system: System, h: float) -> dict | None:
     engine ran; None for a system without a channel whose parameters can be read."""
     from dataclasses import asdict
 
-    from ..description.system import channel_config, remedies_of
+    from fmus.parameters import line_modes
+
+    from ..description.system import channel_config, effective_parameters, remedies_of
     try:
         config = channel_config(system.component("channel").parameters)
         remedies = remedies_of(system)
+        average, passive = line_modes(effective_parameters(system.component("channel")))
     except (KeyError, TypeError, ValueError):
         return None
     if not remedies:
-        return config.describe(h)
-    channel = ({"kind": "network", **asdict(remedies["network"])} if remedies["network"] is not None
-               else config.describe(h))
-    comp = remedies["drift_compensation"]
-    return {**channel, "wave_sampling": remedies["wave_sampling"], "coupling": remedies["coupling"],
-            "drift_compensation": asdict(comp) if comp is not None else None}
+        record = config.describe(h)
+        sides = {"wave_sampling": "end", "coupling": "wave"}
+    else:
+        channel = ({"kind": "network", **asdict(remedies["network"])} if remedies["network"] is not None
+                   else config.describe(h))
+        comp = remedies["drift_compensation"]
+        record = {**channel, "wave_sampling": remedies["wave_sampling"], "coupling": remedies["coupling"],
+                  "drift_compensation": asdict(comp) if comp is not None else None}
+        sides = record
+    # the channel's own modes, set apart from the sides': what its lines did
+    own = {"wave_sampling": "average" if average else "end", "coupling": "wave" if passive else "power"}
+    record.update({f"channel_{k}": v for k, v in own.items() if v != sides[k]})
+    return record
 
 
 def run_record(system: System, *, engine: str, algorithm: str, h: float,

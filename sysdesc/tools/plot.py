@@ -242,6 +242,10 @@ def _remedies_label(meta: dict) -> str:
         on.append("drift compensation")
     if ch.get("wave_sampling") == "average":
         on.append("average wave sampling")
+    if ch.get("channel_wave_sampling") == "average":
+        on.append("the channel averaging its packets (the sides sending end samples)")
+    if ch.get("channel_coupling") == "power":
+        on.append("the channel passing samples unscaled (power coupling in the channel only)")
     return "; " + ", ".join(on) if on else ""
 
 

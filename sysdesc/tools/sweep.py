@@ -48,7 +48,7 @@ import numpy as np
 
 from ..description.scenarios import SCENARIOS
 from ..description.system import DEFAULT_STEP_SIZE, check_parameter_name, check_start_value, teleop_system
-from ..errors import InputError, ParameterError, SpecError
+from ..errors import InputError, NotBatchable, ParameterError, SpecError
 from ..files import atomic_files, strict_json, writable_target
 
 ENGINES = ("fmu", "python", "batch")
@@ -495,7 +495,8 @@ def plan_tasks(cases: list, batch_size: int, workers: int) -> list:
     batches that run as one (the same step, stop time and output interval, substeps, kinds
     of model and remedies), of at most ``batch_size`` and of no more than an equal share of
     the batched cases per worker; a case the batched engine cannot run is handed to the FMU
-    engine, alone, and its row says so."""
+    engine, alone, and its row says so; a case no engine can run fails its row on the
+    batch engine, saying why."""
     from ..run.batch import batch_key, case_physics
     tasks, groups = [], {}
     for case in cases:
@@ -504,8 +505,13 @@ def plan_tasks(cases: list, batch_size: int, workers: int) -> list:
             continue
         try:
             physics = case_physics(case["scenario"], case["parameters"], case["step"])
-        except ParameterError as e:
+        except NotBatchable as e:
             tasks.append((run_case, {**case, "ran_on": "fmu", "handed_over": str(e)}))
+            continue
+        except ParameterError as e:
+            # what no engine runs (power coupling with drift compensation): its row fails
+            # here, saying why, as it would on any engine
+            tasks.append((run_case, {**case, "refused": str(e)}))
             continue
         # a task holds cases that run as one batch: the same step, stop time and output
         # interval, and the same substeps, kinds of model and remedies
@@ -519,6 +525,8 @@ def plan_tasks(cases: list, batch_size: int, workers: int) -> list:
 
 
 def _simulate_case(case, work):
+    if "refused" in case:
+        raise ParameterError(case["refused"])
     from ..run.engine import run_python
     options = dict(step_size=case["step"], stop_time=case["stop_time"], output_interval=case["output_interval"],
                    start_values=case["parameters"])
