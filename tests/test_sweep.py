@@ -460,3 +460,15 @@ def test_the_table_has_a_record_of_what_every_run_shared(tmp_path, capsys):
     assert main(["sweep-plot", str(out), "--x", "T", "--y", "b", "--metric", "pos_rmse"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "r.parquet.json: not the record of a sweep" in err
+
+
+def test_a_heat_map_of_too_many_values_a_side_is_refused_before_it_is_drawn(tmp_path, capsys):
+    """A list-mode sweep has a value of x and y per run: 3000 runs made a 3000 × 3000 map, a
+    minute and a gigabyte; it is refused with one line, and nothing is written."""
+    n = 201
+    pd.DataFrame({"id": [f"{i:016x}" for i in range(n)], "T": np.arange(n) * 1e-3, "b": np.arange(n) * 1.0,
+                  "pos_rmse": np.ones(n), "error": [""] * n}).to_csv(tmp_path / "t.csv", index=False)
+    assert main(["sweep-plot", str(tmp_path / "t.csv"), "--x", "T", "--y", "b", "--metric", "pos_rmse"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--x 'T' has 201 distinct values; a heat map draws at most 200" in err
+    assert not (tmp_path / "t-pos_rmse.png").exists()

@@ -801,10 +801,15 @@ def _client(scheduler, workers: int):
     # takes it, and closing the cluster ends them
     previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
     import logging
+    import warnings
     try:
-        # nor do they warn of each task an interrupt cancels: a failed run is its row's error
-        cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                               silence_logs=logging.ERROR)
+        # nor do they warn of each task an interrupt cancels: a failed run is its row's error;
+        # and the scheduler's HTTP server (no dashboard) takes another port than a busy 8787
+        # without saying so in four lines
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
+                                   silence_logs=logging.ERROR)
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
@@ -982,6 +987,9 @@ def sweep_plot(results, x, y, metric, out) -> Path:
     return save_figure(heat_map(results, x, y, metric), out)
 
 
+MAX_MAP_SIDE = 200                # distinct values of a heat map's axis
+
+
 def heat_map(results, x, y, metric):
     """The heat map of :func:`sweep_plot` as a matplotlib Figure.
 
@@ -1012,6 +1020,12 @@ def heat_map(results, x, y, metric):
         if str(name) not in numeric:
             raise SpecError(f"{results}: {option} {name!r} is not a column of numbers (those are: "
                             f"{', '.join(numeric) or 'none'})")
+    for option, name in (("--x", x), ("--y", y)):
+        distinct = table[name].nunique(dropna=False)
+        if distinct > MAX_MAP_SIDE:
+            # a map of more is unreadable, and its cells grow as the square
+            raise SpecError(f"{results}: {option} {name!r} has {distinct} distinct values; a heat map draws at "
+                            f"most {MAX_MAP_SIDE} a side (draw a part of the table, or round the values)")
     data = table.copy()
     boolean = metric in ("passive", "bounded") or data[metric].dtype == bool
     data[metric] = data[metric].astype(float)
