@@ -65,8 +65,10 @@ def is_current(out_dir: str | os.PathLike = DEFAULT_DIR) -> bool:
     out = Path(out_dir)
     try:
         info = json.loads((out / INFO).read_text())
-    except (OSError, ValueError):
+    except (OSError, ValueError, RecursionError):
         return False
+    if not isinstance(info, dict) or not isinstance(info.get("sha256") or {}, dict):
+        return False                     # not what a build writes: build again
     paths = fmu_paths(out)
     # the FMUs' own digests too: a file damaged or replaced since the build is not current
     files = info.get("sha256") or {}

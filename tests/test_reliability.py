@@ -552,14 +552,15 @@ def test_a_sweep_resumes_over_unreadable_rows(tmp_path, capsys, monkeypatch):
 @pytest.mark.slow
 def test_a_sweep_resumes_over_a_row_of_the_wrong_kinds(tmp_path, capsys, monkeypatch):
     """A row file edited by hand whose metric is text (or a number beyond 64 bits) would stop
-    the Parquet table being written, at every attempt: it is taken as unreadable, named, and
-    its run done again."""
+    the Parquet table being written, at every attempt, and one nested beyond the JSON
+    parser's recursion stopped the sweep: each is taken as unreadable, named, and its run
+    done again."""
     import json
 
     import pandas as pd
     monkeypatch.chdir(tmp_path)
     (tmp_path / "s.toml").write_text('scenario = "bolt"\nengine = "python"\nstop_time = 0.2\n'
-                                     '[grid]\ndelay = [0.05, 0.1]\n')
+                                     '[grid]\ndelay = [0.05, 0.1, 0.15]\n')
     assert main(["sweep", "s.toml", "--out", "r.parquet", "--workers", "1"]) == 0
     first = pd.read_parquet("r.parquet").set_index("id")
     parts = tmp_path / "r.parquet.parts"
@@ -567,11 +568,12 @@ def test_a_sweep_resumes_over_a_row_of_the_wrong_kinds(tmp_path, capsys, monkeyp
     ids = list(first.index)
     (parts / f"{ids[0]}.json").write_text(json.dumps({"id": ids[0], "delay": 0.05, "pos_rmse": "small", "error": ""}))
     (parts / f"{ids[1]}.json").write_text(json.dumps({"id": ids[1], "delay": 0.1, "pos_rmse": 10**20, "error": ""}))
+    (parts / f"{ids[2]}.json").write_text("[" * 100000 + "]" * 100000)      # beyond the parser's recursion
     (tmp_path / "r.parquet").unlink()
     capsys.readouterr()
     assert main(["sweep", "s.toml", "--out", "r.parquet", "--workers", "1"]) == 0
     err = capsys.readouterr().err
-    assert "unreadable" in err and ids[0] in err and ids[1] in err
+    assert "unreadable" in err and ids[0] in err and ids[1] in err and ids[2] in err
     again = pd.read_parquet("r.parquet").set_index("id")
     assert again.loc[ids, "pos_rmse"].tolist() == first.loc[ids, "pos_rmse"].tolist()
     assert not parts.exists()
@@ -628,3 +630,19 @@ def test_a_full_disk_names_the_file_an_atomic_write_was_for(tmp_path):
             raise OSError(errno.ENOSPC, "No space left on device")
     assert e.value.errno == errno.ENOSPC and e.value.filename == str(tmp_path / "row.json")
     assert list(tmp_path.iterdir()) == []
+
+
+def test_json_nested_beyond_the_parser_is_refused_or_rebuilt_not_a_crash(tmp_path, capsys):
+    """A sidecar nested too deeply is refused with one line naming it (exit 2, not a
+    RecursionError's exit 1); a build-info.json that is JSON but no build's record (a list,
+    or too deep) makes the cache stale, to be built again, instead of failing every run."""
+    import sysdesc
+    from fmus.build import INFO, is_current
+    path = sysdesc.write_result(tmp_path / "o.csv", sysdesc.run_python("obstacle", stop_time=0.05))
+    (tmp_path / "o.json").write_text("[" * 100000 + "]" * 100000)
+    assert main(["plot", str(path)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "o.json: not a JSON file of metadata (nested too deeply)" in err
+    for text in ("[1]", "[" * 100000 + "]" * 100000, '{"digest": "x", "sha256": [1]}'):
+        (tmp_path / INFO).write_text(text)
+        assert is_current(tmp_path) is False

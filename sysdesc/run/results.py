@@ -165,6 +165,8 @@ def read_sidecar(path: str | os.PathLike) -> dict:
         meta = json.loads(side.read_text())
     except (OSError, UnicodeDecodeError, ValueError) as e:
         raise InputError(f"{side}: not a JSON file of metadata ({e})") from None
+    except RecursionError:
+        raise InputError(f"{side}: not a JSON file of metadata (nested too deeply)") from None
     if not isinstance(meta, dict):
         raise InputError(f"{side}: not a JSON object of metadata, but a {type(meta).__name__}")
     return meta

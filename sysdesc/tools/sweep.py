@@ -557,7 +557,7 @@ def _read_parts(parts: Path) -> tuple[list, list]:
             if not isinstance(row, dict) or row.get("id") != p.stem or not _row_fields_fit(row):
                 raise ValueError("not a row of this sweep")
             rows.append(row)
-        except (OSError, ValueError):
+        except (OSError, ValueError, RecursionError):
             bad.append(p)
     return rows, bad
 
@@ -968,7 +968,7 @@ def _shared_settings(results) -> str:
         record = json.loads(path.read_text())
         fixed, stop = record["set"], float(record["stop_time"])
         text = ", ".join(f"{k} = {v:g}" if _is_number(v) else f"{k} = {v!r}" for k, v in fixed.items())
-    except (OSError, ValueError, KeyError, TypeError, AttributeError):
+    except (OSError, ValueError, KeyError, TypeError, AttributeError, RecursionError):
         raise SpecError(f"{path}: not the record of a sweep (remove it to draw {Path(results).name} without it)") from None
     return f"{stop:g} s runs" + (f", {text}" if text else "")
 
