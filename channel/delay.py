@@ -23,6 +23,14 @@ def check_table_rows(n: int, what: str) -> None:
         raise ValueError(f"{what} has more than {MAX_TABLE_ROWS} rows, the limit")
 
 
+def table_problem(path, error: Exception) -> str:
+    """The one line that says why ``path`` is no CSV table of numbers: not UTF-8 text, or a
+    field beyond the csv module's limit (a line of megabytes), naming the file."""
+    if isinstance(error, UnicodeDecodeError):
+        return f"{path}: not a text file in UTF-8 (byte {error.object[error.start]:#04x} at {error.start})"
+    return f"{path}: not a CSV table ({error})"
+
+
 def is_header(cells) -> bool:
     """Whether a table's first row is a header: none of its cells is a number (a row that
     is partly numbers is a malformed row, not a header)."""

@@ -20,7 +20,7 @@ import csv
 import math
 import random
 
-from .delay import ConstantDelay, check_table_rows, is_header
+from .delay import ConstantDelay, check_table_rows, is_header, table_problem
 
 
 def random_stream(seed) -> random.Random:
@@ -209,6 +209,16 @@ def read_delay_trace(path) -> TraceDelay:
         One line naming the file and line: a malformed number, a negative or decreasing
         send time, a negative or infinite delay, or no rows at all.
     """
+    try:
+        times, delays = _trace_rows(path)
+    except (UnicodeDecodeError, csv.Error) as e:
+        raise ValueError(table_problem(path, e)) from None
+    if not times:
+        raise ValueError(f"{path}: no (send_time, delay) rows")
+    return TraceDelay(times, delays, source=str(path))
+
+
+def _trace_rows(path):
     times, delays = [], []
     first = True                                        # the first row that is neither blank nor comment
     with open(path, newline="", encoding="utf-8-sig") as f:   # a byte-order mark is no part of a cell
@@ -239,9 +249,7 @@ def read_delay_trace(path) -> TraceDelay:
                 raise ValueError(f"{where}: delay {d!r} must be finite and ≥ 0 (empty or NaN: lost)")
             times.append(t)
             delays.append(None if math.isnan(d) else d)
-    if not times:
-        raise ValueError(f"{path}: no (send_time, delay) rows")
-    return TraceDelay(times, delays, source=str(path))
+    return times, delays
 
 
 class BernoulliLoss:

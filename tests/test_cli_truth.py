@@ -158,10 +158,16 @@ def test_network_options_run_what_the_library_runs(capsys, tmp_path):
     (["--trace", "unsorted.csv"], "unsorted.csv:3"),
     (["--trace", "negative.csv"], "negative.csv:1: send time -0.001 must be finite and ≥ 0"),
     (["--loss", "0.1", "--gilbert-elliott", "0.1", "0.2", "0", "1"], "give one"),
+    # a line beyond the csv module's field limit, and bytes that are no UTF-8: exit 1 before
+    (["--trace", "long.csv"], "long.csv: not a CSV table (field larger than field limit"),
+    (["--trace", "binary.csv"], "binary.csv: not a text file in UTF-8 (byte 0xa5 at 0)"),
+    (["--delay-profile", "binary.csv"], "binary.csv: not a text file in UTF-8 (byte 0xa5 at 0)"),
 ])
 def test_bad_network_options(argv, words, capsys, tmp_path):
     (tmp_path / "unsorted.csv").write_text("0,0.1\n0.002,0.1\n0.001,0.1\n")
     (tmp_path / "negative.csv").write_text("-0.001,0.1\n0.002,0.1\n")
+    (tmp_path / "long.csv").write_text("0," + "1" * 200_000 + "\n")
+    (tmp_path / "binary.csv").write_bytes(bytes([0xa5, 0x10, 0x00]) * 10)
     code, _, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.1", *argv], capsys)
     assert code == 2 and err.count("\n") == 1 and words in err, err
     assert not (tmp_path / "free_space.csv").exists()

@@ -519,7 +519,7 @@ def read_delay_profile(path: str | os.PathLike) -> tuple:
     import csv
 
     from channel import ProfileDelay
-    from channel.delay import check_table_rows, is_header
+    from channel.delay import check_table_rows, is_header, table_problem
     p = input_file(path)
     rows = []
     try:
@@ -542,7 +542,7 @@ def read_delay_profile(path: str | os.PathLike) -> tuple:
                     raise InputError(str(e)) from None
                 rows.append((t, d))
     except (UnicodeDecodeError, csv.Error) as e:
-        raise InputError(f"{p}: not a CSV text file ({type(e).__name__})") from None
+        raise InputError(table_problem(p, e)) from None
     if not rows:
         raise InputError(f"{p} holds no (time, delay) rows")
     try:
