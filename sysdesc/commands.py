@@ -504,6 +504,11 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     _check_channel_options(args)
     system = teleop_system(args.scenario, _fmus(args)[0], None if "network" in remedies else config,
                            {**_channel_start_values(config, args), **_start_values(args.set)}, **remedies)
+    from .description.system import check_step
+    try:
+        check_step(system, args.step or DEFAULT_STEP)      # an archive `teleop run` would refuse is not written
+    except errors.InputError as e:
+        raise UsageError(str(e)) from None
     write_ssp(system, out, step=args.step or DEFAULT_STEP)
     _report(f"wrote {out}: {args.scenario}, {len(system.components)} components, "
           f"{len(system.connections)} connections, parameters bound")

@@ -68,6 +68,9 @@ CONFLICTS = [
     (["run", "free_space", "--fmu-dir", "nowhere"], "does not exist"),
     (["run", "free_space", "--step", "1e-9", "--stop-time", "1"], "more than the limit"),
     (["compare", "a.csv", "a.csv", "--tolerance", "nothing=1"], "not a column"),
+    # an archive that `teleop run` would refuse is not written
+    (["ssp", "obstacle", "--out", "o.ssp", "--step", "1e308"], "needs inf RK4 substeps"),
+    (["ssp", "obstacle", "--out", "o.ssp", "--set", "master.max_internal_step=1e-300"], "needs 1e+297 RK4 substeps"),
     # the last of two would win, silently
     (["run", "free_space", "--set", "slave.b=5", "--set", "slave.b=6"], "--set slave.b is given twice (5 and 6)"),
     (["compare", "a.csv", "a.csv", "--tolerance", "1e-3", "--tolerance", "1e-4"], "for every column is given twice"),
