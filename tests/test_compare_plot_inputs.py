@@ -34,6 +34,22 @@ def one_error_line(err):
     return lines[0]
 
 
+@pytest.mark.parametrize("text, words", [
+    ("", "not a result CSV (it is empty: no header, no rows)"),
+    ('"time","x"\n0.0,1.0\n1.0\n', "not a result CSV (line 3 has 1 fields and the header 2)"),
+    ('\ufeff"time","x"\n0.0,1.0\n1.0,2.0\n', "(a byte-order mark before it), not time"),
+    ('"t","x"\n0.0,1.0\n1.0,2.0\n', "its first column is 't', not time"),
+])
+def test_a_csv_that_is_no_table_says_why_not_which_exception(tmp_path, capsys, text, words):
+    """An empty file read as 'IndexError: list index out of range', a ragged row as a tuple
+    of the wrong length: the line says what is wrong with the file."""
+    path = tmp_path / "r.csv"
+    path.write_text(text, encoding="utf-8")
+    for command in (["compare", path, path], ["plot", path]):
+        code, _, err = run(command, capsys)
+        assert code == 2 and words in one_error_line(err) and "Error" not in err.replace("teleop: error:", "")
+
+
 # -- compare: the band ------------------------------------------------------------------------
 
 # A peak 10 ms wide at t = 50 s in a 100 s reference. fmpy's band has 1000 points over the

@@ -94,9 +94,11 @@ def read_table(path: str | os.PathLike) -> np.ndarray:
     try:
         data = read_csv(path)
     except Exception as e:
-        raise CompareError(f"{path}: not a result CSV ({type(e).__name__}: {e})") from None
+        raise CompareError(f"{path}: not a result CSV ({_shape_problem(path) or f'{type(e).__name__}: {e}'})") from None
     if data.dtype.names is None or data.dtype.names[0] != "time":
-        raise CompareError(f"{path}: not a result CSV (time first, at least two rows)")
+        first = repr(data.dtype.names[0]) if data.dtype.names else "none"
+        bom = " (a byte-order mark before it)" if data.dtype.names and data.dtype.names[0].startswith("\ufeff") else ""
+        raise CompareError(f"{path}: not a result CSV: its first column is {first}{bom}, not time")
     if data.size < 2:
         raise CompareError(f"{path}: {data.size} row{'s' * (data.size != 1)} (a run of no step?): a comparison or "
                            "a figure needs at least two")
@@ -107,6 +109,24 @@ def read_table(path: str | os.PathLike) -> np.ndarray:
     if back.size:
         raise CompareError(f"{path}: time goes backwards at row {back[0] + 2} ({t[back[0]]:g} s, then {t[back[0] + 1]:g} s)")
     return data
+
+
+def _shape_problem(path) -> str | None:
+    """Why a CSV fmpy could not read has no table's shape (read again only on that failure):
+    empty, or a row of another number of fields than the header's; None otherwise."""
+    import csv
+    try:
+        with open(path, newline="", encoding="utf-8", errors="replace") as f:
+            rows = csv.reader(f)
+            header = next(rows, None)
+            if not header:
+                return "it is empty: no header, no rows"
+            for n, row in enumerate(rows, start=2):
+                if len(row) != len(header):
+                    return f"line {n} has {len(row)} fields and the header {len(header)}"
+    except (OSError, csv.Error):
+        return None
+    return None
 
 
 def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, columns: list[str] | None = None,
