@@ -445,8 +445,13 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif ssp_path is not None:
         from . import Package
         with Package(ssp_path) as pkg:
-            result = simulate(pkg.system, step_size=args.step or pkg.step or DEFAULT_STEP,
-                              meta={"source": str(ssp_path)}, **options)
+            try:
+                result = simulate(pkg.system, step_size=args.step or pkg.step or DEFAULT_STEP,
+                                  meta={"source": str(ssp_path)}, **options)
+            except (errors.ParameterError, errors.SystemDescriptionError) as e:
+                # what the archive describes: the line names it, as its reading's errors do
+                text = str(e)
+                raise type(e)(text if text.startswith(str(ssp_path)) else f"{ssp_path}: {text}") from None
         label = ssp_path.name
     else:
         from . import teleop_system

@@ -247,6 +247,7 @@ def test_bad_archive(obstacle_ssp, tmp_path, monkeypatch, capsys, kind, words):
     code, _, err = run(["run", str(path)], capsys)
     assert code == 2, err
     assert err.count("\n") == 1 and err.startswith("teleop: error:") and words in err, err
+    assert f"teleop: error: {path}" in err                        # the line names the archive
     assert "Traceback" not in err
     assert list(work.iterdir()) == []
     assert not (tmp_path / "escaped.txt").exists() and not (work.parent.parent.parent / "escaped.txt").exists()
