@@ -522,6 +522,8 @@ def cmd_ssp(args: argparse.Namespace) -> int:
 
 def cmd_build(args: argparse.Namespace) -> int:
     from fmus.build import DEFAULT_DIR, build_fmus, is_current
+    if args.out == "":
+        raise UsageError("--out '' names no folder")
     out = Path(args.out) if args.out else DEFAULT_DIR
     parent = out.parent if str(out.parent) else Path(".")
     if args.out and not parent.is_dir():
@@ -529,7 +531,10 @@ def cmd_build(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out: {str(out)!r} is a file, not a folder")
     current = not args.force and is_current(out)
-    paths = build_fmus(out, force=args.force)
+    try:
+        paths = build_fmus(out, force=args.force)
+    except OSError as e:            # a read-only file system, a folder that cannot hold files
+        raise UsageError(f"--out: {str(out)!r} cannot be written ({e.strerror or e})") from None
     _report(("up to date: " if current else "built: ") + ", ".join(str(p) for p in paths.values()))
     return 0
 

@@ -71,6 +71,7 @@ CONFLICTS = [
     # an archive that `teleop run` would refuse is not written
     (["ssp", "obstacle", "--out", "o.ssp", "--step", "1e308"], "needs inf RK4 substeps"),
     (["ssp", "obstacle", "--out", "o.ssp", "--set", "master.max_internal_step=1e-300"], "needs 1e+297 RK4 substeps"),
+    (["build", "--out", ""], "--out '' names no folder"),
     # the last of two would win, silently
     (["run", "free_space", "--set", "slave.b=5", "--set", "slave.b=6"], "--set slave.b is given twice (5 and 6)"),
     (["compare", "a.csv", "a.csv", "--tolerance", "1e-3", "--tolerance", "1e-4"], "for every column is given twice"),
@@ -246,3 +247,11 @@ def test_the_output_never_replaces_an_input(option, name, out, capsys, tmp_path)
 def test_an_empty_out_is_refused_not_taken_for_the_default(capsys, tmp_path):
     code, _, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--out", ""], capsys)
     assert code == 2 and "--out '' names no file" in err and not (tmp_path / "free_space.csv").exists()
+
+
+
+@pytest.mark.skipif(not __import__("pathlib").Path("/proc/self").is_dir(), reason="needs Linux's /proc")
+def test_build_into_a_folder_that_cannot_be_written_is_refused_with_one_line(capsys):
+    """/proc takes no new folder: the build says so with exit 2, as run, ssp and plot do."""
+    code, _, err = run(["build", "--out", "/proc/fmus"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "'/proc/fmus' cannot be written" in err
