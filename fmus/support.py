@@ -354,6 +354,7 @@ class TeleopSlave(Fmi2Slave):
         listed with an empty dependency list, and an importer sees no algebraic loop.
         """
         root = super().to_xml(model_options)
+        _name_the_build(root)
         if self._units:
             units = Element("UnitDefinitions")
             for name in sorted(set(self._units.values())):
@@ -549,6 +550,19 @@ class TeleopSlave(Fmi2Slave):
 
     def _build(self, h):
         raise NotImplementedError
+
+
+def _name_the_build(root) -> None:
+    """The FMU's version is the project's, and the tool that made it this project on PythonFMU
+    (whose description it rewrites: units, ranges, initial values, ModelStructure). Read at
+    build time, where the project is installed; left as PythonFMU wrote it elsewhere."""
+    from importlib.metadata import PackageNotFoundError, version
+    try:
+        ours = version("ipc-teleop")
+    except PackageNotFoundError:
+        return
+    root.set("version", ours)
+    root.set("generationTool", f"ipc-teleop {ours} ({root.get('generationTool')})")
 
 
 # The drift compensation's payload (Side.payload()) as seven Reals, send time, node pose and

@@ -448,3 +448,15 @@ def test_process_exit_reads_no_freed_memory_in_pythonfmu(fmus):
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert "ERROR SUMMARY" in proc.stderr                    # valgrind did run
     assert "finalizePythonInterpreter" not in proc.stderr, proc.stderr[-3000:]
+
+
+def test_each_fmu_names_the_project_version_that_made_it(fmus):
+    """The modelDescription carries the project's version (pyproject's), and says that this
+    project made it on PythonFMU, whose description it rewrites."""
+    import tomllib
+    from pathlib import Path
+    declared = tomllib.loads((Path(__file__).parents[1] / "pyproject.toml").read_text())["project"]["version"]
+    for path in fmus.values():
+        root = ElementTree.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
+        assert root.get("version") == declared
+        assert root.get("generationTool").startswith(f"ipc-teleop {declared} (PythonFMU ")
