@@ -183,6 +183,7 @@ def test_obstacle_draws_the_penetration_and_bolt_its_force_and_centre(runs):
     force = lines_by_label(panel(bolt, "force the bolt holds"))
     np.testing.assert_array_equal(force["bolt fx"].get_ydata(), runs["bolt"]["slave.env_fx"])
     assert "bolt centre, x = 1 m" in lines_by_label(panel(bolt, "position along x"))
+    assert "master, 0.2 s later" in lines_by_label(panel(bolt, "position along x"))     # as every position panel
     assert "Fig. 4" not in " ".join(titles(bolt))
     assert panel(sysdesc.plot_result(runs["handle"]), "orientation")
 

@@ -328,7 +328,7 @@ def _penetration(a, r):
 
 def _bolt_position(a, r):
     """Where the bolt holds the slave: its position against the bolt's centre, and the master's."""
-    _pair(a, r, "ee_x", "end-effector x [m]", "position along x (the bolt holds the slave)")
+    _pair(a, r, "ee_x", "end-effector x [m]", "position along x (the bolt holds the slave)", delayed=True)
     cx = _slave_parameter(r, "bolt_cx", Bolt().cx)
     a.axhline(cx, color="grey", lw=1.0, label=f"bolt centre, x = {cx:g} m")
     a.legend(fontsize=8)
