@@ -211,3 +211,15 @@ def test_the_library_imports_no_scipy():
     """scipy is a test dependency only: `pip install .` has none, and `teleop` must run there."""
     code = "import sys, sysdesc, sysdesc.cli, sysdesc.tools.compare, sysdesc.tools.plot; print('scipy' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "False"
+
+
+def test_a_result_too_large_to_read_whole_is_refused_before_it_is_read(tmp_path, capsys, monkeypatch):
+    """compare and plot read a CSV whole, at about five times its size: beyond the bound they
+    say so in one line instead of running the machine out of memory."""
+    from sysdesc.tools import compare as module
+    path = write_csv(tmp_path / "r.csv", [(0.0, 1.0, 1.0), (1.0, 2.0, 2.0)], NAMES)
+    monkeypatch.setattr(module, "MAX_TABLE_BYTES", path.stat().st_size - 1)
+    monkeypatch.setattr(module, "read_csv", lambda p: pytest.fail("read"))
+    for command in (["compare", path, path], ["plot", path]):
+        code, _, err = run(command, capsys)
+        assert code == 2 and "compare and plot read results of up to" in one_error_line(err)

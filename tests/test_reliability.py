@@ -646,3 +646,21 @@ def test_json_nested_beyond_the_parser_is_refused_or_rebuilt_not_a_crash(tmp_pat
     for text in ("[1]", "[" * 100000 + "]" * 100000, '{"digest": "x", "sha256": [1]}'):
         (tmp_path / INFO).write_text(text)
         assert is_current(tmp_path) is False
+
+
+def test_a_run_whose_csv_could_not_fit_on_its_disk_is_refused_before_it_starts(tmp_path, monkeypatch):
+    """10 bytes a value is less than any CSV row of this project takes: a disk with less free
+    than that for the rows refuses the run at once, instead of hours later when full."""
+    import collections
+    import shutil
+
+    import sysdesc
+    usage = collections.namedtuple("usage", "total used free")
+    rows, columns = 6002, 24               # 6 s at 1 ms, t = 0 and the stop: at most one more than the steps
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 0, rows * columns * 10 - 1))
+    with pytest.raises(sysdesc.InputError, match="6e\\+03 rows of 24 columns would take at least 0.0 GiB"):
+        sysdesc.run_python("free_space", out=tmp_path / "r.csv")
+    assert list(tmp_path.iterdir()) == []
+    monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 0, rows * columns * 10))
+    sysdesc.run_python("free_space", out=tmp_path / "r.csv")                      # room: it runs
+    assert (tmp_path / "r.csv").stat().st_size >= rows * columns * 10          # 10 bytes a value: a lower bound

@@ -11,6 +11,7 @@ import signal
 import sys
 import threading
 import time as _time
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 from channel import STEP_TOLERANCE, delay_steps, whole_steps
@@ -82,6 +83,24 @@ def recording_stride(output_interval: float | None, h: float) -> int:
         raise InputError(f"output interval {interval:g} s is not a whole number of steps of {h:g} s; "
                          f"the nearest that are: {nearest}")
     return steps
+
+
+BYTES_PER_VALUE = 10           # a value of a result CSV as written, at the least (measured: 12)
+
+
+def _check_room(out: Path, rows: int, columns: int) -> None:
+    """Refuse, before it starts, a run whose CSV could not fit on the disk that would hold
+    it (hours of steps recorded at every one): it would fail when the disk is full."""
+    import shutil
+    try:
+        free = shutil.disk_usage(out.parent if str(out.parent) else ".").free
+    except OSError:
+        return                        # the write itself will say what is wrong with the folder
+    need = rows * columns * BYTES_PER_VALUE
+    if need > free:
+        raise InputError(f"{rows:.3g} rows of {columns} columns would take at least {need / 2**30:.1f} GiB, and "
+                         f"{out.parent or '.'} has {free / 2**30:.1f} GiB free: record less often (output_interval) "
+                         "or run less long")
 
 
 def versions(fmi: bool = True) -> dict:
@@ -280,6 +299,8 @@ class RunScaffold:
             raise InputError(f"{rows:.3g} rows of {len(self.names)} columns would take "
                              f"{rows * len(self.names) * 8 / 2**30:.1f} GiB of memory: stream them to a file "
                              "(out=) or record less often (output_interval=)")
+        if out is not None:
+            _check_room(Path(out), rows, len(self.names))
         self.sink = ResultFile(out, self.names) if out is not None else None
         self.recorder = Recorder(self.names, rows, self.sink, summarise=DELAY_COLUMNS)
         self.record = self.recorder.add

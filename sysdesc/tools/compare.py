@@ -67,6 +67,9 @@ class Comparison:
         return format_table(self)
 
 
+MAX_TABLE_BYTES = 1 << 30         # a result CSV read whole: about 5 GiB of memory
+
+
 def read_table(path: str | os.PathLike) -> np.ndarray:
     """Read a result CSV as a structured array, refusing what cannot be compared or drawn.
 
@@ -91,6 +94,11 @@ def read_table(path: str | os.PathLike) -> np.ndarray:
         input_file(path)
     except InputError as e:
         raise CompareError(str(e)) from None
+    size = os.path.getsize(path)
+    if size > MAX_TABLE_BYTES:
+        # read whole, a CSV takes about five times its size in memory
+        raise CompareError(f"{path}: {size / 2**30:.1f} GiB; compare and plot read results of up to "
+                           f"{MAX_TABLE_BYTES >> 30} GiB (millions of rows): record less often (--output-interval)")
     try:
         data = read_csv(path)
     except Exception as e:
