@@ -72,6 +72,9 @@ CONFLICTS = [
     (["ssp", "obstacle", "--out", "o.ssp", "--step", "1e308"], "needs inf RK4 substeps"),
     (["ssp", "obstacle", "--out", "o.ssp", "--set", "master.max_internal_step=1e-300"], "needs 1e+297 RK4 substeps"),
     (["build", "--out", ""], "--out '' names no folder"),
+    (["run", "free_space", "--max-steps", "0"], "must be a positive whole number, not 0"),
+    # the count, not the 2⁶³ it stops counting at
+    (["run", "free_space", "--step", "1e-300", "--stop-time", "1"], "1e+300 steps of 1e-300 s"),
     # the last of two would win, silently
     (["run", "free_space", "--set", "slave.b=5", "--set", "slave.b=6"], "--set slave.b is given twice (5 and 6)"),
     (["compare", "a.csv", "a.csv", "--tolerance", "1e-3", "--tolerance", "1e-4"], "for every column is given twice"),

@@ -63,6 +63,13 @@ def number_of_steps(span: float, h: float) -> int:
     return max(1 if span > 0.0 else 0, math.ceil(ratio - STEP_TOLERANCE))
 
 
+def check_max_steps(max_steps) -> None:
+    """InputError unless the limit on a run's steps is a positive whole number."""
+    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+        raise InputError(f"the limit on steps (max_steps, --max-steps) must be a positive whole number, "
+                         f"not {max_steps!r}")
+
+
 def recording_stride(output_interval: float | None, h: float) -> int:
     """Steps between recorded rows: ``output_interval`` [s] in whole steps of h [s] (every
     step when None).
@@ -282,8 +289,11 @@ class RunScaffold:
         if stop < self.t0:
             raise InputError(f"stop time {stop:g} s is before the start time {self.t0:g} s")
         self.n = number_of_steps(stop - self.t0, self.h)
+        check_max_steps(max_steps)
         if self.n > max_steps:
-            raise InputError(f"{self.n:.3g} steps of {self.h:g} s to reach {stop:g} s: more than the limit of "
+            # the count as the ratio: number_of_steps stops counting at 2⁶³
+            raise InputError(f"{(stop - self.t0) / self.h:.3g} steps of {self.h:g} s to reach {stop:g} s: "
+                             f"more than the limit of "
                              f"{max_steps:.3g} (raise it with max_steps, or --max-steps)")
         self.every = recording_stride(output_interval, self.h)
         self.names = tuple(names)
