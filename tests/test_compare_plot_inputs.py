@@ -223,3 +223,19 @@ def test_a_result_too_large_to_read_whole_is_refused_before_it_is_read(tmp_path,
     for command in (["compare", path, path], ["plot", path]):
         code, _, err = run(command, capsys)
         assert code == 2 and "compare and plot read results of up to" in one_error_line(err)
+
+
+def test_a_heat_map_of_values_near_the_largest_double_draws_quietly_or_is_refused(tmp_path, capsys):
+    """Values of ±1e308 made the colour scale's span overflow (exit 1, 'Axis limits cannot be
+    NaN or Inf', after six warnings); one value of 1e308 drew with six warnings. The first
+    is refused in one line, the second drawn without a word."""
+    ids = [f"{i:016x}" for i in range(4)]
+    for name, values in (("both", [1e308, -1e308, 1.0, 2.0]), ("one", [1e308, 0.0, 1.0, 2.0])):
+        pd.DataFrame({"id": ids, "T": [0, 0, 1, 1], "b": [0, 1, 0, 1], "pos_rmse": values,
+                      "error": [""] * 4}).to_csv(tmp_path / f"{name}.csv", index=False)
+    code, _, err = run(["sweep-plot", tmp_path / "both.csv", "--x", "T", "--y", "b", "--metric", "pos_rmse"], capsys)
+    assert code == 2 and "spans -1e+308 to 1e+308" in one_error_line(err)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        code, _, err = run(["sweep-plot", tmp_path / "one.csv", "--x", "T", "--y", "b", "--metric", "pos_rmse"], capsys)
+    assert code == 0 and err == ""

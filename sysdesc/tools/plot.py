@@ -26,6 +26,7 @@ the handle where they were not. So is a task, named there, whose columns the CSV
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
 import numbers
@@ -459,12 +460,23 @@ NEEDS = {
 }
 
 
+@contextlib.contextmanager
+def quiet_drawing():
+    """Silence what matplotlib says on the way that is not about the result: a legend placed
+    among millions of points, scales and ticks of values near the largest double."""
+    import warnings
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Creating legend with loc", category=UserWarning)
+        warnings.filterwarnings("ignore", category=RuntimeWarning, module="matplotlib")
+        yield
+
+
 def save_figure(fig: object, out_path: str | os.PathLike) -> Path:
     """Write a matplotlib figure as PNG, atomically, and close it."""
     import matplotlib.pyplot as plt
     out = Path(out_path)
     try:
-        with atomic_files(out) as (tmp,):
+        with atomic_files(out) as (tmp,), quiet_drawing():
             fig.savefig(tmp, dpi=DPI, format="png")
     finally:
         plt.close(fig)

@@ -983,8 +983,10 @@ def sweep_plot(results, x, y, metric, out) -> Path:
         For a file that is not a sweep table, the same parameter for x and y, or a column
         the table does not have or that does not hold numbers (true/false counts as 1/0).
     """
-    from .plot import save_figure
-    return save_figure(heat_map(results, x, y, metric), out)
+    from .plot import quiet_drawing, save_figure
+    with quiet_drawing():
+        fig = heat_map(results, x, y, metric)
+    return save_figure(fig, out)
 
 
 MAX_MAP_SIDE = 200                # distinct values of a heat map's axis
@@ -1034,6 +1036,12 @@ def heat_map(results, x, y, metric):
     if not np.isfinite(values.astype(float)).any():
         raise SpecError(f"{results}: no run has a value of {metric!r} (failed runs, or a metric these runs do not "
                         "have, such as a network's count without a network)")
+    shown = values[np.isfinite(values.astype(float))].astype(float)
+    with np.errstate(over="ignore"):
+        span = shown.max() - shown.min()
+    if not np.isfinite(span):
+        raise SpecError(f"{results}: {metric!r} spans {shown.min():g} to {shown.max():g}, more than a colour "
+                        "scale can (the span overflows a double)")
     # the cells average over every other parameter the sweep varies: say which
     others = [str(c) for c in data.columns if c not in (x, y) and c not in RESERVED
               and data[c].nunique(dropna=False) > 1]
