@@ -157,6 +157,11 @@ def test_plot_refuses_what_compare_refuses(tmp_path, capsys, rows, words):
     ('{"parameters": {"slave": {"handle_r": 0}}}', "handle_r must be a positive number"),
     ('{"scenario": "handle"}', "no column 'master.ee_y', which the handle figure needs (scenario 'handle'"),
     ('{"parameters": {"slave": {"environment_model": 1}}}', "the obstacle figure needs"),
+    # no environment model: it was drawn as free space
+    ('{"parameters": {"slave": {"environment_model": 9}}}', "environment_model must be one of 0, 1, 2, 3, not 9"),
+    ('{"parameters": {"slave": {"environment_model": -1.5}}}', "must be one of 0, 1, 2, 3, not -1.5"),
+    # another run's sidecar, beside this CSV
+    ('{"rows": 1001}', "r.json says 1001 rows and"),
 ])
 def test_plot_refuses_a_sidecar_it_cannot_use_naming_file_and_field(tmp_path, capsys, sidecar, words):
     path = write_csv(tmp_path / "r.csv", GOOD, NAMES)

@@ -19,7 +19,8 @@ than two rows, a time that is not finite or goes backwards). What the figure tak
 JSON sidecar — ``scenario``, ``system``, ``engine``, ``channel.kind`` and ``channel.delay``,
 and the slave's ``environment_model``, ``wall_x``, ``handle_cx``, ``handle_cy`` and
 ``handle_r`` — must be what a run writes there. A sidecar that is not a JSON object, or one of
-those fields that is not of its kind, is refused with one line naming the file and the field,
+those fields that is not of its kind (an ``environment_model`` no environment has; a
+``rows`` that is not the CSV's: another run's sidecar), is refused with one line naming the file and the field,
 rather than skipped: drawn without it, the figure would be of another task, or put the wall or
 the handle where they were not. So is a task, named there, whose columns the CSV does not have.
 """
@@ -161,7 +162,15 @@ def _check(r: Result) -> None:
     if not end_to_end.get("varying"):
         number("end_to_end_delay.to_slave_seconds", end_to_end.get("to_slave_seconds"))
     slave = mapping("parameters.slave", mapping("parameters", r.meta.get("parameters")).get("slave"))
-    number("parameters.slave.environment_model", slave.get("environment_model"))
+    if slave.get("environment_model") not in (None, *range(len(ENVIRONMENTS) + 1)) or \
+            isinstance(slave.get("environment_model"), bool):
+        refuse("parameters.slave.environment_model", slave["environment_model"],
+               f"one of {', '.join(map(str, range(len(ENVIRONMENTS) + 1)))}")
+    rows = r.meta.get("rows")
+    if isinstance(rows, int) and not isinstance(rows, bool) and r.path and rows != len(r["time"]):
+        # another run's sidecar: drawn with it, the figure would be of the wrong task or delay
+        raise InputError(f"{where} says {rows} rows and {r.path} has {len(r['time'])}: it is not this "
+                         "result's sidecar")
     for name in ("wall_x", "bolt_cx", "handle_cx", "handle_cy"):
         number(f"parameters.slave.{name}", slave.get(name))
     number("parameters.slave.handle_r", slave.get("handle_r"), positive=True)
