@@ -106,3 +106,17 @@ def test_row_files_are_written_without_listing_the_rows_folder(tmp_path, monkeyp
     run_sweep(s, tmp_path / "r.csv", workers=1, progress=False)
     assert looked == ["r.csv.json", "r.csv"]
     assert len(pd.read_csv(tmp_path / "r.csv")) == 2
+
+
+@pytest.mark.slow
+def test_a_sweep_leaves_nothing_in_the_temporary_folder(tmp_path, monkeypatch):
+    """Dask's workers keep their scratch space, with lock files, in $TMPDIR/dask-scratch-space
+    unless told otherwise: the sweep gives them a folder of its own and removes it."""
+    import tempfile
+    scratch = tmp_path / "tmp"
+    scratch.mkdir()
+    monkeypatch.setenv("TMPDIR", str(scratch))
+    monkeypatch.setattr(tempfile, "tempdir", str(scratch))
+    (tmp_path / "s.toml").write_text(SPEC)
+    assert run_sweep(tmp_path / "s.toml", tmp_path / "r.csv", workers=1, progress=False)["ran"] == 2
+    assert list(scratch.iterdir()) == []

@@ -38,6 +38,7 @@ import itertools
 import json
 import math
 import os
+import shutil
 import tempfile
 import time
 import tomllib
@@ -808,8 +809,20 @@ def _client(scheduler, workers: int):
         # without saying so in four lines
         with warnings.catch_warnings():
             warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
-                                   silence_logs=logging.ERROR)
+            # the workers' scratch space in a folder of the sweep's own, removed with the cluster
+            # (Dask's default, $TMPDIR/dask-scratch-space, keeps its lock files for good)
+            scratch = tempfile.mkdtemp(prefix="teleop_dask_")
+            import dask
+            try:
+                # the nannies take theirs from the configuration, the workers from the argument
+                with dask.config.set({"temporary-directory": scratch}):
+                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                           dashboard_address=None, silence_logs=logging.ERROR,
+                                           local_directory=scratch)
+            except BaseException:
+                shutil.rmtree(scratch, ignore_errors=True)
+                raise
+            cluster.teleop_scratch = scratch
     finally:
         if main:
             signal.signal(signal.SIGINT, previous)
@@ -888,6 +901,7 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
         client.close()
         if cluster is not None:
             cluster.close()
+            shutil.rmtree(cluster.teleop_scratch, ignore_errors=True)
 
 
 def _cases_of(task) -> list:
