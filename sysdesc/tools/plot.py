@@ -162,15 +162,7 @@ def _check(r: Result) -> None:
     if not end_to_end.get("varying"):
         number("end_to_end_delay.to_slave_seconds", end_to_end.get("to_slave_seconds"))
     slave = mapping("parameters.slave", mapping("parameters", r.meta.get("parameters")).get("slave"))
-    if slave.get("environment_model") not in (None, *range(len(ENVIRONMENTS) + 1)) or \
-            isinstance(slave.get("environment_model"), bool):
-        refuse("parameters.slave.environment_model", slave["environment_model"],
-               f"one of {', '.join(map(str, range(len(ENVIRONMENTS) + 1)))}")
-    rows = r.meta.get("rows")
-    if isinstance(rows, int) and not isinstance(rows, bool) and r.path and rows != len(r["time"]):
-        # another run's sidecar: drawn with it, the figure would be of the wrong task or delay
-        raise InputError(f"{where} says {rows} rows and {r.path} has {len(r['time'])}: it is not this "
-                         "result's sidecar")
+    _check_origin(r, where, slave.get("environment_model"), refuse)
     for name in ("wall_x", "bolt_cx", "handle_cx", "handle_cy"):
         number(f"parameters.slave.{name}", slave.get(name))
     number("parameters.slave.handle_r", slave.get("handle_r"), positive=True)
@@ -187,6 +179,17 @@ def _check(r: Result) -> None:
                 if c not in r:
                     raise InputError(f"{r.path or 'the result'} has {side}.energy_stored but no column {c!r}, "
                                      "which the energy balance needs")
+
+
+def _check_origin(r: Result, where, model, refuse) -> None:
+    """Refuse an environment model no environment has, and another run's sidecar (its row
+    count not the CSV's): drawn with either, the figure would be of the wrong task or delay."""
+    if model not in (None, *range(len(ENVIRONMENTS) + 1)) or isinstance(model, bool):
+        refuse("parameters.slave.environment_model", model, f"one of {', '.join(map(str, range(len(ENVIRONMENTS) + 1)))}")
+    rows = r.meta.get("rows")
+    if isinstance(rows, int) and not isinstance(rows, bool) and r.path and rows != len(r["time"]):
+        raise InputError(f"{where} says {rows} rows and {r.path} has {len(r['time'])}: it is not this "
+                         "result's sidecar")
 
 
 def _delay_label(meta: dict) -> str:

@@ -1011,13 +1011,52 @@ def heat_map(results, x, y, metric):
 
     The title is the scenario and the metric's description; a true/false metric is drawn in
     three colours with a legend: true where every run of the cell holds it, false where none
-    does, and "k of n" between; each cell is annotated in black or white, whichever reads on its colour (by
-    its luminance); a delay of 0 is labelled with the delay the runs really had.
+    does, and "k of n" between; each cell is annotated in black or white, whichever reads on
+    its colour (by its luminance); a delay of 0 is labelled with the delay the runs really had.
     """
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    data = _map_table(results, x, y, metric)
+    boolean = metric in ("passive", "bounded") or data[metric].dtype == bool
+    data[metric] = data[metric].astype(float)
+    grid = data.pivot_table(index=y, columns=x, values=metric, aggfunc="mean", dropna=False)
+    values = grid.values
+    _check_values(results, metric, values)
+    fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
+    if boolean:
+        # a cell over runs that disagree is neither: it says how many of them hold
+        counts = data.pivot_table(index=y, columns=x, values=metric, aggfunc="count", dropna=False)
+        counts = counts.reindex(index=grid.index, columns=grid.columns).values
+        held = np.round(values * counts)
+        shade = np.where(held == counts, 2.0, np.where(held == 0, 0.0, 1.0))
+        shade[~np.isfinite(values)] = np.nan
+        texts = np.where(shade == 2.0, "true", np.where(shade == 0.0, "false", np.char.add(
+            np.char.add(np.char.mod("%.0f", held), " of "), np.char.mod("%.0f", counts))))
+        cmap = matplotlib.colors.ListedColormap(["#d62728", "#ff7f0e", "#2ca02c"])
+        im = ax.imshow(shade, origin="lower", aspect="auto", cmap=cmap, vmin=0, vmax=2)
+        from matplotlib.patches import Patch
+        ax.legend(handles=[Patch(color="#2ca02c", label="true"), Patch(color="#ff7f0e", label="some runs"),
+                           Patch(color="#d62728", label="false")],
+                  loc="upper left", bbox_to_anchor=(1.01, 1.0), title=metric)
+    else:
+        shade, texts = values, np.char.mod("%.3g", values.astype(float))
+        im = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
+        fig.colorbar(im, ax=ax, label=_label(metric))
+    ax.set_xticks(range(len(grid.columns)), _tick_labels(grid.columns, x, data))
+    ax.set_yticks(range(len(grid.index)), _tick_labels(grid.index, y, data))
+    ax.set(xlabel=_label(x), ylabel=_label(y))
+    for i, j in zip(*np.nonzero(np.isfinite(values.astype(float)))):
+        ax.text(j, i, texts[i, j], ha="center", va="center", fontsize=8,
+                color=_text_colour(im.cmap(im.norm(shade[i, j]))))
+    ax.set_title(_map_title(results, data, x, y, metric))
+    return fig
+
+
+def _map_table(results, x, y, metric):
+    """The rows of a sweep's table a heat map of ``metric`` over ``x`` and ``y`` draws, a
+    copy; SpecError for what it cannot draw (see :func:`sweep_plot`)."""
     if x == y:
         raise SpecError(f"--x and --y are both {x!r}: a heat map needs two different parameters")
     table = load_results(results)
@@ -1042,58 +1081,31 @@ def heat_map(results, x, y, metric):
             # a map of more is unreadable, and its cells grow as the square
             raise SpecError(f"{results}: {option} {name!r} has {distinct} distinct values; a heat map draws at "
                             f"most {MAX_MAP_SIDE} a side (draw a part of the table, or round the values)")
-    data = table.copy()
-    boolean = metric in ("passive", "bounded") or data[metric].dtype == bool
-    data[metric] = data[metric].astype(float)
-    grid = data.pivot_table(index=y, columns=x, values=metric, aggfunc="mean", dropna=False)
-    values = grid.values
-    if not np.isfinite(values.astype(float)).any():
+    return table.copy()
+
+
+def _check_values(results, metric, values) -> None:
+    """SpecError for cells no colour scale can show: none with a value, or a span beyond a double."""
+    shown = values[np.isfinite(values.astype(float))].astype(float)
+    if not shown.size:
         raise SpecError(f"{results}: no run has a value of {metric!r} (failed runs, or a metric these runs do not "
                         "have, such as a network's count without a network)")
-    shown = values[np.isfinite(values.astype(float))].astype(float)
     with np.errstate(over="ignore"):
         span = shown.max() - shown.min()
     if not np.isfinite(span):
         raise SpecError(f"{results}: {metric!r} spans {shown.min():g} to {shown.max():g}, more than a colour "
                         "scale can (the span overflows a double)")
+
+
+def _map_title(results, data, x, y, metric) -> str:
+    """The scenario, the metric's description, what the cells average over, and what every
+    run shared (the table's record)."""
     # the cells average over every other parameter the sweep varies: say which
     others = [str(c) for c in data.columns if c not in (x, y) and c not in RESERVED
               and data[c].nunique(dropna=False) > 1]
-    fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
-    if boolean:
-        # a cell over runs that disagree is neither: it says how many of them hold
-        counts = data.pivot_table(index=y, columns=x, values=metric, aggfunc="count", dropna=False)
-        counts = counts.reindex(index=grid.index, columns=grid.columns).values
-        held = np.round(values * counts)
-        state = np.where(held == counts, 2.0, np.where(held == 0, 0.0, 1.0))
-        state[~np.isfinite(values)] = np.nan
-        cmap = matplotlib.colors.ListedColormap(["#d62728", "#ff7f0e", "#2ca02c"])
-        im = ax.imshow(state, origin="lower", aspect="auto", cmap=cmap, vmin=0, vmax=2)
-        from matplotlib.patches import Patch
-        ax.legend(handles=[Patch(color="#2ca02c", label="true"), Patch(color="#ff7f0e", label="some runs"),
-                           Patch(color="#d62728", label="false")],
-                  loc="upper left", bbox_to_anchor=(1.01, 1.0), title=metric)
-    else:
-        im = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
-        fig.colorbar(im, ax=ax, label=_label(metric))
-    ax.set_xticks(range(len(grid.columns)), _tick_labels(grid.columns, x, data))
-    ax.set_yticks(range(len(grid.index)), _tick_labels(grid.index, y, data))
-    ax.set_xlabel(_label(x))
-    ax.set_ylabel(_label(y))
-    for i in range(grid.shape[0]):
-        for j in range(grid.shape[1]):
-            v = values[i, j]
-            if np.isfinite(v):
-                if boolean:
-                    cell = state[i, j]
-                    text = {2.0: "true", 0.0: "false"}.get(cell, f"{held[i, j]:.0f} of {counts[i, j]:.0f}")
-                else:
-                    cell, text = v, f"{v:.3g}"
-                ax.text(j, i, text, ha="center", va="center", fontsize=8, color=_text_colour(im.cmap(im.norm(cell))))
     mean = f", the mean over {', '.join(others)}" if others else ""
     # a table written before rows named their scenario has no such column
     scenarios = sorted(set(data["scenario"].dropna().astype(str))) if "scenario" in data else []
     task = f"{', '.join(scenarios)}: " if scenarios else ""
     fixed = _shared_settings(results)
-    ax.set_title(f"{task}{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}{mean}" + (f"\n{fixed}" if fixed else ""))
-    return fig
+    return f"{task}{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}{mean}" + (f"\n{fixed}" if fixed else "")
