@@ -485,17 +485,9 @@ def cmd_params(args: argparse.Namespace) -> int:
 
 
 def _range_text(row: dict) -> str:
-    """A parameter's declared range in interval notation: a String takes any text, and a
-    min of the smallest positive double is how the FMUs declare "above 0" (FMI's min is
-    inclusive)."""
-    if row["type"] == "String":
-        return "any text"
-    low, high = row["min"], row["max"]
-    if low is not None and float(low) == math.ulp(0.0):
-        left = "(0"
-    else:
-        left = "(-inf" if low is None else f"[{low}"
-    return f"{left}, {'inf)' if high is None else f'{high}]'}"
+    """A parameter's declared range in interval notation (a String takes any text)."""
+    from .description.system import declared_range
+    return "any text" if row["type"] == "String" else declared_range(row["min"], row["max"])
 
 
 def cmd_ssp(args: argparse.Namespace) -> int:

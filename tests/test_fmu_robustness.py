@@ -383,10 +383,11 @@ from sysdesc.cli import main
 d = tempfile.mkdtemp()
 fmus = sysdesc.build_fmus(sysdesc.fmu_dir())
 for i in range(6):
-    # b = 0 passes the modelDescription's min (0) and reaches the FMU, whose own check of the
-    # open bound (0, inf) refuses it in exitInitializationMode: the path that used to crash
+    # a tank gate above the tank's top passes each declared range and reaches the FMU, whose
+    # own check of the two together refuses it in exitInitializationMode: the path that used
+    # to crash (b = 0 did, until the declared min became the least value accepted)
     system = sysdesc.teleop_system("obstacle", fmus)
-    system.component("master").parameters["b"] = 0.0
+    system.component("slave").parameters["drift_tank_gate"] = 2.0
     try:
         sysdesc.simulate(system, stop_time=0.3)
     except sysdesc.ComponentFailure as e:
@@ -404,7 +405,7 @@ def test_failed_runs_then_good_runs_in_one_process_do_not_crash():
                               timeout=120)
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert proc.stderr.count("failed in exitInitializationMode: ") == 6, proc.stderr[-2000:]
-        assert proc.stderr.count("is out of range (0, inf)") == 6         # the FMU's own reason
+        assert proc.stderr.count("needs 0 < tank_gate < tank_max, not 2.0 and 1.0") == 6     # the FMU's own reason
 
 
 @pytest.mark.slow

@@ -332,8 +332,8 @@ def ssd_edit(old, new, count=1):
 
 DESCRIPTIONS = [
     ("stop before start", ssd_edit('startTime="0.0"', 'startTime="9.0"'), "before startTime"),
-    ("step zero", lambda s: s.replace('step="0.001"', 'step="0.0"').replace('baseStepSize="0.001"', 'baseStepSize="0.0"'),
-     "must be positive"),
+    ("step zero", lambda s: s.replace('step="0.001"', 'step="0.0"').replace('baseStepSize="0.001"', 'baseStepSize="0.0"')
+     .replace('stepSize="0.001"', 'stepSize="0.0"'), "must be positive"),
     ("fed twice", ssd_edit('startElement="slave" startConnector="s_out_x" endElement="channel" endConnector="s_in_slave_x"',
                            'startElement="slave" startConnector="s_out_x" endElement="channel" endConnector="s_in_master_x"'),
      "is fed twice"),

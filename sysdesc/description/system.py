@@ -502,9 +502,19 @@ def check_value(key: str, variable: object, value: object, ranges: bool = True) 
     low, high = getattr(variable, "min", None), getattr(variable, "max", None)
     if ranges and variable.type in ("Real", "Integer") and ((low is not None and typed < float(low))
                                                  or (high is not None and typed > float(high))):
-        raise ParameterError(f"{key} = {value!r} is outside its range [{low if low is not None else '-inf'}, "
-                             f"{high if high is not None else 'inf'}]")
+        raise ParameterError(f"{key} = {value!r} is outside its range {declared_range(low, high)}")
     return typed
+
+
+def declared_range(low, high) -> str:
+    """A modelDescription's min and max (text or numbers, None for none) in interval
+    notation; a min of the smallest positive double is how this project's FMUs declare
+    "above 0" (FMI's min is inclusive), written (0."""
+    if low is not None and float(low) == math.ulp(0.0):
+        left = "(0"
+    else:
+        left = "(-inf" if low is None else f"[{low}"
+    return f"{left}, {'inf)' if high is None else f'{high}]'}"
 
 
 def read_delay_profile(path: str | os.PathLike) -> tuple:

@@ -100,9 +100,12 @@ def _check_room(out: Path, rows: int, columns: int) -> None:
     it (hours of steps recorded at every one): it would fail when the disk is full."""
     import shutil
     try:
-        free = shutil.disk_usage(out.parent if str(out.parent) else ".").free
+        usage = shutil.disk_usage(out.parent if str(out.parent) else ".")
     except OSError:
         return                        # the write itself will say what is wrong with the folder
+    if usage.total == 0:
+        return                        # no disk (/proc): the write says the folder takes no file
+    free = usage.free
     need = rows * columns * BYTES_PER_VALUE
     if need > free:
         raise InputError(f"{rows:.3g} rows of {columns} columns would take at least {need / 2**30:.1f} GiB, and "
