@@ -523,30 +523,40 @@ def test_closed_stderr_and_a_full_stdout(tmp_path):
     assert "could not write to stdout" in proc.stderr and "Traceback" not in proc.stderr
 
 
+def _resume_over(tmp_path, capsys, out: str, damage) -> tuple:
+    """Run a three-run sweep into ``out``, write ``damage(ids)``'s {file name: text} into its
+    rows folder, remove the table and run it again: the ids, the second run's stderr, the
+    first table and the second."""
+    import pandas as pd
+    read = pd.read_csv if out.endswith(".csv") else pd.read_parquet
+    (tmp_path / "s.toml").write_text('scenario = "bolt"\nengine = "python"\nstop_time = 0.2\n'
+                                     '[grid]\ndelay = [0.05, 0.1, 0.15]\n')
+    assert main(["sweep", "s.toml", "--out", out, "--workers", "1"]) == 0
+    first = read(out).set_index("id")
+    parts = tmp_path / f"{out}.parts"
+    parts.mkdir()
+    ids = list(first.index)
+    for name, text in damage(ids).items():
+        (parts / name).write_text(text)
+    (tmp_path / out).unlink()
+    capsys.readouterr()
+    assert main(["sweep", "s.toml", "--out", out, "--workers", "1"]) == 0
+    again = read(out).set_index("id")
+    assert sorted(again.index) == sorted(ids) and not parts.exists()
+    return ids, capsys.readouterr().err, first, again
+
+
 @pytest.mark.slow
 def test_a_sweep_resumes_over_unreadable_rows(tmp_path, capsys, monkeypatch):
     """A truncated row, an empty one and a stray temporary file in .parts/: the resume names
     them, runs those cases again, and the table is whole."""
-    import pandas as pd
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "s.toml").write_text('scenario = "bolt"\nengine = "python"\nstop_time = 0.3\n'
-                                     '[grid]\ndelay = [0.05, 0.1, 0.15]\n')
-    assert main(["sweep", "s.toml", "--out", "r.csv", "--workers", "1"]) == 0
-    first = pd.read_csv("r.csv").set_index("id")
-    parts = tmp_path / "r.csv.parts"
-    parts.mkdir()
-    ids = list(first.index)
-    (parts / f"{ids[0]}.json").write_text('{"id": "')                 # truncated by a kill
-    (parts / f"{ids[1]}.json").write_text("")                         # empty
-    (parts / f".{ids[2]}.json.abc.tmp").write_text("half")            # stray temporary file
-    (tmp_path / "r.csv").unlink()
-    capsys.readouterr()
-    assert main(["sweep", "s.toml", "--out", "r.csv", "--workers", "1"]) == 0
-    err = capsys.readouterr().err
+    ids, err, _, again = _resume_over(tmp_path, capsys, "r.csv", lambda ids: {
+        f"{ids[0]}.json": '{"id": "',                 # truncated by a kill
+        f"{ids[1]}.json": "",                         # empty
+        f".{ids[2]}.json.abc.tmp": "half"})           # stray temporary file
     assert "unreadable" in err and ids[0] in err and ids[1] in err
-    again = pd.read_csv("r.csv").set_index("id")
-    assert sorted(again.index) == sorted(ids) and again["error"].isna().all()
-    assert not parts.exists()
+    assert again["error"].isna().all()
 
 
 @pytest.mark.slow
@@ -556,27 +566,13 @@ def test_a_sweep_resumes_over_a_row_of_the_wrong_kinds(tmp_path, capsys, monkeyp
     parser's recursion stopped the sweep: each is taken as unreadable, named, and its run
     done again."""
     import json
-
-    import pandas as pd
     monkeypatch.chdir(tmp_path)
-    (tmp_path / "s.toml").write_text('scenario = "bolt"\nengine = "python"\nstop_time = 0.2\n'
-                                     '[grid]\ndelay = [0.05, 0.1, 0.15]\n')
-    assert main(["sweep", "s.toml", "--out", "r.parquet", "--workers", "1"]) == 0
-    first = pd.read_parquet("r.parquet").set_index("id")
-    parts = tmp_path / "r.parquet.parts"
-    parts.mkdir()
-    ids = list(first.index)
-    (parts / f"{ids[0]}.json").write_text(json.dumps({"id": ids[0], "delay": 0.05, "pos_rmse": "small", "error": ""}))
-    (parts / f"{ids[1]}.json").write_text(json.dumps({"id": ids[1], "delay": 0.1, "pos_rmse": 10**20, "error": ""}))
-    (parts / f"{ids[2]}.json").write_text("[" * 100000 + "]" * 100000)      # beyond the parser's recursion
-    (tmp_path / "r.parquet").unlink()
-    capsys.readouterr()
-    assert main(["sweep", "s.toml", "--out", "r.parquet", "--workers", "1"]) == 0
-    err = capsys.readouterr().err
-    assert "unreadable" in err and ids[0] in err and ids[1] in err and ids[2] in err
-    again = pd.read_parquet("r.parquet").set_index("id")
+    ids, err, first, again = _resume_over(tmp_path, capsys, "r.parquet", lambda ids: {
+        f"{ids[0]}.json": json.dumps({"id": ids[0], "delay": 0.05, "pos_rmse": "small", "error": ""}),
+        f"{ids[1]}.json": json.dumps({"id": ids[1], "delay": 0.1, "pos_rmse": 10**20, "error": ""}),
+        f"{ids[2]}.json": "[" * 100000 + "]" * 100000})        # beyond the parser's recursion
+    assert "unreadable" in err and all(i in err for i in ids)
     assert again.loc[ids, "pos_rmse"].tolist() == first.loc[ids, "pos_rmse"].tolist()
-    assert not parts.exists()
 
 
 @pytest.mark.skipif(not Path("/proc/self").is_dir(), reason="needs Linux's /proc, where no file can be made")
