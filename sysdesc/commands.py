@@ -414,6 +414,15 @@ def _fmus(args) -> tuple[dict, Path]:
     missing = [str(p) for p in paths.values() if not p.is_file()]
     if missing:
         raise UsageError(f"--fmu-dir: {missing[0]} does not exist (write them with `teleop build --out {folder}`)")
+    from fmpy import read_model_description
+    for name, path in paths.items():
+        # a file of the right name that is another FMU ran, or was listed, as this one
+        try:
+            model = read_model_description(str(path)).modelName
+        except Exception as e:
+            raise UsageError(f"--fmu-dir: {path} is not an FMU that can be read ({type(e).__name__})") from None
+        if model != name:
+            raise UsageError(f"--fmu-dir: {path} is the FMU of {model!r}, not of {name!r}")
     return paths, None
 
 

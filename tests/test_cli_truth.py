@@ -121,6 +121,23 @@ def test_fmu_dir_runs_the_fmus_it_names(fmus, capsys):
     assert set(meta_of("b.csv")["fmus"]) == {"MasterSide.fmu", "SlaveSide.fmu", "Channel.fmu"}
 
 
+def test_fmu_dir_with_another_fmu_under_a_name_is_refused(fmus, capsys, tmp_path):
+    """SlaveSide.fmu copied in as MasterSide.fmu was listed by `teleop params master` as the
+    master's parameters; each FMU of --fmu-dir must be the one its name says."""
+    import shutil
+    folder = tmp_path / "mixed"
+    folder.mkdir()
+    for name in ("SlaveSide", "Channel"):
+        shutil.copy(fmus[name], folder / f"{name}.fmu")
+    shutil.copy(fmus["SlaveSide"], folder / "MasterSide.fmu")
+    for argv in (["params", "master"], ["run", "bolt", "--stop-time", "0.1"]):
+        code, _, err = run([*argv, "--fmu-dir", str(folder)], capsys)
+        assert code == 2 and err.count("\n") == 1 and "MasterSide.fmu is the FMU of 'SlaveSide', not of 'MasterSide'" in err
+    (folder / "MasterSide.fmu").write_text("no zip")
+    code, _, err = run(["params", "master", "--fmu-dir", str(folder)], capsys)
+    assert code == 2 and "MasterSide.fmu is not an FMU that can be read" in err
+
+
 def test_compare_says_which_test_failed_and_takes_per_column_tolerances(capsys):
     assert main(["run", "obstacle", "--engine", "python", "--stop-time", "2", "--output-interval", "0.002",
                  "--out", "j.csv"]) == 0
