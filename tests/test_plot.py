@@ -118,6 +118,7 @@ def test_a_csv_that_is_no_result_is_refused(tmp_path):
 
 @pytest.mark.parametrize("kwargs, words", [
     (dict(step_size=0.01, channel=sysdesc.ChannelConfig(delay=0.015)), "delay 0.02 s (asked 0.015 s)"),
+    (dict(step_size=0.002), "(engine python, h = 0.002 s)"),
     (dict(channel=sysdesc.ChannelConfig(delay=0.1, jitter=0.02)), "delay 0.1 s, jitter σ 0.02 s"),
     (dict(step_size=0.004, channel=sysdesc.ChannelConfig(delay=0.01), algorithm="gauss-seidel"),
      # 3 steps in the channel; the exchange latencies take 2 off to the slave, none back
