@@ -419,7 +419,7 @@ class TeleopSlave(Fmi2Slave):
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
         state["__physics__"] = self.physics_state()
-        state["__clock__"] = [self._state, self._h, self._k]
+        state["__clock__"] = [self._state, self._h, self._k, self._unbuilt]
         state["__fmu__"] = [self.FMU, P.__name__]      # the module names the build (its digest)
         return state
 
@@ -436,10 +436,12 @@ class TeleopSlave(Fmi2Slave):
                 raise ValueError(f"setFMUstate: the state is one of {fmu or 'another FMU'} ({build}), not of this "
                                  f"{self.FMU} ({P.__name__})")
             physics = state.pop("__physics__")
-            self._state, self._h, self._k = state.pop("__clock__")
+            # with whether its physics were of parameters set since: a read builds them then
+            self._state, self._h, self._k, unbuilt = state.pop("__clock__")
             self._checked_step = None        # the step and the parameters may be others now
             super()._set_fmu_state(state)
             self.restore_physics(physics)
+            self._unbuilt = unbuilt
             self._failure, self._discarded = None, False
         except Exception as e:
             return self._caught("state", "_set_fmu_state", e)

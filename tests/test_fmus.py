@@ -229,6 +229,14 @@ def test_outputs_read_in_initialization_mode_are_those_of_the_parameters_set(fmu
     y = a1 * math.sin(q[0]) + a2 * math.sin(q[0] + q[1]) + a3 * math.sin(sum(q))
     np.testing.assert_allclose(fmu.getReal([vr["ee_x"], vr["ee_y"], vr["ee_theta"]]), [x, y, sum(q)],
                                rtol=0, atol=1e-12)
+    # a state saved before the read, restored after it: the read after the restore is of
+    # the parameters then set, as the first was
+    fmu.setReal([vr["q0_1"]], [q[0] + 0.5])
+    saved = fmu.getFMUstate()
+    moved = fmu.getReal([vr["ee_x"]])
+    fmu.setFMUstate(saved)
+    assert fmu.getReal([vr["ee_x"]]) == moved and moved != [x]
+    fmu.setReal([vr["q0_1"]], [q[0]])
     fmu.exitInitializationMode()
     np.testing.assert_allclose(fmu.getReal([vr["ee_x"], vr["ee_y"]]), [x, y], rtol=0, atol=1e-12)
     fmu.terminate()
