@@ -58,8 +58,8 @@ from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, S
                                   effective_parameters, feature_columns, remedies_of, teleop_system)
 from ..errors import InputError, NotBatchable, ParameterError, RunFailure
 from .results import Result
-from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_max_steps, check_non_negative, check_positive,
-                       number_of_steps, observed, recording_stride, run_record, summary_of, versions)
+from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, observed,
+                       recording_stride, run_record, steps_within, summary_of, versions)
 
 ENGINE = "batch"
 def _elementwise(function):
@@ -915,11 +915,7 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     scenario = get_scenario(scenario)
     h = check_positive("step size", step_size)
     stop = check_non_negative("stop time", scenario.stop_time if stop_time is None else stop_time)
-    n = number_of_steps(stop, h)
-    check_max_steps(max_steps)
-    if n > max_steps:
-        # the count as the ratio: number_of_steps stops counting at 2⁶³
-        raise InputError(f"{stop / h:.3g} steps of {h:g} s to reach {stop:g} s: more than the limit of {max_steps:.3g}")
+    n = steps_within(0.0, stop, h, max_steps)
     every = recording_stride(output_interval, h)
     cases = _cases(cases)
     rows = len(range(0, n + 1, every)) + (n % every != 0)

@@ -63,11 +63,18 @@ def number_of_steps(span: float, h: float) -> int:
     return max(1 if span > 0.0 else 0, math.ceil(ratio - STEP_TOLERANCE))
 
 
-def check_max_steps(max_steps) -> None:
-    """InputError unless the limit on a run's steps is a positive whole number."""
+def steps_within(t0: float, stop: float, h: float, max_steps) -> int:
+    """The communication steps of h [s] from t0 to ``stop`` [s] (:func:`number_of_steps`);
+    InputError for a limit ``max_steps`` that is no positive whole number, or a count above it."""
     if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
         raise InputError(f"the limit on steps (max_steps, --max-steps) must be a positive whole number, "
                          f"not {max_steps!r}")
+    n = number_of_steps(stop - t0, h)
+    if n > max_steps:
+        # the count as the ratio: number_of_steps stops counting at 2⁶³
+        raise InputError(f"{(stop - t0) / h:.3g} steps of {h:g} s to reach {stop:g} s: more than the limit of "
+                         f"{max_steps:.3g} (raise it with max_steps, or --max-steps)")
+    return n
 
 
 def recording_stride(output_interval: float | None, h: float) -> int:
@@ -291,13 +298,7 @@ class RunScaffold:
         stop = check_non_negative("stop time", stop_time)
         if stop < self.t0:
             raise InputError(f"stop time {stop:g} s is before the start time {self.t0:g} s")
-        self.n = number_of_steps(stop - self.t0, self.h)
-        check_max_steps(max_steps)
-        if self.n > max_steps:
-            # the count as the ratio: number_of_steps stops counting at 2⁶³
-            raise InputError(f"{(stop - self.t0) / self.h:.3g} steps of {self.h:g} s to reach {stop:g} s: "
-                             f"more than the limit of "
-                             f"{max_steps:.3g} (raise it with max_steps, or --max-steps)")
+        self.n = steps_within(self.t0, stop, self.h, max_steps)
         self.every = recording_stride(output_interval, self.h)
         self.names = tuple(names)
         # an archive's columns are checked as it is read; a System built in Python is checked here
