@@ -227,3 +227,28 @@ def test_a_channel_mode_set_apart_from_the_sides_is_recorded_and_named():
         assert not np.array_equal(r.data, plain.data)                      # it did change the run
         assert r.meta["channel"][f"channel_{key}"] == value and f"channel_{key}" not in plain.meta["channel"]
         assert words in sysdesc.plot_result(r)._suptitle.get_text()
+
+
+def test_the_title_names_the_parameters_a_run_changed_from_its_scenario():
+    """A run of a scenario with parameters of its own (``--set``, a sweep's case) is not the
+    scenario's figure: a second line of the title names what was set, at the value that ran,
+    and a run with none (or only what the title names elsewhere) has no such line."""
+    r = sysdesc.run_python("obstacle", stop_time=0.2, output_interval=0.01,
+                           start_values={"slave.b": 3.0, "master.kc_t": 612.5, "slave.wall_x": 1.2000000001,
+                                         "channel.seed": 7})
+    title = sysdesc.plot_result(r)._suptitle.get_text()
+    head, line = title.split("\n")
+    assert "obstacle — delay 0.2 s" in head
+    # sorted by component, then name; a value %g would round is written whole
+    assert line == ("parameters changed from obstacle's: master.kc_t = 612.5, slave.b = 3, "
+                    "slave.wall_x = 1.2000000001, channel.seed = 7")
+    for plain in (sysdesc.run_python("obstacle", stop_time=0.2, output_interval=0.01),
+                  sysdesc.run_python("obstacle", stop_time=0.2, output_interval=0.01, coupling="power"),
+                  sysdesc.run_python("obstacle", stop_time=0.2, output_interval=0.01,
+                                     start_values={"slave.b": 10.0, "channel.delay": 0.1})):  # MODEL §4's b
+        assert "\n" not in sysdesc.plot_result(plain)._suptitle.get_text()
+    many = {f"slave.wall_{name}": value for name, value in (("k", 2e4), ("b", 10.0), ("x", 1.25))}
+    many.update({f"master.{name}": 400.0 for name in ("kc_t", "kc_o", "kv_t", "kv_o", "arm_m1")})
+    line = sysdesc.plot_result(sysdesc.run_python("obstacle", stop_time=0.1, start_values=many)) \
+        ._suptitle.get_text().split("\n")[1]
+    assert line.count(" = ") == 6 and line.endswith("and 2 more (in the sidecar's parameters)")

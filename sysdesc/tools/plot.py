@@ -12,7 +12,8 @@ per side with its residual; a run whose delay varies also gets the delay over ti
 
 With a constant delay T the position panels add the master T later (the slave's reference);
 the tank and the network's counts get panels when the result has them; the title names the
-channel as it ran and the remedies that were on.
+channel as it ran, the remedies that were on, and on a second line the parameters set apart
+from the scenario's own.
 
 A CSV is read as :func:`sysdesc.compare` reads it, and refused for the same reasons (fewer
 than two rows, a time that is not finite or goes backwards). What the figure takes from the
@@ -38,6 +39,8 @@ import numpy as np
 
 from master_slave import Bolt, GripHandle, Wall
 
+from ..description.scenarios import SCENARIOS
+from ..description.system import effective_parameters, teleop_system
 from ..errors import InputError
 from ..files import atomic_files
 from ..run.results import Result, read_sidecar, register_plotter, sidecar_path
@@ -47,6 +50,11 @@ SIDES = (("master", "-"), ("slave", "--"))
 DPI = 110
 ENVIRONMENTS = {1: "obstacle", 2: "bolt", 3: "handle"}     # SlaveSide's environment_model
 REQUIRED = ("master.ee_x", "slave.ee_x")
+# the sides' settings the title names elsewhere (the task, the remedies), and the channel's
+# only setting its delay label does not show
+NAMED_ELSEWHERE = {"environment_model", "coupling", "wave_sampling", "drift_compensation", "send_payload"}
+CHANNEL_CHANGES = ("seed",)
+MAX_CHANGES_SHOWN = 6
 
 
 def task_of(r: Result) -> str:
@@ -109,7 +117,7 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
     step = r.meta.get("step")
     h = f", h = {step:g} s" if isinstance(step, numbers.Real) and not isinstance(step, bool) else ""
     fig.suptitle(f"{label}{_delay_label(r.meta)}{_remedies_label(r.meta)} (engine {r.meta.get('engine', '?')}{h}): "
-                 "master solid, slave dashed")
+                 f"master solid, slave dashed{_changes_label(r.meta)}")
     if out is None:
         return fig
     return save_figure(fig, out)
@@ -262,6 +270,47 @@ def _remedies_label(meta: dict) -> str:
     if ch.get("channel_coupling") == "power":
         on.append("the channel passing samples unscaled (power coupling in the channel only)")
     return "; " + ", ".join(on) if on else ""
+
+
+def _changes_label(meta: dict) -> str:
+    """A second line naming the parameters a run of a scenario set to other values than the
+    scenario's own (``--set``, a sweep's case): the sides', and the channel's seed."""
+    own = _scenario_parameters(meta.get("scenario"))
+    ran = meta.get("parameters")
+    if own is None or not isinstance(ran, dict):
+        return ""
+    changed = []
+    for role, names in (("master", None), ("slave", None), ("channel", CHANNEL_CHANGES)):
+        values = ran.get(role)
+        if not isinstance(values, dict):
+            continue
+        for name in sorted(values):
+            if (name in NAMED_ELSEWHERE or (names is not None and name not in names) or name not in own[role]
+                    or values[name] == own[role][name]):
+                continue
+            value = values[name]
+            text = _number(value) if isinstance(value, float) else json.dumps(value, default=repr)
+            changed.append(f"{role}.{name} = {text}")
+    if not changed:
+        return ""
+    more = len(changed) - MAX_CHANGES_SHOWN
+    shown = changed[:MAX_CHANGES_SHOWN] if more > 1 else changed
+    tail = f" and {more} more (in the sidecar's parameters)" if more > 1 else ""
+    return f"\nparameters changed from {meta['scenario']}'s: {', '.join(shown)}{tail}"
+
+
+def _number(value: float) -> str:
+    """A value as short as %g writes it, unless that would round it (then all its digits)."""
+    short = f"{value:g}"
+    return short if float(short) == value else repr(value)
+
+
+def _scenario_parameters(name) -> dict | None:
+    """Every parameter of each component of scenario ``name`` as the scenario sets it, or
+    None for what is no scenario's name."""
+    if not isinstance(name, str) or name not in SCENARIOS:
+        return None
+    return {c.name: effective_parameters(c) for c in teleop_system(name).components}
 
 
 def _field(ch: dict, name: str, default):
