@@ -1,6 +1,6 @@
 """The communication channel: wave delay lines with constant, profiled or jittered delay,
 a packet network (per-packet delay, ordering, loss, receivers), and the energy in transit
-(MODEL.md §5). Plain Python, no FMI."""
+(docs/model.md §6). Plain Python, no FMI."""
 
 from .config import ChannelConfig
 from .delay import DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, make_delay_model

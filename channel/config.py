@@ -17,7 +17,7 @@ def _non_negative(name: str, value: float) -> None:
 
 @dataclass(frozen=True)
 class ChannelConfig:
-    """The channel's delay model (MODEL.md §5).
+    """The channel's delay model (docs/model.md §6).
 
     Parameters
     ----------

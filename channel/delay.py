@@ -1,4 +1,4 @@
-"""Delay models for the communication channel (MODEL.md §5).
+"""Delay models for the communication channel (docs/model.md §6).
 
 A delay model gives the delay T(t) [s] of the sample received at time t, as in
 s⁻(t) = s⁺(t − T(t)). The line turns it into whole communication steps.
@@ -11,7 +11,7 @@ import math
 import random
 from dataclasses import dataclass, field
 
-DEFAULT_DELAY = 0.2   # one-way delay of the paper's experiments [s] (MODEL.md §5)
+DEFAULT_DELAY = 0.2   # one-way delay of the paper's experiments [s] (docs/model.md §6)
 # rows of a delay profile or trace: over three minutes of a 1 kHz log, tens of MB in memory;
 # a larger table would take minutes to check and copy into every result's metadata
 MAX_TABLE_ROWS = 200_000

@@ -1,4 +1,4 @@
-"""Wave delay line and the two-way channel (MODEL.md §5; paper eq. 4).
+"""Wave delay line and the two-way channel (docs/model.md §6; paper eq. 4).
 
 Waves are sampled once per communication step h and held over the step, so a line moves
 samples: the sample a side sends at t_i is the one the other side holds from t_j on, with
@@ -308,7 +308,7 @@ class WaveChannel:
 
     @property
     def energy(self) -> float:
-        """Energy in transit in both directions [J] (MODEL §5)."""
+        """Energy in transit in both directions [J] (docs/model.md §6)."""
         return self.to_slave.energy + self.to_master.energy
 
     def step(self, s_master, s_slave, payload_master=None, payload_slave=None):

@@ -8,7 +8,7 @@ from typing import Protocol, runtime_checkable
 @runtime_checkable
 class DelayModel(Protocol):
     """The delay T(t) [s] of the sample received at time t, as in s⁻(t) = s⁺(t − T(t))
-    (MODEL §5); ``max_delay()`` bounds it [s] and ``kind`` names the model (``constant``,
+    (docs/model.md §6); ``max_delay()`` bounds it [s] and ``kind`` names the model (``constant``,
     ``profile``, ``jitter``). A model that draws random numbers keeps its generator's state
     in ``get_state()``/``set_state()``, so that an FMU's state holds it.
 

@@ -619,7 +619,8 @@ class SideComponent(TeleopSlave):
             (f"{w}_fx", "N", f"{who} wrench on the end effector, Fx"),
             (f"{w}_fy", "N", f"{who} wrench on the end effector, Fy"),
             (f"{w}_m", "N.m", f"{who} wrench on the end effector, moment"),
-            ("energy_stored", "J", "kinetic energy of arm and M_c plus potentials of k_c and k_v"),
+            ("energy_stored", "J", "kinetic energy of arm and M_c plus potentials of k_c and k_v"
+             + ("" if master else ", and the drift compensation's tank when it is on")),
             ("energy_dissipated", "J", "energy dissipated in b_c and b_v since the start"),
             ("energy_port", "J", "energy delivered into the channel, integral of f·v_n"),
             ("work_" + w, "J", f"work done on the arm by the {who}")))

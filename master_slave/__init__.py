@@ -1,5 +1,5 @@
 """The two sides of the bilateral teleoperator: planar arms, intrinsically passive
-controllers and scattering ports, in plain Python (no FMI). See MODEL.md."""
+controllers and scattering ports, in plain Python (no FMI). See docs/model.md."""
 
 from .arm import ArmParameters, PlanarArm
 from .models import Bolt, CircleTrajectory, ConstantWrench, GripHandle, Hand, NoContact, Wall

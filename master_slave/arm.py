@@ -1,6 +1,6 @@
 """Planar n-R serial arm in a horizontal plane: kinematics and dynamics.
 
-Paper §4, Table 1 and eq. (10); MODEL.md §1. Joint angles are relative (DH θ_i), the
+Paper §4, Table 1 and eq. (10); docs/model.md §1. Joint angles are relative (DH θ_i), the
 absolute angle of link i is φ_i = θ_1 + … + θ_i. All functions work on plain Python
 floats and lists: the arm is small and evaluated once per Runge–Kutta stage, where numpy's
 per-call overhead would dominate. The 3R closed forms at the end (``arm3_*``) are

@@ -1,4 +1,4 @@
-"""The equations of one side as functions of scalars (MODEL.md §2-§4; paper eq. 7-12).
+"""The equations of one side as functions of scalars (docs/model.md §2–§4; paper eq. 7-12).
 
 Each equation is written once, here or in :mod:`.arm` (the 3R closed forms) and
 :mod:`.scattering` (the port), as a function of scalars using only +, −, ×, / and the sin
@@ -62,7 +62,7 @@ def sent_wave(pMx, pMy, pMt, vMx, vMy, vMt, pnx, pny, pnt, sx, sy, sm,
 
 def ipc_rates(vMx, vMy, vMt, kx, ky, km, fx, fy, fm, nx, ny, nm, wx, wy, wm, vx, vy, w,
               bct, bco, bvt, bvo, im, ii):
-    """Acceleration of the virtual mass, M_c v̇_M = −W_kc − B_c v_M − f (MODEL §3), and the
+    """Acceleration of the virtual mass, M_c v̇_M = −W_kc − B_c v_M − f (docs/model.md §3), and the
     powers [W] of the energy flows: of W_ext = (wx, wy, wm) on the arm moving at (vx, vy, w),
     into the port (f·v_n, eq. 4) and dissipated in b_c and b_v. (kx, ky, km) is W_kc, the
     wrench of k_c on the end effector; (fx, fy, fm) and (nx, ny, nm) are f and v_n."""
@@ -165,13 +165,14 @@ def drift_correction(pMx, pMy, pMt, pnx, pny, pnt, Fx, Fy, Fm, tank, rx, ry, rm,
                      kvt, kvo, ibr, alpha, igate, tank_max, sin, fmin, fmax):
     """The tank-paid drift correction (docs/drift_compensation.md).
 
-    The wanted node pose is p* = r + ibr·F, r from the payload received (p_other, or
-    p_other + F_other/b), F = ∫ f dt this side's port-force integral (Fx, Fy, Fm) and ibr
-    0 or 1/b (docs/drift_compensation.md, eq. D4); the correction moves the
-    k_v spring's anchor on the node at v_c = γ K_d (p* − p_n), kd = K_d [1/s] (0 before a
-    payload came). Its power into the side, P = −F_kv·v_c [W], is paid from the tank [J]
-    while it is positive; γ = min(1, tank/E_gate), so the tank cannot cross zero. The tank takes the fraction α of the dissipated power p_diss [W] and what a
-    negative P returns, both faded out over the last E_gate below ``tank_max``; igate = 1/E_gate.
+    The wanted node pose is p* = r + ibr·F, eq. (D5): r = p_other + F_other/b − L from the
+    payload received (:func:`drift_reference`), F = ∫ f dt this side's port-force integral
+    (Fx, Fy, Fm) and ibr = 1/b. The correction moves the k_v spring's anchor on the node at
+    v_c = γ K_d (p* − p_n), eq. (D4), kd = K_d [1/s] (0 before a payload came). Its power
+    into the side, P = −F_kv·v_c [W] (D6), is paid from the tank [J] while it is positive;
+    γ = min(1, tank/E_gate), so the tank cannot cross zero (D7). The tank takes the fraction
+    α of the dissipated power p_diss [W] and what a negative P returns, both faded out over
+    the last E_gate below ``tank_max``; igate = 1/E_gate.
 
     Returns v_c [m/s, m/s, rad/s], the tank's rate [W] and the rate of the energy dissipated
     for good [W]: p_diss − (tank inflow) + (what a full tank refuses).

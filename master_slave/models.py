@@ -1,4 +1,4 @@
-"""Operator (master side) and environment (slave side) models, MODEL.md §6.
+"""Operator (master side) and environment (slave side) models, docs/model.md §7.
 
 Every model gives the wrench it applies to the end effector, W_ext = (Fx [N], Fy [N],
 M [N m]), from the time t [s], the end-effector pose (x, y, θ) and twist (ẋ, ẏ, ω).
@@ -18,7 +18,7 @@ import math
 from dataclasses import dataclass, field
 from types import SimpleNamespace
 
-# Initial joint angles of both arms [rad] (MODEL §7): the end effector at (1, 0, π/3).
+# Initial joint angles of both arms [rad] (docs/model.md §8): the end effector at (1, 0, π/3).
 Q0 = (-2.0 * math.pi / 3.0, 2.0 * math.pi / 3.0, math.pi / 3.0)
 
 
@@ -55,7 +55,7 @@ class NoContact:
 
 @dataclass(frozen=True)
 class ConstantWrench:
-    """Operator wrench profile: a constant wrench for t_on ≤ t < t_off [s] (MODEL §6)."""
+    """Operator wrench profile: a constant wrench for t_on ≤ t < t_off [s] (docs/model.md §7)."""
 
     # the default is the paper's push (Fig. 4): 10 N along x for 2 s
     fx: float = param(10.0, "N", "operator wrench Fx, applied for t_on <= t < t_off")
@@ -71,7 +71,7 @@ class ConstantWrench:
 
 @dataclass(frozen=True)
 class CircleTrajectory:
-    """Desired pose p_d(t) = (c + r(cos φ, sin φ), φ) along a circle (MODEL §8, handle).
+    """Desired pose p_d(t) = (c + r(cos φ, sin φ), φ) along a circle (docs/model.md §9, handle).
 
     φ(t) = φ0 + 2π·turns·s((t − t_start)/duration), s(u) = 10u³ − 15u⁴ + 6u⁵ clipped to
     [0, 1]: at rest at both ends. cx, cy, r [m]; phi0 [rad]; duration, t_start [s].
@@ -96,7 +96,7 @@ class CircleTrajectory:
 
 @dataclass(frozen=True)
 class Hand:
-    """Operator's hand: an impedance pulling the end effector toward p_d(t) (MODEL §6).
+    """Operator's hand: an impedance pulling the end effector toward p_d(t) (docs/model.md §7).
 
     W = [K_h(p_d − p) + B_h(ṗ_d − ṗ) ; K_hθ sin(θ_d − θ) + B_hθ(θ̇_d − ω)];
     k [N/m], b [N s/m], k_theta [N m/rad], b_theta [N m s/rad].
@@ -116,7 +116,7 @@ class Hand:
 
 @dataclass(frozen=True)
 class Wall:
-    """A wall at x = x_w that only pushes (MODEL §6): for x > x_w,
+    """A wall at x = x_w that only pushes (docs/model.md §7): for x > x_w,
     Fx = min(0, −(K_w (x − x_w) + B_w ẋ)). x_w [m], k [N/m], b [N s/m]."""
 
     x_w: float = param(1.3, "m", "wall at x = x_w, pushes only")
@@ -130,7 +130,7 @@ class Wall:
 
 @dataclass(frozen=True)
 class Bolt:
-    """A bolt at c holding the position, orientation free (MODEL §6):
+    """A bolt at c holding the position, orientation free (docs/model.md §7):
     F = −K_b (p − c) − B_b ṗ, M = 0. cx, cy [m], k [N/m], b [N s/m]."""
 
     cx: float = param(1.0, "m", "bolt centre x")
@@ -146,7 +146,7 @@ class Bolt:
 @dataclass(frozen=True)
 class GripHandle:
     """A massless crank about c of radius r that holds the end effector on its circle and
-    the last link along the radius, pointing out (MODEL §6).
+    the last link along the radius, pointing out (docs/model.md §7).
 
     With d = p − c, ρ = |d|, u = d/ρ, t̂ = (−u_y, u_x), φ = atan2(d_y, d_x), φ̇ = ṗ·t̂/ρ:
     M = K_θ sin(φ − θ) + B_θ(φ̇ − ω), F = −(K_r(ρ − r) + B_r ṗ·u) u − (M/ρ) t̂.

@@ -1,5 +1,5 @@
 """What an operator or environment model is, for type checkers and for readers: any object
-with a ``kind`` and a ``wrench(t, pose, twist)`` method (MODEL §6)."""
+with a ``kind`` and a ``wrench(t, pose, twist)`` method (docs/model.md §7)."""
 
 from __future__ import annotations
 

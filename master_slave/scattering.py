@@ -1,7 +1,7 @@
 """Scattering (wave) transformation at a communication port (paper eq. 3, 4, 11, 12).
 
 A side's port node n is joined to the virtual mass by k_v ∥ b_v, so the port force is
-f = F_kv + B_v (v_M − v_n) (MODEL.md §3) while the transformation sets v_n from f and the
+f = F_kv + B_v (v_M − v_n) (docs/model.md §3) while the transformation sets v_n from f and the
 wave received s⁻. The pair is linear in f and v_n and is solved here per component:
 
     master, eq. (11):  s⁺ = √(2/b) f − s⁻,   v_n = f/b − √(2/b) s⁻    (sign σ = +1)

@@ -1,6 +1,6 @@
 """One side of the teleoperator: arm + intrinsically passive controller + scattering port.
 
-MODEL.md §3 (Fig. 2 of the paper, reconstructed):
+docs/model.md §3 (Fig. 2 of the paper, reconstructed):
 
     end effector ──k_c── virtual mass M_c ──(k_v ∥ b_v)── port node n ══ channel
                               │ b_c (to ground)
@@ -185,7 +185,7 @@ class Side:
     # -- time ---------------------------------------------------------------------------
     @property
     def time(self) -> float:
-        """t_k = t0 + k·h [s], from the step counter (MODEL §9)."""
+        """t_k = t0 + k·h [s], from the step counter (docs/model.md §10)."""
         return self.t0 + self.steps * self.h
 
     # -- right-hand side ----------------------------------------------------------------
@@ -285,7 +285,7 @@ class Side:
         port0 = y[16]
         y = self._advance_ext(y, self.time, h / self.substeps, self.substeps, u, self.w_in, ref, kd)
         while y[24] < 0.0 and kd > 0.0:
-            # the fade of eq. (D3) is exact in continuous time only: a step that would overdraw
+            # the fade γ of eq. (D7) is exact in continuous time only: a step that would overdraw
             # the tank is taken again with less correction, and at kd = 0 the tank only fills
             kd = eq.reduced_gain(kd, self.compensation.gain, eq.select)
             y = self._advance_ext(self.y, self.time, h / self.substeps, self.substeps, u, self.w_in, ref, kd)
@@ -455,7 +455,7 @@ MAX_SUBSTEPS = 1_000_000      # RK4 substeps a communication step may take: more
 
 def substeps_of(h: float, max_internal_step: float) -> int:
     """The RK4 substeps of a communication step h [s] that keep each at most
-    ``max_internal_step`` [s] (MODEL §9): at least one.
+    ``max_internal_step`` [s] (docs/model.md §10): at least one.
 
     Raises
     ------

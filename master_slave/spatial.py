@@ -1,4 +1,4 @@
-"""Planar spatial springs and dampers between two frames (paper eq. 7, 8; MODEL.md §2).
+"""Planar spatial springs and dampers between two frames (paper eq. 7, 8; docs/model.md §2).
 
 Poses are (x [m], y [m], θ [rad]), twists (ẋ, ẏ, ω), wrenches (Fx [N], Fy [N], M [N m]).
 Each function returns the wrench on frame b; the wrench on frame a is its opposite. These

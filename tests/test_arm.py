@@ -151,7 +151,7 @@ def test_inverse_kinematics_elbow_branch():
         q = arm.inverse_kinematics(pose)
         assert q[1] > 0.0
         np.testing.assert_allclose(arm.forward_kinematics(q), pose, atol=1e-12)
-    # MODEL §8: q0 = (−2π/3, 2π/3, π/3) puts the end effector at (1, 0, π/3)
+    # docs/model.md §9: q0 = (−2π/3, 2π/3, π/3) puts the end effector at (1, 0, π/3)
     np.testing.assert_allclose(arm.forward_kinematics([-2 * math.pi / 3, 2 * math.pi / 3, math.pi / 3]),
                                (1.0, 0.0, math.pi / 3), atol=1e-12)
     with pytest.raises(ValueError, match="reach"):

@@ -162,7 +162,7 @@ def test_model_description_ranges_match_the_dataclass_metadata(fmus):
                     P.parameter(fmu, name).check(meta[key])
             else:
                 assert float(real.get(key)) == meta[key], (fmu, name, key)
-    # the model selectors: FMI Integers bounded by the codes the MODEL defines (§6)
+    # the model selectors: FMI Integers bounded by the codes docs/model.md defines (§7)
     master = xml["MasterSide"]["operator_model"].find("Integer")
     slave = xml["SlaveSide"]["environment_model"].find("Integer")
     assert (master.get("min"), master.get("max")) == ("0", "2") and (slave.get("min"), slave.get("max")) == ("0", "3")

@@ -245,7 +245,7 @@ def test_the_title_names_the_parameters_a_run_changed_from_its_scenario():
     for plain in (sysdesc.run_python("obstacle", stop_time=0.2, output_interval=0.01),
                   sysdesc.run_python("obstacle", stop_time=0.2, output_interval=0.01, coupling="power"),
                   sysdesc.run_python("obstacle", stop_time=0.2, output_interval=0.01,
-                                     start_values={"slave.b": 10.0, "channel.delay": 0.1})):  # MODEL §4's b
+                                     start_values={"slave.b": 10.0, "channel.delay": 0.1})):  # docs/model.md §4's b
         assert "\n" not in sysdesc.plot_result(plain)._suptitle.get_text()
     many = {f"slave.wall_{name}": value for name, value in (("k", 2e4), ("b", 10.0), ("x", 1.25))}
     many.update({f"master.{name}": 400.0 for name in ("kc_t", "kc_o", "kv_t", "kv_o", "arm_m1")})

@@ -52,7 +52,7 @@ def test_matched_wave_sent_does_not_depend_on_wave_received(sign):
     outs = [solve_port(fk, vm, s, (B, B, B), B, sign)[2] for s in ([0, 0, 0], [5, -2, 1], [-7, 3, 9])]
     for o in outs[1:]:
         np.testing.assert_allclose(o, outs[0], atol=1e-12)
-    # the closed form of MODEL §4: s⁺ = ±(F_kv + B v_M)/√(2b)
+    # the closed form of docs/model.md §4: s⁺ = ±(F_kv + B v_M)/√(2b)
     np.testing.assert_allclose(outs[0], sign * (np.array(fk) + B * np.array(vm)) / math.sqrt(2 * B), atol=1e-12)
     mismatched = [solve_port(fk, vm, s, (4.0, 4.0, 4.0), B, sign)[2] for s in ([0, 0, 0], [5, -2, 1])]
     assert np.max(np.abs(np.subtract(mismatched[0], mismatched[1]))) > 0.1

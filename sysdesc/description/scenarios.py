@@ -1,4 +1,4 @@
-"""The four scenarios of the paper's §4, as data (MODEL.md §8)."""
+"""The four scenarios of the paper's §4, as data (docs/model.md §9)."""
 
 from __future__ import annotations
 

@@ -25,7 +25,7 @@ from .scenarios import Scenario, get_scenario
 MASTER, CHANNEL, SLAVE = "master", "channel", "slave"
 FMU_NAMES = {MASTER: "MasterSide", CHANNEL: "Channel", SLAVE: "SlaveSide"}
 INT32 = (-2 ** 31, 2 ** 31 - 1)            # the range of an FMI 2.0 Integer
-DEFAULT_STEP_SIZE = 1e-3                   # the communication step of MODEL §9 [s]
+DEFAULT_STEP_SIZE = 1e-3                   # the communication step of docs/model.md §10 [s]
 
 SIDE_COLUMNS = {
     MASTER: ("ee_x", "ee_y", "ee_theta", "op_fx", "op_fy", "op_m",
@@ -231,7 +231,7 @@ def teleop_system(scenario: Scenario | str, fmus: dict[str, Path] | None = None,
 
     The remedies' parameters are set, and their connections and result columns (the
     slave's ``tank_energy``, the channel's packet counts) added, only for a remedy that is
-    on: the default system is the one of MODEL §10.
+    on: the default system is the one of docs/model.md §11.
 
     Returns
     -------

@@ -3,7 +3,7 @@
 It has the semantics of a fixed-step Jacobi co-simulation of the three components, so that
 the FMU co-simulation reproduces it: at every communication point t_k = t0 + k·h each
 component's outputs are read, then every component steps from t_k to t_{k+1} on the inputs
-read at t_k. The wave a side receives is held over the step (MODEL §9); the channel's delay
+read at t_k. The wave a side receives is held over the step (docs/model.md §10); the channel's delay
 counts the one step of exchange latency (``channel.line``).
 
 The remedies of issue 12 (a packet network, averaged wave sampling, drift compensation,
@@ -96,7 +96,7 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
     Returns
     -------
     Result
-        The columns of MODEL §10 (``COLUMNS``) and what ran; a run with remedies adds the
+        The columns of docs/model.md §11 (``COLUMNS``) and what ran; a run with remedies adds the
         columns of :func:`feature_columns`.
 
     Raises
@@ -142,7 +142,7 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
 
 
 def _recorder(run: RunScaffold, master: Side, line, slave: Side, gauss_seidel: bool, remedies: dict | None):
-    """The function that records a row: the columns of MODEL §10, and with remedies those of
+    """The function that records a row: the columns of docs/model.md §11, and with remedies those of
     :func:`feature_columns`. Under power coupling the channel's energy is ∫(P_master +
     P_slave) dt, the sum of the sides' port energies; with remedies in Gauss–Seidel order the
     energy in transit leaves out the sample the slave already held (the line books it a step

@@ -371,7 +371,7 @@ def _check_steps(spec: dict) -> None:
 # -- one run ------------------------------------------------------------------------------------
 
 def metrics(r) -> dict:
-    """The metrics teleoperation papers report, from a result with the columns of MODEL §10.
+    """The metrics teleoperation papers report, from a result with the columns of docs/model.md §11.
 
     With T the end-to-end delay the run had (the median of channel.delay_to_slave):
     pos_rmse / pos_max: |p_slave(t) − p_master(t − T)| in the plane [m], RMS and maximum over
