@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import decimal
 import math
 import os
 import sys
@@ -43,10 +44,18 @@ def _number(text: str) -> float:
 
 
 def _whole(text: str) -> int:
+    """A whole number, also written as a float is ("1e8", "1e+08", the form --help prints)."""
     try:
         return int(text)
     except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number") from None
+        pass
+    try:
+        value = decimal.Decimal(text.strip())
+    except decimal.InvalidOperation:
+        value = None
+    if value is None or not value.is_finite() or value != value.to_integral_value():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+    return int(value)
 
 
 def _add_system_options(p, step_default_text=f"{DEFAULT_STEP:g}, or the archive's"):
@@ -58,7 +67,8 @@ def _add_system_options(p, step_default_text=f"{DEFAULT_STEP:g}, or the archive'
                    help="a varying delay: CSV of (time [s], delay [s]) rows, linear in between")
     p.add_argument("--jitter", type=_number, default=None, metavar="STD",
                    help="Gaussian jitter of the delay, standard deviation [s]")
-    p.add_argument("--seed", type=_whole, default=None, metavar="N", help="seed of the jitter (default 0)")
+    p.add_argument("--seed", type=_whole, default=None, metavar="N",
+                   help="seed of the jitter and of the network's loss (default 0)")
     p.add_argument("--set", action="append", default=[], metavar="COMPONENT.PARAMETER=VALUE",
                    help="override a parameter of a component; repeatable")
     _add_network_options(p)
@@ -98,7 +108,7 @@ EXAMPLES = """examples:
   teleop run handle --engine python --step 0.002 --output-interval 0.01
   teleop ssp obstacle --out obstacle.ssp && teleop run obstacle.ssp
   teleop plot obstacle.csv                       the figure of the task: obstacle.png
-  teleop compare obstacle.csv tests/references/obstacle.csv --tolerance slave.env_fx=0.5
+  teleop compare obstacle.csv tests/references/obstacle.csv --tolerance slave.env_fx=1
   teleop sweep examples/sweep_obstacle.toml --workers 2
   teleop params slave                            every parameter of SlaveSide, with unit and range
 """
@@ -137,7 +147,8 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.add_argument("scenario", help=f"one of {', '.join(SCENARIOS)}")
     _add_system_options(ssp, f"{DEFAULT_STEP:g}")
     ssp.add_argument("--out", required=True, metavar="FILE.ssp", help="the archive to write")
-    _subparser(sub, "scenarios", "list the scenarios, a line each")
+    _subparser(sub, "scenarios", "list the scenarios, a line each",
+               "example:\n  teleop scenarios && teleop run handle\n")
     params = _subparser(sub, "params", "list the parameters of the FMUs: default, unit, range, description",
                         "example:\n  teleop params channel\n")
     params.add_argument("component", nargs="?", default=None, choices=("master", "channel", "slave"),
@@ -321,6 +332,9 @@ def _network_config(args, config: ChannelConfig):
         raise UsageError("--correlation-time is for --jitter-model ar1")
     if args.trace and args.delay is not None:
         raise UsageError("--trace gives every packet's delay, and --delay would go unused; give one")
+    for option, value in (("--jitter", args.jitter), ("--delay-profile", args.delay_profile)):
+        if args.trace and value not in (None, ""):
+            raise UsageError(f"--trace gives every packet's delay, and {option} would go unused; give one")
     settings = dict(send_period=1 if args.send_period is None else args.send_period, delay=config.delay,
                     profile=config.profile, seed=config.seed, in_order=args.in_order,
                     missing=args.missing or "hold")
@@ -376,8 +390,9 @@ def _check_channel_options(args) -> None:
     """Options that contradict each other, or that nothing would use."""
     if args.delay is not None and args.delay_profile:
         raise UsageError("--delay and --delay-profile both set the channel's delay; give one")
-    if args.seed is not None and not args.jitter:
-        raise UsageError("--seed seeds the jitter; it needs --jitter STD > 0")
+    if args.seed is not None and not (args.jitter or args.loss or args.gilbert_elliott):
+        raise UsageError("--seed seeds the jitter and the network's loss; it needs --jitter STD > 0, --loss or "
+                         "--gilbert-elliott")
     given = {}
     for option, key in (("--delay", "delay"), ("--delay-profile", "delay_profile"), ("--jitter", "jitter"),
                         ("--seed", "seed")):

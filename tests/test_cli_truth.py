@@ -79,6 +79,11 @@ CONFLICTS = [
     (["run", "free_space", "--set", "slave.b=5", "--set", "slave.b=6"], "--set slave.b is given twice (5 and 6)"),
     (["compare", "a.csv", "a.csv", "--tolerance", "1e-3", "--tolerance", "1e-4"], "for every column is given twice"),
     (["run", "free_space", "--trace", "three.csv", "--delay", "0.1"], "--delay would go unused"),
+    # in the options' words, not NetworkConfig's
+    (["run", "free_space", "--trace", "three.csv", "--jitter", "0.01"], "--jitter would go unused"),
+    (["run", "free_space", "--max-steps", "1.5e0"], "'1.5e0' is not a whole number"),
+    (["run", "free_space", "--max-steps", "inf"], "'inf' is not a whole number"),
+    (["sweep-plot", "a.csv", "--x", "T", "--y", "b", "--metric", "pos_rmse"], "is drawn by `teleop plot`)\n"),
 ]
 
 
@@ -275,3 +280,33 @@ def test_build_into_a_folder_that_cannot_be_written_is_refused_with_one_line(cap
     """/proc takes no new folder: the build says so with exit 2, as run, ssp and plot do."""
     code, _, err = run(["build", "--out", "/proc/fmus"], capsys)
     assert code == 2 and err.count("\n") == 1 and "'/proc/fmus' cannot be written" in err
+
+
+def test_the_top_level_compare_example_runs_as_written(capsys):
+    """`teleop --help` shows it: the default 1 ms run against the 0.25 ms reference, the wall
+    force within 1 N (it is 0.86 N off at the contact's first peak), every other column in
+    fmpy's band."""
+    from pathlib import Path
+    from sysdesc.commands import EXAMPLES
+    line = next(x for x in EXAMPLES.splitlines() if "teleop compare" in x).split()
+    reference = Path(__file__).parent / "references" / "obstacle.csv"
+    assert run(["run", "obstacle", "--out", "obstacle.csv"], capsys)[0] == 0
+    code, out, err = run([str(reference) if a == "tests/references/obstacle.csv" else a for a in line[1:]], capsys)
+    assert code == 0 and "slave.env_fx" in out, out + err
+
+
+def test_numbers_as_help_prints_them_and_the_seed_of_a_loss(capsys):
+    """--max-steps takes the "1e+08" its --help prints; --seed seeds a lossy network's draws
+    too (two seeds, two patterns of loss), where it used to be refused without --jitter."""
+    code, _, err = run(["run", "free_space", "--engine", "python", "--max-steps", "1e+08", "--stop-time", "0.01",
+                        "--out", "m.csv"], capsys)
+    assert code == 0, err
+    lost = {}
+    for seed in (3, 4):
+        code, _, err = run(["run", "free_space", "--engine", "python", "--loss", "0.3", "--seed", str(seed),
+                            "--stop-time", "0.2", "--out", f"s{seed}.csv"], capsys)
+        assert code == 0, err
+        assert meta_of(f"s{seed}.csv")["parameters"]["channel"]["seed"] == seed
+        data = np.genfromtxt(f"s{seed}.csv", delimiter=",", names=True, deletechars="")
+        lost[seed] = data["channel.lost_to_slave"]
+    assert lost[3][-1] > 0 and not np.array_equal(lost[3], lost[4])

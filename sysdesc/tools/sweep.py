@@ -577,7 +577,10 @@ def _row_fields_fit(row: dict) -> bool:
     return True
 
 
-def load_results(out, unreadable: list | None = None):
+AS_OUT = "; as --out, remove it or choose another"     # what to do with a table that is no sweep's
+
+
+def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT):
     """The rows a sweep has so far: its table and the runs finished since it was written.
 
     Parameters
@@ -586,6 +589,9 @@ def load_results(out, unreadable: list | None = None):
         The table, ``.parquet`` or ``.csv``.
     unreadable : list, optional
         Filled with the part files that could not be read (their runs count as not done).
+    advice : str
+        Appended to the error for a file that is no sweep's table (by default, what to do
+        with it as a sweep's ``--out``).
 
     Returns
     -------
@@ -598,7 +604,7 @@ def load_results(out, unreadable: list | None = None):
     """
     import pandas as pd
     out = Path(out)
-    frames = [_read_table(out)] if out.is_file() else []
+    frames = [_read_table(out, advice)] if out.is_file() else []
     parts = parts_folder(out)
     if parts.is_dir():
         rows, bad = _read_parts(parts)
@@ -614,7 +620,7 @@ def load_results(out, unreadable: list | None = None):
     return table.drop_duplicates("id", keep="last").reset_index(drop=True)
 
 
-def _read_table(out: Path):
+def _read_table(out: Path, advice: str):
     """The table of a sweep written before; SpecError when ``out`` holds something else (a
     file without the column 'id' is no sweep's, even with no rows: it is not replaced)."""
     import pandas as pd
@@ -622,11 +628,10 @@ def _read_table(out: Path):
         table = pd.read_parquet(out) if out.suffix != ".csv" else pd.read_csv(out, keep_default_na=False,
                                                                               na_values=[""])
     except Exception as e:
-        raise SpecError(f"{out}: not a table of results ({type(e).__name__}); as --out, remove it or choose "
-                        "another") from None
+        raise SpecError(f"{out}: not a table of results ({type(e).__name__}){advice}") from None
     if "id" not in table:
         raise SpecError(f"{out}: not a table of sweep results (no column 'id'; a result of `teleop run` is drawn by "
-                        "`teleop plot`); as --out, remove it or choose another")
+                        f"`teleop plot`){advice}")
     return table
 
 
@@ -1059,7 +1064,7 @@ def _map_table(results, x, y, metric):
     copy; SpecError for what it cannot draw (see :func:`sweep_plot`)."""
     if x == y:
         raise SpecError(f"--x and --y are both {x!r}: a heat map needs two different parameters")
-    table = load_results(results)
+    table = load_results(results, advice="")
     if "id" not in table:
         raise SpecError(f"{results}: not a table of sweep results (no column 'id'; a result of "
                         "`teleop run` is drawn by `teleop plot`)")
