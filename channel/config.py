@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .delay import DEFAULT_DELAY, make_delay_model
+from .delay import DEFAULT_DELAY, check_delay_back, direction_delay, make_delay_model
 from .line import DelayLine, WaveChannel, delay_steps
 
 
@@ -22,13 +22,16 @@ class ChannelConfig:
     Parameters
     ----------
     delay : float
-        Constant one-way delay T₁ = T₂ [s]; ignored when ``profile`` is given.
+        Constant one-way delay [s] from master to slave, T₁, and back, T₂, unless
+        ``delay_back`` is given; ignored when ``profile`` is given.
     profile : tuple of (float, float), optional
         A varying delay: rows of (time [s], delay [s]), linear in between, held outside.
     jitter : float
         Standard deviation of Gaussian jitter drawn each step and added to the delay [s].
     seed : int
         Seed of the jitter's random generator.
+    delay_back : float, optional
+        T₂ [s] from slave to master, when it is not T₁ (refused with a profile).
 
     Examples
     --------
@@ -40,10 +43,12 @@ class ChannelConfig:
     profile: tuple | None = None
     jitter: float = 0.0
     seed: int = 0
+    delay_back: float | None = None
 
     def __post_init__(self):
         _non_negative("delay", self.delay)
         _non_negative("jitter", self.jitter)
+        check_delay_back(self.delay_back, self.profile)
         if self.profile is not None:
             object.__setattr__(self, "profile", tuple((float(t), float(d)) for t, d in self.profile))
             make_delay_model(profile=self.profile)       # checks the rows
@@ -55,7 +60,7 @@ class ChannelConfig:
 
     def model(self, direction: int):
         """The delay model of one direction (0 to the slave, 1 to the master)."""
-        return make_delay_model(self.delay, self.profile, self.jitter, self.seed, direction)
+        return make_delay_model(self.delay, self.profile, self.jitter, self.seed, direction, self.delay_back)
 
     def build(self, h: float, t0: float = 0.0, *, passive: bool = True) -> WaveChannel:
         """The two delay lines for a communication step h [s] from time t0 [s]; with
@@ -71,6 +76,10 @@ class ChannelConfig:
         else:
             d.update(delay=self.delay, delay_steps=delay_steps(self.delay, h),
                      delay_realised=delay_steps(self.delay, h) * h)
+            if self.delay_back is not None:
+                back = direction_delay(self.delay, self.delay_back, 1)
+                d.update(delay_back=back, delay_back_steps=delay_steps(back, h),
+                         delay_back_realised=delay_steps(back, h) * h)
         if self.jitter > 0.0:
             d.update(jitter=self.jitter, seed=self.seed)
         return d

@@ -140,11 +140,34 @@ class JitterDelay:
         version, internal, gauss = state
         self.rng.setstate((version, tuple(internal), gauss))
 
-def make_delay_model(delay: float = DEFAULT_DELAY, profile=None, jitter: float = 0.0, seed: int = 0, stream: int = 0):
-    """The delay model of one direction of the channel: a constant ``delay`` [s] or a
-    ``profile`` of (time, delay) rows, plus Gaussian ``jitter`` [s] drawn from the random
-    stream (seed, stream) when jitter > 0, so the two directions draw independently."""
-    base = ProfileDelay(*zip(*profile)) if profile else ConstantDelay(delay)
+def direction_delay(delay: float, delay_back: float | None, direction: int) -> float:
+    """The constant delay [s] of one direction (0 to the slave, 1 to the master): T₁ =
+    ``delay``, and T₂ = ``delay_back``, or ``delay`` too when that is None (docs/model.md §6)."""
+    return delay if direction == 0 or delay_back is None else delay_back
+
+
+def check_delay_back(delay_back, profile) -> None:
+    """ValueError for a T₂ [s] that is neither None nor a non-negative number, or that is
+    given beside a ``profile`` (whose rows are both directions' delay)."""
+    if delay_back is None:
+        return
+    if isinstance(delay_back, bool) or not isinstance(delay_back, (int, float)) \
+            or not (math.isfinite(delay_back) and delay_back >= 0.0):
+        raise ValueError(f"delay_back must be a non-negative number of seconds (or unset), "
+                         f"not {delay_back!r}")
+    if profile:
+        raise ValueError(f"delay_back = {delay_back!r} beside a delay profile: the profile gives both "
+                         "directions' delay; give one")
+
+
+def make_delay_model(delay: float = DEFAULT_DELAY, profile=None, jitter: float = 0.0, seed: int = 0, stream: int = 0,
+                     delay_back: float | None = None):
+    """The delay model of direction ``stream`` of the channel (0 to the slave, 1 to the
+    master): a constant delay [s] (:func:`direction_delay`) or a ``profile`` of (time,
+    delay) rows, plus Gaussian ``jitter`` [s] drawn from the random stream (seed, stream)
+    when jitter > 0, so the two directions draw independently."""
+    check_delay_back(delay_back, profile)
+    base = ProfileDelay(*zip(*profile)) if profile else ConstantDelay(direction_delay(delay, delay_back, stream))
     if jitter > 0.0:
         return JitterDelay(base, jitter, (int(seed), int(stream)))
     return base

@@ -49,7 +49,7 @@ import heapq
 import math
 from dataclasses import dataclass, field
 
-from .delay import DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay
+from .delay import DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, direction_delay
 from .line import ZERO, WaveChannel, delay_steps, deliver, next_rate, restore_delivery, select, take_in
 from .packets import (AR1Jitter, BernoulliLoss, ExponentialJitter, GilbertElliottLoss,
                       read_delay_trace)
@@ -415,6 +415,9 @@ class NetworkConfig:
     seed : int
         The random streams: direction d draws its delay from (seed, d, 0) and its loss from
         (seed, d, 1), so the two directions and the two processes are independent. Default 0.
+    delay_back : float, optional
+        The constant base delay from slave to master [s], when it is not ``delay`` (refused
+        with a profile or a trace). Default None: ``delay`` both ways.
 
     The defaults make the channel of today: DelayLine with a constant 0.2 s.
     """
@@ -440,10 +443,15 @@ class NetworkConfig:
     playout_delay: float = _setting(DEFAULT_DELAY, "s", "playout buffer delay T_buf (at least one step)", 0.0)
     missing: str = _setting("hold", "", "what a step without a fresh sample delivers", choices=MISSING)
     seed: int = _setting(0, "", "seed of the random streams of delay and loss")
+    delay_back: float | None = _setting(None, "s", "constant base delay from slave to master, when not delay")
 
     def __post_init__(self):
         _whole("send_period", self.send_period, 1)
         _non_negative("delay", self.delay)
+        check_delay_back(self.delay_back, self.profile)
+        if self.trace is not None and self.delay_back is not None:
+            raise ValueError(f"trace = {self.trace!r} gives every packet's delay; delay_back "
+                             f"{self.delay_back!r} would go unused: set it None")
         if self.profile is not None:
             try:
                 ProfileDelay(*zip(*self.profile))
@@ -478,7 +486,8 @@ class NetworkConfig:
         """The packet delay model of one direction (0: to the slave, 1: to the master)."""
         if self.trace is not None:
             return read_delay_trace(self.trace)
-        base = ProfileDelay(*zip(*self.profile)) if self.profile else ConstantDelay(self.delay)
+        base = (ProfileDelay(*zip(*self.profile)) if self.profile
+                else ConstantDelay(direction_delay(self.delay, self.delay_back, direction)))
         stream = (self.seed, direction, 0)
         if self.jitter == "gaussian":
             return JitterDelay(base, self.jitter_std, stream)

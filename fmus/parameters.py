@@ -175,9 +175,21 @@ def _side_rows(role: str) -> list[Parameter]:
     return rows
 
 
+SAME_DELAY = -1.0      # delay_back's "unset": T2 = T1 = delay
+
+
+def delay_back_of(value: float) -> float | None:
+    """The physics' T2 [s] from the Channel's ``delay_back``: None (T2 = T1) when negative."""
+    return None if value < 0.0 else float(value)
+
+
 def _channel_rows() -> list[Parameter]:
     return [Parameter("delay", "Real", float(channel.delay.DEFAULT_DELAY), "s",
-                      "one-way delay T1 = T2, rounded to whole communication steps (at least one)", 0.0),
+                      "one-way delay T1 master to slave, and T2 back unless delay_back is set; rounded to "
+                      "whole communication steps (at least one)", 0.0),
+            Parameter("delay_back", "Real", SAME_DELAY, "s",
+                      "one-way delay T2 slave to master when it is not T1; negative (the default): T2 = delay "
+                      "(refused with a delay_profile or a trace)"),
             Parameter("delay_profile", "String", "", "",
                       "optional (time delay) rows 't0 d0; t1 d1; …' [s]; overrides delay"),
             Parameter("jitter", "Real", 0.0, "s", "standard deviation of Gaussian delay jitter drawn each step, "
@@ -190,7 +202,7 @@ def _channel_rows() -> list[Parameter]:
 # a choice is an Integer code, its index in the physics' tuple of values (as operator_model)
 SIDE_CHOICES = {"wave_sampling": WAVE_SAMPLINGS, "coupling": COUPLINGS}
 NETWORK_RENAME = {"profile": "delay_profile", "jitter": "jitter_model", "loss": "loss_model"}
-NETWORK_SHARED = ("delay", "profile", "seed")          # the delay lines' own parameters, reused
+NETWORK_SHARED = ("delay", "profile", "seed", "delay_back")     # the delay lines' own parameters, reused
 DRIFT_RENAME = {"enabled": "drift_compensation", "drift_time": "drift_time"}
 _CHOICE_TEXT = {"wave_sampling": "wave a side sends: {} (docs/drift_compensation.md §1)",
                 "coupling": "coupling of the sides: {} (power: no scattering, the baseline)"}
@@ -454,10 +466,15 @@ def network_config(values: Mapping):
             v = tuple(parse_profile(v)) if v.strip() else None
         elif f.name == "trace":
             continue
+        elif f.name == "delay_back":
+            v = delay_back_of(v)
         elif isinstance(f.default, bool):
             v = bool(v)
         kwargs[f.name] = v
     rows = parse_trace(_value("Channel", values, "trace"))
+    if rows and kwargs["delay_back"] is not None:
+        raise ValueError(f"Channel.trace = {format_trace(rows)!r} gives every packet's delay, and delay_back "
+                         f"{kwargs['delay_back']!r} would go unused: set it {SAME_DELAY:g}")
     if rows and (kwargs["jitter"] != "none" or kwargs["profile"] is not None):
         raise ValueError(f"Channel.trace = {format_trace(rows)!r} replaces delay_profile and jitter_model; "
                          "set delay_profile '' and jitter_model 0")
@@ -477,6 +494,8 @@ def network_parameters(config) -> dict:
             v = format_profile(v) if v else ""
         elif f.name == "trace":
             v = format_trace(zip(*_trace_columns(v))) if v is not None else ""
+        elif f.name == "delay_back":
+            v = SAME_DELAY if v is None else v
         elif isinstance(f.default, bool):
             v = int(v)
         out[name] = v
@@ -498,7 +517,9 @@ def build_channel(values: Mapping, h: float, t0: float = 0.0):
     if network is not None:
         return network.channel(h, t0, average=average, passive=passive)
     profile = parse_profile(values["delay_profile"]) if values.get("delay_profile") else None
-    models = [channel.make_delay_model(values["delay"], profile, values["jitter"], values["seed"], k) for k in (0, 1)]
+    back = delay_back_of(_value("Channel", values, "delay_back"))
+    models = [channel.make_delay_model(values["delay"], profile, values["jitter"], values["seed"], k, back)
+              for k in (0, 1)]
     return channel.WaveChannel(channel.DelayLine(models[0], h, t0, passive=passive),
                                channel.DelayLine(models[1], h, t0, passive=passive))
 

@@ -63,6 +63,8 @@ def _add_system_options(p, step_default_text=f"{DEFAULT_STEP:g}, or the archive'
                    help=f"communication step [s] (default {step_default_text})")
     p.add_argument("--delay", type=_number, default=None, metavar="T",
                    help=f"one-way delay of the channel [s] (default {DEFAULT_DELAY:g})")
+    p.add_argument("--delay-back", type=_number, default=None, metavar="T2",
+                   help="one-way delay from slave to master [s], when it is not --delay's")
     p.add_argument("--delay-profile", default=None, metavar="FILE.csv",
                    help="a varying delay: CSV of (time [s], delay [s]) rows, linear in between")
     p.add_argument("--jitter", type=_number, default=None, metavar="STD",
@@ -256,6 +258,7 @@ def _check_out(path_text, default, suffixes=None, inputs=()):
 def _channel_config(args) -> ChannelConfig:
     from .description.system import read_delay_profile
     _check_time("--delay", args.delay)
+    _check_time("--delay-back", args.delay_back)
     _check_time("--jitter", args.jitter)
     profile = None
     if args.delay_profile:
@@ -264,7 +267,7 @@ def _channel_config(args) -> ChannelConfig:
         except errors.InputError as e:
             raise UsageError(f"--delay-profile: {e}") from None
     return ChannelConfig(delay=DEFAULT_DELAY if args.delay is None else args.delay, profile=profile,
-                         jitter=args.jitter or 0.0, seed=args.seed or 0)
+                         jitter=args.jitter or 0.0, seed=args.seed or 0, delay_back=args.delay_back)
 
 
 def _start_values(sets) -> dict:
@@ -281,11 +284,11 @@ def _start_values(sets) -> dict:
 
 
 def _channel_start_values(config: ChannelConfig, args) -> dict:
-    """The channel parameters that --delay, --delay-profile, --jitter and --seed give."""
+    """The channel parameters that --delay, --delay-back, --delay-profile, --jitter and --seed give."""
     from .description.system import channel_parameters
     params = channel_parameters(config)
     # on the packet network --jitter is its jitter_std (or mean), not the lines' jitter
-    own = ("delay", "delay_profile", "seed") if _network_given(args) else ("delay", "delay_profile", "jitter", "seed")
+    own = ("delay", "delay_back", "delay_profile", "seed") + (() if _network_given(args) else ("jitter",))
     keys = [key for key in own if getattr(args, key) is not None]
     return {f"channel.{key}": params[key] for key in keys}
 
@@ -330,13 +333,12 @@ def _network_config(args, config: ChannelConfig):
         raise UsageError("--loss and --gilbert-elliott are two loss models; give one")
     if args.correlation_time is not None and args.jitter_model != "ar1":
         raise UsageError("--correlation-time is for --jitter-model ar1")
-    if args.trace and args.delay is not None:
-        raise UsageError("--trace gives every packet's delay, and --delay would go unused; give one")
-    for option, value in (("--jitter", args.jitter), ("--delay-profile", args.delay_profile)):
+    for option, value in (("--delay", args.delay), ("--delay-back", args.delay_back), ("--jitter", args.jitter),
+                          ("--delay-profile", args.delay_profile)):
         if args.trace and value not in (None, ""):
             raise UsageError(f"--trace gives every packet's delay, and {option} would go unused; give one")
     settings = dict(send_period=1 if args.send_period is None else args.send_period, delay=config.delay,
-                    profile=config.profile, seed=config.seed, in_order=args.in_order,
+                    profile=config.profile, seed=config.seed, delay_back=config.delay_back, in_order=args.in_order,
                     missing=args.missing or "hold")
     if args.jitter_model:
         if not config.jitter:
@@ -390,12 +392,14 @@ def _check_channel_options(args) -> None:
     """Options that contradict each other, or that nothing would use."""
     if args.delay is not None and args.delay_profile:
         raise UsageError("--delay and --delay-profile both set the channel's delay; give one")
+    if args.delay_back is not None and args.delay_profile:
+        raise UsageError("--delay-back and --delay-profile: the profile gives both directions' delay; give one")
     if args.seed is not None and not (args.jitter or args.loss or args.gilbert_elliott):
         raise UsageError("--seed seeds the jitter and the network's loss; it needs --jitter STD > 0, --loss or "
                          "--gilbert-elliott")
     given = {}
-    for option, key in (("--delay", "delay"), ("--delay-profile", "delay_profile"), ("--jitter", "jitter"),
-                        ("--seed", "seed")):
+    for option, key in (("--delay", "delay"), ("--delay-back", "delay_back"), ("--delay-profile", "delay_profile"),
+                        ("--jitter", "jitter"), ("--seed", "seed")):
         if getattr(args, key) not in (None, ""):
             # a constant delay and a profile are one choice: either option makes both
             for k in (("delay", "delay_profile") if key in ("delay", "delay_profile") else (key,)):

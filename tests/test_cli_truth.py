@@ -79,6 +79,11 @@ CONFLICTS = [
     (["run", "free_space", "--set", "slave.b=5", "--set", "slave.b=6"], "--set slave.b is given twice (5 and 6)"),
     (["compare", "a.csv", "a.csv", "--tolerance", "1e-3", "--tolerance", "1e-4"], "for every column is given twice"),
     (["run", "free_space", "--trace", "three.csv", "--delay", "0.1"], "--delay would go unused"),
+    (["run", "free_space", "--trace", "three.csv", "--delay-back", "0.1"], "--delay-back would go unused"),
+    (["run", "free_space", "--delay-back", "0.1", "--delay-profile", "p.csv"], "the profile gives both directions"),
+    (["run", "free_space", "--delay-back", "0.1", "--set", "channel.delay_back=0.2"], "both set channel.delay_back"),
+    (["ssp", "obstacle", "--out", "o.ssp", "--set", "channel.delay_back=0.1", "--set", "channel.delay_profile=0 0.1"],
+     "the profile gives both directions"),
     # in the options' words, not NetworkConfig's
     (["run", "free_space", "--trace", "three.csv", "--jitter", "0.01"], "--jitter would go unused"),
     (["run", "free_space", "--max-steps", "1.5e0"], "'1.5e0' is not a whole number"),
@@ -310,3 +315,17 @@ def test_numbers_as_help_prints_them_and_the_seed_of_a_loss(capsys):
         data = np.genfromtxt(f"s{seed}.csv", delimiter=",", names=True, deletechars="")
         lost[seed] = data["channel.lost_to_slave"]
     assert lost[3][-1] > 0 and not np.array_equal(lost[3], lost[4])
+
+
+@pytest.mark.parametrize("engine", ["python", "fmu"])
+def test_a_delay_each_way(engine, capsys):
+    """--delay-back sets T₂ apart from T₁: the delay columns, the sidecar and the engines agree."""
+    code, _, err = run(["run", "obstacle", "--engine", engine, "--delay", "0.05", "--delay-back", "0.12",
+                        "--stop-time", "0.4", "--out", f"{engine}.csv"], capsys)
+    assert code == 0, err
+    m = meta_of(f"{engine}.csv")
+    assert m["parameters"]["channel"]["delay_back"] == 0.12 and m["channel"]["delay_back_steps"] == 120
+    assert (m["end_to_end_delay"]["to_slave_steps"], m["end_to_end_delay"]["to_master_steps"]) == (50, 120)
+    data = np.genfromtxt(f"{engine}.csv", delimiter=",", names=True, deletechars="")
+    assert data["channel.delay_to_master"].max() == pytest.approx(0.12)
+    assert data["channel.delay_to_slave"].max() == pytest.approx(0.05)

@@ -269,11 +269,15 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
     ------
     SSPError
         For a system that :class:`Package` would refuse to read back (a limit, a result
-        column, an FMU); nothing is written.
+        column, an FMU) or a component without an FMU; nothing is written.
     """
     path = Path(path)
     sources, seen = {}, {}
     for comp in system.components:
+        if comp.fmu is None:
+            # a system made for the in-process engine alone: an archive carries FMUs
+            raise SSPError(f"{path}: not written: component {comp.name!r} has no FMU (give teleop_system the "
+                           "FMUs: fmus.build.build_fmus())")
         key = str(Path(comp.fmu).resolve())
         if key not in seen:
             seen[key] = f"resources/{Path(comp.fmu).name}"

@@ -12,9 +12,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from channel import ChannelConfig, NetworkConfig
-from fmus.parameters import (CHANNEL_COUNTS, PARAMETERS, PAYLOAD_SUFFIXES, SIDE_CHOICES, check_parameter, compensation_parameters,
-                             format_profile, model_parameters, network_config, network_parameters, parse_profile,
-                             side_options)
+from fmus.parameters import (CHANNEL_COUNTS, PARAMETERS, PAYLOAD_SUFFIXES, SAME_DELAY, SIDE_CHOICES, check_parameter,
+                             compensation_parameters, delay_back_of, format_profile, model_parameters,
+                             network_config, network_parameters, parse_profile, side_options)
 from master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, as_compensation
 from master_slave.side import substeps_of
 
@@ -109,6 +109,8 @@ def channel_parameters(config: ChannelConfig) -> dict:
     p = {"delay": float(config.delay), "jitter": float(config.jitter), "seed": int(config.seed)}
     if config.profile:
         p["delay_profile"] = format_profile(config.profile)
+    if config.delay_back is not None:
+        p["delay_back"] = float(config.delay_back)
     return p
 
 
@@ -119,7 +121,8 @@ def channel_config(parameters: dict) -> ChannelConfig:
     return ChannelConfig(delay=float(parameters.get("delay", defaults.delay)),
                          profile=tuple(parse_profile(profile)) if profile else None,
                          jitter=float(parameters.get("jitter", defaults.jitter)),
-                         seed=int(parameters.get("seed", defaults.seed)))
+                         seed=int(parameters.get("seed", defaults.seed)),
+                         delay_back=delay_back_of(float(parameters.get("delay_back", SAME_DELAY))))
 
 
 def side_parameters(scenario: Scenario, role: str) -> dict:
@@ -296,6 +299,8 @@ def complete_remedies(system: System) -> System:
         if values[MASTER].get(choice, 0):
             system.component(CHANNEL).parameters[choice] = values[MASTER][choice]
     try:
+        # the delay lines' settings refused as the Channel would refuse them, at its initialization
+        channel_config(effective_parameters(system.component(CHANNEL)))
         on = remedies_of(system)
     except ValueError as err:
         raise ParameterError(str(err)) from None

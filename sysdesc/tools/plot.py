@@ -160,7 +160,8 @@ def _check(r: Result) -> None:
         if channel.get("delay") is None:
             raise InputError(f"{where}: channel.delay is missing, and channel.kind is {channel['kind']!r}")
         number("channel.delay", channel["delay"])
-    for name in ("delay_realised", "jitter" if channel.get("kind") == "jitter" else "jitter_std",
+    for name in ("delay_realised", "delay_back", "delay_back_realised",
+                 "jitter" if channel.get("kind") == "jitter" else "jitter_std",
                  "loss_probability", "send_period"):
         number(f"channel.{name}", channel.get(name))
     for name in ("coupling", "wave_sampling", "loss") + (("jitter",) if channel.get("kind") == "network" else ()):
@@ -212,14 +213,20 @@ def _delay_label(meta: dict) -> str:
     if kind == "constant":
         used = _field(ch, "delay_realised", ch["delay"])
         asked = "" if used == ch["delay"] else f" (asked {ch['delay']:g} s)"
-        return f" — delay {used:g} s{asked}{_end_to_end_label(meta, used)}"
+        back = ch.get("delay_back")
+        if back is None:
+            return f" — delay {used:g} s{asked}{_end_to_end_label(meta, used, used)}"
+        used_back = _field(ch, "delay_back_realised", back)
+        asked_back = "" if used_back == back else f" (asked {back:g} s)"
+        return (f" — delay {used:g} s{asked} to the slave, {used_back:g} s{asked_back} to the master"
+                f"{_end_to_end_label(meta, used, used_back)}")
     if kind == "jitter":
-        return f" — delay {ch['delay']:g} s, jitter σ {_field(ch, 'jitter', 0.0):g} s"
+        return f" — delay {_both_ways(ch)}, jitter σ {_field(ch, 'jitter', 0.0):g} s"
     if kind == "profile":
         return " — delay profile"
     if kind != "network":
         return ""
-    parts = ["delay profile" if ch.get("profile") else f"delay {ch['delay']:g} s"]
+    parts = ["delay profile" if ch.get("profile") else f"delay {_both_ways(ch)}"]
     jitter = ch.get("jitter")
     if jitter == "exponential":
         parts[0] += f", exponential jitter of mean {_field(ch, 'jitter_mean', 0.0):g} s"
@@ -245,11 +252,20 @@ def _delay_label(meta: dict) -> str:
     return " — network: " + ", ".join(parts)
 
 
-def _end_to_end_label(meta: dict, channel_delay: float) -> str:
+def _both_ways(ch: dict) -> str:
+    """The channel's configured delay: one, or T₁ to the slave and T₂ to the master."""
+    back = ch.get("delay_back")
+    if back is None:
+        return f"{ch['delay']:g} s"
+    return f"{ch['delay']:g} s to the slave, {back:g} s to the master"
+
+
+def _end_to_end_label(meta: dict, to_slave: float, to_master: float) -> str:
     """The end-to-end delays each way [s] when they are not the channel's (Gauss–Seidel)."""
     e2e = meta.get("end_to_end_delay") or {}
     ways = [e2e.get("to_slave_seconds"), e2e.get("to_master_seconds")]
-    if not all(isinstance(w, numbers.Real) for w in ways) or all(math.isclose(w, channel_delay) for w in ways):
+    if not all(isinstance(w, numbers.Real) for w in ways) or all(
+            math.isclose(w, d) for w, d in zip(ways, (to_slave, to_master))):
         return ""
     algorithm = str(meta.get("algorithm", "")).replace("-", "–").title()
     return f" in the channel; {algorithm}: {ways[0]:g} s to the slave, {ways[1]:g} s to the master end to end"
