@@ -16,7 +16,7 @@ the process (which a busy neighbour on a shared core disturbs less):
   interleaving which any foreign call pays, PythonFMU or not;
 - both loops again with the physics held (every step a no-op returning the outputs of the
   start; outputs still computed and recorded): the FMI layer without physics between calls;
-- fmpy.ssp.simulate_ssp and libcosim (from_ssp_file) on the same SSP archive;
+- fmpy.ssp.simulation.simulate_ssp and libcosim (from_ssp_file) on the same SSP archive;
 - whole-process times of ``teleop run free_space`` and ``teleop run free_space --engine python``;
 - with --long: ``teleop run free_space --stop-time L --output-interval 0.01`` for each L,
   wall time, cost per simulated second and peak RSS of the process (constant memory).

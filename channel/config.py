@@ -6,12 +6,12 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .delay import DEFAULT_DELAY, check_delay_back, direction_delay, make_delay_model
+from .delay import DEFAULT_DELAY, check_delay_back, direction_delay, finite, make_delay_model, unsigned_zero
 from .line import DelayLine, WaveChannel, delay_steps
 
 
 def _non_negative(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0.0):
+    if not (isinstance(value, (int, float)) and finite(value) and value >= 0.0):
         raise ValueError(f"channel {name} must be a non-negative number of seconds, not {value!r}")
 
 
@@ -49,6 +49,9 @@ class ChannelConfig:
         _non_negative("delay", self.delay)
         _non_negative("jitter", self.jitter)
         check_delay_back(self.delay_back, self.profile)
+        # −0 s is 0 s: recorded, and titled, as such
+        object.__setattr__(self, "delay", unsigned_zero(self.delay))
+        object.__setattr__(self, "delay_back", unsigned_zero(self.delay_back))
         if self.profile is not None:
             object.__setattr__(self, "profile", tuple((float(t), float(d)) for t, d in self.profile))
             make_delay_model(profile=self.profile)       # checks the rows

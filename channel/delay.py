@@ -140,6 +140,19 @@ class JitterDelay:
         version, internal, gauss = state
         self.rng.setstate((version, tuple(internal), gauss))
 
+def finite(value) -> bool:
+    """math.isfinite, and False for an int too large for a float (10**400) instead of OverflowError."""
+    try:
+        return math.isfinite(value)
+    except OverflowError:
+        return False
+
+
+def unsigned_zero(value):
+    """``value``, with −0.0 made 0.0 (None and every other value as they are)."""
+    return 0.0 if value is not None and value == 0 and math.copysign(1.0, value) < 0 else value
+
+
 def direction_delay(delay: float, delay_back: float | None, direction: int) -> float:
     """The constant delay [s] of one direction (0 to the slave, 1 to the master): T₁ =
     ``delay``, and T₂ = ``delay_back``, or ``delay`` too when that is None (docs/model.md §6)."""
@@ -152,12 +165,12 @@ def check_delay_back(delay_back, profile) -> None:
     if delay_back is None:
         return
     if isinstance(delay_back, bool) or not isinstance(delay_back, (int, float)) \
-            or not (math.isfinite(delay_back) and delay_back >= 0.0):
+            or not (finite(delay_back) and delay_back >= 0.0):
         raise ValueError(f"delay_back must be a non-negative number of seconds (or unset), "
                          f"not {delay_back!r}")
     if profile:
         raise ValueError(f"delay_back = {delay_back!r} beside a delay profile: the profile gives both "
-                         "directions' delay; give one")
+                         "directions' delay; unset one (delay_back None, −1 on the Channel FMU; or the profile)")
 
 
 def make_delay_model(delay: float = DEFAULT_DELAY, profile=None, jitter: float = 0.0, seed: int = 0, stream: int = 0,

@@ -49,7 +49,8 @@ import heapq
 import math
 from dataclasses import dataclass, field
 
-from .delay import DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, direction_delay
+from .delay import (DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, direction_delay, finite,
+                    unsigned_zero)
 from .line import ZERO, WaveChannel, delay_steps, deliver, next_rate, restore_delivery, select, take_in
 from .packets import (AR1Jitter, BernoulliLoss, ExponentialJitter, GilbertElliottLoss,
                       read_delay_trace)
@@ -68,7 +69,7 @@ def _whole(name, value, low):
 
 
 def _non_negative(name, value, unit="s"):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (math.isfinite(value) and value >= 0.0):
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (finite(value) and value >= 0.0):
         raise ValueError(f"{name} = {value!r} is outside its range: finite and ≥ 0 [{unit}]")
     return float(value)
 
@@ -449,6 +450,7 @@ class NetworkConfig:
         _whole("send_period", self.send_period, 1)
         _non_negative("delay", self.delay)
         check_delay_back(self.delay_back, self.profile)
+        self.delay, self.delay_back = unsigned_zero(self.delay), unsigned_zero(self.delay_back)
         if self.trace is not None and self.delay_back is not None:
             raise ValueError(f"trace = {self.trace!r} gives every packet's delay; delay_back "
                              f"{self.delay_back!r} would go unused: set it None")

@@ -89,7 +89,10 @@ class Parameter:
                 raise ValueError(f"{where} = {value} does not fit FMI's 32-bit Integer "
                                  f"[{INT_MIN}, {INT_MAX}]; valid range {self.range_text()}")
         else:
-            value = float(value)
+            try:
+                value = float(value)
+            except OverflowError:                   # an int beyond every float
+                value = math.inf
             if not math.isfinite(value):
                 raise ValueError(f"{where} = {value!r} must be finite; valid range {self.range_text()}")
         low = self.min is not None and (value <= self.min if self.open_min else value < self.min)
@@ -180,7 +183,7 @@ SAME_DELAY = -1.0      # delay_back's "unset": T2 = T1 = delay
 
 def delay_back_of(value: float) -> float | None:
     """The physics' T2 [s] from the Channel's ``delay_back``: None (T2 = T1) when negative."""
-    return None if value < 0.0 else float(value)
+    return None if value < 0.0 else float(value) + 0.0         # + 0.0: −0 s is 0 s
 
 
 def _channel_rows() -> list[Parameter]:
@@ -256,6 +259,10 @@ def _network_rows() -> list[Parameter]:
 def _drift_rows() -> list[Parameter]:
     return [_field_row(f, DRIFT_RENAME.get(f.name, "drift_" + f.name)) for f in dataclasses.fields(DriftCompensation)]
 
+
+# the Channel's parameters that only the packet network (network 1) reads
+NETWORK_ONLY = tuple(NETWORK_RENAME.get(f.name, f.name) for f in dataclasses.fields(channel.NetworkConfig)
+                     if f.name not in NETWORK_SHARED)
 
 PARAMETERS: dict[str, tuple[Parameter, ...]] = {
     "MasterSide": tuple(_side_rows("master") + _choice_rows("MasterSide") + [

@@ -701,7 +701,8 @@ class ChannelComponent(TeleopSlave):
         self.outputs_of("out", self._outputs_now, [
             (f"s_out_{side}_{c}", "sqrt(W)", f"wave delivered to the {side} side, {c} component")
             for side in ("master", "slave") for c in ("x", "y", "theta")] + [
-            ("energy", "J", "energy in transit in both directions, never negative"),
+            ("energy", "J", "energy in transit in both directions, never negative (of the waves; under power "
+             "coupling its account of the samples it carries, not the ports' energy)"),
             ("delay_to_slave", "s", "delay of the wave now delivered to the slave, exchange latency included "
              "(end to end under Jacobi)"),
             ("delay_to_master", "s", "delay of the wave now delivered to the master, exchange latency included "

@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 
 from channel import DEFAULT_DELAY, ChannelConfig
+from fmus.parameters import SAME_DELAY
 
 from . import errors
 from .description.scenarios import SCENARIOS
@@ -266,8 +267,11 @@ def _channel_config(args) -> ChannelConfig:
             profile = read_delay_profile(args.delay_profile)
         except errors.InputError as e:
             raise UsageError(f"--delay-profile: {e}") from None
-    return ChannelConfig(delay=DEFAULT_DELAY if args.delay is None else args.delay, profile=profile,
-                         jitter=args.jitter or 0.0, seed=args.seed or 0, delay_back=args.delay_back)
+    try:
+        return ChannelConfig(delay=DEFAULT_DELAY if args.delay is None else args.delay, profile=profile,
+                             jitter=args.jitter or 0.0, seed=args.seed or 0, delay_back=args.delay_back)
+    except ValueError as e:
+        raise UsageError(str(e)) from None
 
 
 def _start_values(sets) -> dict:
@@ -457,6 +461,13 @@ def cmd_run(args: argparse.Namespace) -> int:
                      inputs=(("--delay-profile", args.delay_profile), ("--trace", args.trace),
                              ("the archive", ssp_path)))
     start_values = {**_channel_start_values(config, args), **_start_values(args.set)}
+    if ssp_path is not None:
+        # an archive's channel may hold the other choice: a constant delay replaces its
+        # profile, a profile its delay back, as they would replace each other on a scenario
+        if args.delay is not None:
+            start_values.setdefault("channel.delay_profile", "")
+        if args.delay_profile:
+            start_values.setdefault("channel.delay_back", SAME_DELAY)
     options = dict(stop_time=args.stop_time, output_interval=args.output_interval, progress=True, out=out,
                    start_values=start_values, algorithm=args.algorithm,
                    max_steps=MAX_STEPS if args.max_steps is None else args.max_steps)
@@ -524,9 +535,9 @@ def cmd_ssp(args: argparse.Namespace) -> int:
         raise UsageError(f"unknown scenario {args.scenario!r}; choose one of {', '.join(SCENARIOS)}")
     _check_time("--step", args.step, positive=True)
     out = _check_out(args.out, None, (".ssp",))
+    _check_channel_options(args)
     config = _channel_config(args)
     remedies = _remedies(args, config)
-    _check_channel_options(args)
     system = teleop_system(args.scenario, _fmus(args)[0], None if "network" in remedies else config,
                            {**_channel_start_values(config, args), **_start_values(args.set)}, **remedies)
     from .description.system import check_step

@@ -85,6 +85,13 @@ def test_what_makes_no_sense_is_refused():
         ChannelConfig(profile=((0.0, 0.1), (1.0, 0.2)), delay_back=0.3)
     with pytest.raises(ValueError, match="delay_back must be a non-negative number"):
         ChannelConfig(delay_back=-0.1)
+    with pytest.raises(ValueError, match="delay_back must be a non-negative number"):
+        ChannelConfig(delay_back=10**400)                     # no OverflowError from an int beyond floats
+    with pytest.raises(sysdesc.ParameterError, match="channel.delay_back is a finite Real"):
+        run({"channel.delay_back": 10**400})
+    # −0 s is 0 s, in the record too
+    assert ChannelConfig(delay=-0.0, delay_back=-0.0).describe(H)["delay_back"] == 0.0
+    assert str(ChannelConfig(delay=-0.0).describe(H)["delay"]) == "0.0"
     with pytest.raises(ValueError, match="would go unused"):
         NetworkConfig(trace="t.csv", delay_back=0.3)
     with pytest.raises(sysdesc.ParameterError, match="the profile gives both"):
@@ -105,3 +112,20 @@ def test_the_figure_and_an_archive_say_it(fmus, tmp_path):
     with pytest.raises(sysdesc.SSPError, match="component 'master' has no FMU"):
         sysdesc.write_ssp(sysdesc.teleop_system("free_space"), tmp_path / "b.ssp")
     assert not (tmp_path / "b.ssp").exists()
+
+
+@pytest.mark.parametrize("key,value", [("channel.trace", "0 0.1; 1 0.2"), ("channel.loss_probability", 0.1),
+                                       ("channel.send_period", 3), ("channel.receiver", 1)])
+def test_a_network_setting_on_the_delay_lines_is_refused(key, value):
+    """channel.network 0 runs the delay lines, which read none of the packet network's
+    settings: one given there would be ignored without a word, so it is refused (its default
+    is not), and runs with network 1."""
+    with pytest.raises(sysdesc.ParameterError, match=f"{key} = .* is a setting of the packet network"):
+        run({key: value}, stop=0.1)
+    run({key: parameter_default(key)}, stop=0.1)
+    run({key: value, "channel.network": 1, **({"channel.loss_model": 1} if "loss" in key else {})}, stop=0.1)
+
+
+def parameter_default(key):
+    from fmus.parameters import parameter
+    return parameter("Channel", key.split(".", 1)[1]).default

@@ -81,6 +81,8 @@ CONFLICTS = [
     (["run", "free_space", "--trace", "three.csv", "--delay", "0.1"], "--delay would go unused"),
     (["run", "free_space", "--trace", "three.csv", "--delay-back", "0.1"], "--delay-back would go unused"),
     (["run", "free_space", "--delay-back", "0.1", "--delay-profile", "p.csv"], "the profile gives both directions"),
+    (["ssp", "obstacle", "--out", "o.ssp", "--delay-back", "0.1", "--delay-profile", "p.csv"],
+     "--delay-back and --delay-profile"),
     (["run", "free_space", "--delay-back", "0.1", "--set", "channel.delay_back=0.2"], "both set channel.delay_back"),
     (["ssp", "obstacle", "--out", "o.ssp", "--set", "channel.delay_back=0.1", "--set", "channel.delay_profile=0 0.1"],
      "the profile gives both directions"),
@@ -329,3 +331,17 @@ def test_a_delay_each_way(engine, capsys):
     data = np.genfromtxt(f"{engine}.csv", delimiter=",", names=True, deletechars="")
     assert data["channel.delay_to_master"].max() == pytest.approx(0.12)
     assert data["channel.delay_to_slave"].max() == pytest.approx(0.05)
+
+
+def test_an_archives_channel_takes_the_other_choice_from_the_options(capsys, tmp_path):
+    """On an archive, --delay replaces the profile it holds and --delay-profile its delay back,
+    as the two replace each other on a scenario: each run is the scenario's with the option."""
+    (tmp_path / "p.csv").write_text("0,0.1\n1,0.2\n")
+    for written, option, plain in ((["--delay-profile", "p.csv"], ["--delay", "0.05"], ["--delay", "0.05"]),
+                                   (["--delay", "0.05", "--delay-back", "0.15"], ["--delay-profile", "p.csv"],
+                                    ["--delay-profile", "p.csv"])):
+        assert run(["ssp", "free_space", *written, "--out", "a.ssp"], capsys)[0] == 0
+        assert run(["run", "a.ssp", *option, "--stop-time", "0.3", "--out", "a.csv"], capsys)[0] == 0
+        assert run(["run", "free_space", "--engine", "python", *plain, "--stop-time", "0.3", "--out", "b.csv"],
+                   capsys)[0] == 0
+        assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()

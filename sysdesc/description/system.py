@@ -12,9 +12,10 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from channel import ChannelConfig, NetworkConfig
-from fmus.parameters import (CHANNEL_COUNTS, PARAMETERS, PAYLOAD_SUFFIXES, SAME_DELAY, SIDE_CHOICES, check_parameter,
-                             compensation_parameters, delay_back_of, format_profile, model_parameters,
-                             network_config, network_parameters, parse_profile, side_options)
+from fmus.parameters import (CHANNEL_COUNTS, NETWORK_ONLY, PARAMETERS, PAYLOAD_SUFFIXES, SAME_DELAY, SIDE_CHOICES,
+                             check_parameter, compensation_parameters, delay_back_of, format_profile,
+                             model_parameters, network_config, network_parameters, parameter, parse_profile,
+                             side_options)
 from master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, as_compensation
 from master_slave.side import substeps_of
 
@@ -298,6 +299,7 @@ def complete_remedies(system: System) -> System:
                                  f"{values[SLAVE].get(choice)}: both sides must {choice.replace('_', ' ')} alike")
         if values[MASTER].get(choice, 0):
             system.component(CHANNEL).parameters[choice] = values[MASTER][choice]
+    _check_network_only(effective_parameters(system.component(CHANNEL)))
     try:
         # the delay lines' settings refused as the Channel would refuse them, at its initialization
         channel_config(effective_parameters(system.component(CHANNEL)))
@@ -313,6 +315,18 @@ def complete_remedies(system: System) -> System:
         system.connections += [c for c in payload_connections() if c not in present]
     system.outputs.update((name, tuple(name.split(".", 1))) for name in feature_columns(on))
     return system
+
+
+def _check_network_only(values: dict) -> None:
+    """ParameterError for a setting of the packet network given to a channel of delay lines
+    (``network`` 0): nothing would read it, and the run would silently ignore it."""
+    if values.get("network", 0):
+        return
+    for name in NETWORK_ONLY:
+        if name in values and values[name] != parameter("Channel", name).default:
+            raise ParameterError(f"channel.{name} = {values[name]!r} is a setting of the packet network, and "
+                                 "channel.network is 0 (the delay lines): nothing would read it; set "
+                                 "channel.network 1, or leave it")
 
 
 # -- checking start values ----------------------------------------------------------------------
@@ -496,7 +510,7 @@ def check_value(key: str, variable: object, value: object, ranges: bool = True) 
     """
     try:
         typed = _typed(variable.type, value)
-    except (TypeError, ValueError):
+    except (TypeError, ValueError, OverflowError):          # OverflowError: an int beyond any float
         kind = variable.type
         what = "a 32-bit Integer" if kind == "Integer" else "a finite Real" if kind == "Real" else kind
         low, high = getattr(variable, "min", None), getattr(variable, "max", None)

@@ -373,7 +373,7 @@ def _check_steps(spec: dict) -> None:
 def metrics(r) -> dict:
     """The metrics teleoperation papers report, from a result with the columns of docs/model.md §11.
 
-    With T the end-to-end delay the run had (the median of channel.delay_to_slave):
+    With T the end-to-end delay the run had to the slave (T₁, the median of channel.delay_to_slave):
     pos_rmse / pos_max: |p_slave(t) − p_master(t − T)| in the plane [m], RMS and maximum over
     t ≥ T; theta_rmse: the same for the orientation [rad]; force_rmse: RMS of
     |F_env(t) + F_op(t − T)| [N], the environment's force against the operator's, delayed;
@@ -949,7 +949,7 @@ DESCRIPTIONS = {
     "held": "steps a sample was held, both directions",
     "tank_min": "least energy in the drift compensation's tank",
 }
-DELAY_NAMES = {"T", "delay", "channel.delay"}
+DELAY_NAMES = {"T", "delay", "channel.delay"}     # delay_used is the delay to the slave: not delay_back
 
 
 def _label(name):
