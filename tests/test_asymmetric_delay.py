@@ -129,3 +129,21 @@ def test_a_network_setting_on_the_delay_lines_is_refused(key, value):
 def parameter_default(key):
     from fmus.parameters import parameter
     return parameter("Channel", key.split(".", 1)[1]).default
+
+
+def test_fmpy_and_libcosim_run_an_archive_with_a_delay_each_way(fmus, tmp_path):
+    """Two other hosts on the same archive: fmpy.ssp (its row k is the engine's row k + 1, as
+    in tests/test_ssp.py) and libcosim's from_ssp_file, each equal to run_python."""
+    from fmpy.ssp.simulation import simulate_ssp
+    from fmpy.ssp.ssd import read_ssv
+    from sysdesc.description.system import COLUMNS
+    path = str(sysdesc.write_ssp(sysdesc.teleop_system("obstacle", fmus, start_values=ASYM), tmp_path / "a.ssp"))
+    ref = sysdesc.run_python("obstacle", stop_time=1.0, start_values=ASYM)
+    got = simulate_ssp(path, stop_time=1.0, step_size=H, parameter_set=read_ssv(path, resource="resources/parameters.ssv"))
+    m = min(len(got), len(ref["time"]) - 1)
+    for column in COLUMNS[1:]:
+        np.testing.assert_allclose(got[column][:m], ref[column][1:m + 1], rtol=0, atol=1e-9, err_msg=column)
+    pytest.importorskip("libcosimpy")
+    from engines import run_libcosim_ssp
+    for column, values in run_libcosim_ssp(path, COLUMNS[1:], H, 1.0).items():
+        np.testing.assert_allclose(values, ref[column][1:], rtol=0, atol=1e-9, err_msg=column)

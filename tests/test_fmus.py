@@ -162,6 +162,22 @@ def test_channel_alone_delays_by_whole_steps(fmus, delay):
     assert res["delay_to_slave"][-1] == pytest.approx(d * h)
 
 
+@pytest.mark.parametrize("back,d2", [(0.0305, 31), (-1.0, 10), (0.0, 1)])
+def test_channel_alone_delays_each_way_by_its_own_steps(fmus, back, d2):
+    """Under fmpy's own simulate_fmu: with delay_back set, an impulse from the slave reaches
+    the master d₂ steps after it was sent and one from the master the slave d₁ = 10 steps
+    after (delay 0.0104 s); delay_back negative is delay's, 0 the one step of latency."""
+    h, d1 = 1e-3, 10
+    t = np.arange(61) * h
+    signal = np.array(list(zip(t, np.where(np.arange(61) == 5, 1.0, 0.0), np.where(np.arange(61) == 7, 1.0, 0.0))),
+                      dtype=[("time", float), ("s_in_master_y", float), ("s_in_slave_y", float)])
+    res = simulate_fmu(fmus["Channel"], step_size=h, stop_time=0.06, output_interval=h, input=signal,
+                       start_values={"delay": 0.0104, "delay_back": back},
+                       output=["s_out_slave_y", "s_out_master_y"])
+    assert np.flatnonzero(res["s_out_slave_y"]).tolist() == [5 + d1]
+    assert np.flatnonzero(res["s_out_master_y"]).tolist() == [7 + d2]
+
+
 @pytest.mark.parametrize("name", list(SCENARIOS))
 def test_three_fmus_reproduce_the_in_process_engine(fmus, name):
     r = simulate(teleop_system(name, fmus))

@@ -137,6 +137,14 @@ def test_omsimulator_runs_the_archive_like_the_in_process_engine(omsimulator, tm
 
 @pytest.mark.slow
 @needs_libpython
+def test_omsimulator_runs_a_delay_each_way_like_the_in_process_engine(omsimulator, tmp_path):
+    run_and_compare(omsimulator, tmp_path, "obstacle", [f"--stepSize={STEP!r}"],
+                    argv=["--delay", "0.05", "--delay-back", "0.15"], run_argv=["--stop-time", "2"],
+                    remnant=True)       # 2000 summed steps of 1 ms fall short of 2 s
+
+
+@pytest.mark.slow
+@needs_libpython
 def test_omsimulator_takes_the_step_from_the_archive(omsimulator, tmp_path):
     """An archive written at h = 2 ms runs at 2 ms whatever --stepSize says: OMSimulator reads
     the step of the org.openmodelica annotation."""
