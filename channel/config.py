@@ -61,6 +61,10 @@ class ChannelConfig:
         """``constant``, ``profile`` or ``jitter``: the delay model a run has."""
         return "jitter" if self.jitter > 0.0 else "profile" if self.profile else "constant"
 
+    def delay_of(self, direction: int) -> float:
+        """The constant delay [s] of one direction (0 to the slave, 1 to the master): T₁ or T₂."""
+        return direction_delay(self.delay, self.delay_back, direction)
+
     def model(self, direction: int):
         """The delay model of one direction (0 to the slave, 1 to the master)."""
         return make_delay_model(self.delay, self.profile, self.jitter, self.seed, direction, self.delay_back)
@@ -80,7 +84,7 @@ class ChannelConfig:
             d.update(delay=self.delay, delay_steps=delay_steps(self.delay, h),
                      delay_realised=delay_steps(self.delay, h) * h)
             if self.delay_back is not None:
-                back = direction_delay(self.delay, self.delay_back, 1)
+                back = self.delay_of(1)
                 d.update(delay_back=back, delay_back_steps=delay_steps(back, h),
                          delay_back_realised=delay_steps(back, h) * h)
         if self.jitter > 0.0:

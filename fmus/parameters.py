@@ -159,9 +159,9 @@ def _side_rows(role: str) -> list[Parameter]:
             rows.append(Parameter(f"{name}{i + 1}", "Real", float(f.default[i]), m["unit"],
                                   f"link {i + 1}: {m['description']}", m["min"], m["max"], m["open_min"]))
     rows += _rows_of(master_slave.IPCParameters, "", IPC_RENAME)
-    rows.append(Parameter("b", "Real", 10.0, "N.s/m", "wave impedance of the line, all three components (eq. 3); in N.m.s/rad, the same "
-                          "number, for rotation",
-                          0.0, None, True))
+    rows.append(Parameter("b", "Real", 10.0, "N.s/m",
+                          "wave impedance of the line, all three components (eq. 3); in N.m.s/rad, "
+                          "the same number, for rotation", 0.0, None, True))
     rows += [Parameter(f"q0_{i + 1}", "Real", float(Q0[i]), "rad", f"initial angle of joint {i + 1} (docs/model.md §8)")
              for i in range(3)]
     rows.append(Parameter("max_internal_step", "Real", 1e-3, "s", "largest RK4 step inside a communication step",

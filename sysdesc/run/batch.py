@@ -43,7 +43,7 @@ from collections.abc import Iterable, Mapping
 import numpy as np
 
 from channel import delay_steps
-from channel.delay import ConstantDelay, direction_delay
+from channel.delay import ConstantDelay
 from channel.line import delivery, due_index, nearest_steps, next_rate, sample_energy
 from channel.network import COUNTS as NETWORK_COUNTS
 from channel.network import arrival_step, credit_packet
@@ -256,7 +256,7 @@ class _Lines(_TwoWay):
         models, lane_seq = {}, []
         for lane, (direction, c) in enumerate((d, c) for d in (0, 1) for c in configs):
             if c.kind == "constant":        # as ChannelConfig.describe counts it
-                self.fixed[lane] = delay_steps(direction_delay(c.delay, c.delay_back, direction), h)
+                self.fixed[lane] = delay_steps(c.delay_of(direction), h)
             else:
                 lane_seq.append((lane, models.setdefault((c, direction), len(models))))
         # each varying delay model called once per step, in order, as its DelayLine calls it,

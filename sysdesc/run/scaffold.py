@@ -15,8 +15,6 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from channel import STEP_TOLERANCE, delay_steps, whole_steps
-from channel.delay import direction_delay
-from fmus.parameters import SAME_DELAY, delay_back_of
 
 from ..description.ssp import column_problem
 from ..errors import InputError, Interrupted, TeleopError
@@ -246,23 +244,24 @@ def end_to_end_delay(system: System, connections: list[dict], h: float) -> dict 
     """For a teleoperator with a constant channel delay: the delay each way from a side's
     output to the other side's input [steps and s], the channel's whole steps plus the
     connections' delays and latencies. None for other systems and varying delays."""
+    from ..description.system import channel_config
     try:
         params = system.component("channel").parameters
-    except KeyError:
+        config = channel_config(params)
+    except (KeyError, TypeError, ValueError):
         return None
-    if params.get("delay_profile") or params.get("jitter") or params.get("network") or "delay" not in params:
+    if config.kind != "constant" or params.get("network") or "delay" not in params:
         return None         # a varying delay, or the packets': finish() records what the rows saw
     lat = {(c["from"].split(".")[0], c["to"].split(".")[0]): c["total_steps"] for c in connections}
-    back = delay_back_of(params.get("delay_back", SAME_DELAY))
-    d = delay_steps(params["delay"], h)
-    d_back = delay_steps(direction_delay(params["delay"], back, 1), h)
+    d, d_back = (delay_steps(config.delay_of(direction), h) for direction in (0, 1))
     try:
         steps = {"to_slave": d + lat[("master", "channel")] + lat[("channel", "slave")],
                  "to_master": d_back + lat[("slave", "channel")] + lat[("channel", "master")]}
     except KeyError:
         return None
     # the keys of a symmetric channel as they were; T₂'s own beside them when it differs
-    asym = {} if back is None else {"configured_back": back, "channel_steps_back": d_back}
+    asym = ({} if config.delay_back is None
+            else {"configured_back": config.delay_back, "channel_steps_back": d_back})
     return {"configured": params["delay"], "channel_steps": d, **asym, **{f"{k}_steps": v for k, v in steps.items()},
             **{f"{k}_seconds": v * h for k, v in steps.items()}}
 

@@ -57,7 +57,8 @@ DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one
 SCHEDULER_TIMEOUT = 5.0             # to reach a --scheduler before giving up [s]
 IN_FLIGHT_PER_THREAD = 16           # tasks submitted ahead of the results, per worker thread
 DEFAULT_OUTPUT_INTERVAL = 0.002     # the resolution the metrics are computed at [s]
-BUILT_IN = {"step": None, "delay": ["channel.delay"], "delay_back": ["channel.delay_back"], "jitter": ["channel.jitter"], "seed": ["channel.seed"],
+BUILT_IN = {"step": None, "delay": ["channel.delay"], "delay_back": ["channel.delay_back"],
+            "jitter": ["channel.jitter"], "seed": ["channel.seed"],
             # the packet network and the remedies (IMPLIED: what they need set with them)
             "send_period": ["channel.send_period"], "jitter_std": ["channel.jitter_std"],
             "correlation_time": ["channel.correlation_time"], "loss": ["channel.loss_probability"],
@@ -921,7 +922,8 @@ def _worker_failed(case: dict, error) -> dict:
 
 # -- the picture --------------------------------------------------------------------------------
 
-UNITS = {"T": "s", "delay": "s", "channel.delay": "s", "delay_back": "s", "channel.delay_back": "s", "step": "s", "jitter": "s", "channel.jitter": "s",
+UNITS = {"T": "s", "delay": "s", "channel.delay": "s", "delay_back": "s", "channel.delay_back": "s", "step": "s",
+         "jitter": "s", "channel.jitter": "s",
          "b": "N s/m", "master.b": "N s/m", "slave.b": "N s/m", "wall_k": "N/m", "slave.wall_k": "N/m",
          "pos_rmse": "m", "pos_max": "m", "theta_rmse": "rad", "force_rmse": "N", "drift": "m",
          "drift_theta": "rad", "peak_force": "N", "channel_energy_min": "J", "energy_created": "J",
