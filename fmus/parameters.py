@@ -502,7 +502,8 @@ def network_parameters(config) -> dict:
         elif f.name == "trace":
             v = format_trace(zip(*_trace_columns(v))) if v is not None else ""
         elif f.name == "delay_back":
-            v = SAME_DELAY if v is None else v
+            if v is None:
+                continue        # unset, as channel_parameters leaves it: a Channel of before T2 runs too
         elif isinstance(f.default, bool):
             v = int(v)
         out[name] = v

@@ -37,6 +37,28 @@ class _Parser(argparse.ArgumentParser):
         raise UsageError(message)
 
 
+def _negative_values(argv: list[str]) -> list[str]:
+    """argv with a negative number after a long option joined to it (``--delay=-1e-3``):
+    argparse takes only ``-1`` and ``-0.5`` for numbers, and ``-1e-3`` or ``-inf`` for an
+    option of their own, which would hide the option's own refusal of a negative value."""
+    out = []
+    for token in argv:
+        if out and out[-1].startswith("--") and out[-1] != "--" and "=" not in out[-1] \
+                and token.startswith("-") and _is_float(token):
+            out[-1] = f"{out[-1]}={token}"
+        else:
+            out.append(token)
+    return out
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True
+
+
 def _number(text: str) -> float:
     try:
         return float(text)
@@ -63,7 +85,8 @@ def _add_system_options(p, step_default_text=f"{DEFAULT_STEP:g}, or the archive'
     p.add_argument("--step", type=_number, default=None, metavar="H",
                    help=f"communication step [s] (default {step_default_text})")
     p.add_argument("--delay", type=_number, default=None, metavar="T",
-                   help=f"one-way delay of the channel [s] (default {DEFAULT_DELAY:g})")
+                   help=f"one-way delay of the channel [s] (default {DEFAULT_DELAY:g}), both ways unless "
+                        "--delay-back (or an archive's delay_back) gives the way back")
     p.add_argument("--delay-back", type=_number, default=None, metavar="T2",
                    help="one-way delay from slave to master [s], when it is not --delay's")
     p.add_argument("--delay-profile", default=None, metavar="FILE.csv",
@@ -449,6 +472,27 @@ def _fmus(args) -> tuple[dict, Path]:
     return paths, None
 
 
+def _replaced_on_archive(system, args) -> dict:
+    """The start values that undo what an archive's channel binds and an option replaces: a
+    constant delay replaces its profile, a profile its delay back, as they would replace each
+    other on a scenario. Only what it binds: an archive of a Channel without ``delay_back``
+    runs with a profile as it did before there was one."""
+    try:
+        bound = system.component("channel").parameters
+    except KeyError:
+        return {}
+    out = {}
+    if args.delay_back is not None and args.delay is None and bound.get("delay_profile"):
+        raise UsageError(f"--delay-back: {args.target}'s channel has a delay profile, which gives both "
+                         "directions' delay; give --delay too (it replaces the profile)")
+    if args.delay is not None and bound.get("delay_profile"):
+        out["channel.delay_profile"] = ""
+    back = bound.get("delay_back", SAME_DELAY)
+    if args.delay_profile and not (isinstance(back, (int, float)) and back < 0):
+        out["channel.delay_back"] = SAME_DELAY
+    return out
+
+
 def cmd_run(args: argparse.Namespace) -> int:
     from . import run_python, simulate
     scenario, ssp_path = _scenario_or_ssp(args.target)
@@ -461,13 +505,6 @@ def cmd_run(args: argparse.Namespace) -> int:
                      inputs=(("--delay-profile", args.delay_profile), ("--trace", args.trace),
                              ("the archive", ssp_path)))
     start_values = {**_channel_start_values(config, args), **_start_values(args.set)}
-    if ssp_path is not None:
-        # an archive's channel may hold the other choice: a constant delay replaces its
-        # profile, a profile its delay back, as they would replace each other on a scenario
-        if args.delay is not None:
-            start_values.setdefault("channel.delay_profile", "")
-        if args.delay_profile:
-            start_values.setdefault("channel.delay_back", SAME_DELAY)
     options = dict(stop_time=args.stop_time, output_interval=args.output_interval, progress=True, out=out,
                    start_values=start_values, algorithm=args.algorithm,
                    max_steps=MAX_STEPS if args.max_steps is None else args.max_steps)
@@ -484,6 +521,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     elif ssp_path is not None:
         from . import Package
         with Package(ssp_path) as pkg:
+            options["start_values"] = {**_replaced_on_archive(pkg.system, args), **start_values}
             try:
                 result = simulate(pkg.system, step_size=args.step or pkg.step or DEFAULT_STEP,
                                   meta={"source": str(ssp_path)}, **options)
@@ -706,7 +744,7 @@ def main(argv: list[str] | None = None) -> int:
             saved[s] = signal.signal(s, _raise_interrupted)
     try:
         parser = build_parser()
-        args = parser.parse_args(argv)
+        args = parser.parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
         if args.command is None:
             _say(parser.format_help().rstrip())
             return EXIT_USAGE

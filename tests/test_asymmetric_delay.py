@@ -33,6 +33,8 @@ def test_each_way_has_its_own_delay():
     assert e2e["to_slave_seconds"] == pytest.approx(T1) and e2e["to_master_seconds"] == pytest.approx(T2)
     ch = r.meta["channel"]
     assert ch["delay"] == T1 and ch["delay_back"] == T2 and ch["delay_back_steps"] == 150
+    m = sysdesc.metrics(r)                     # a sweep's metrics: the delay each way the waves arrived with
+    assert m["delay_used"] == pytest.approx(T1) and m["delay_back_used"] == pytest.approx(T2)
     # the default, and a negative delay_back (the FMU's "unset"), are the symmetric channel, bit for bit
     same = run({"channel.delay": T1})
     np.testing.assert_array_equal(run({"channel.delay": T1, "channel.delay_back": -1.0}).data, same.data)
@@ -92,6 +94,7 @@ def test_what_makes_no_sense_is_refused():
     # −0 s is 0 s, in the record too
     assert ChannelConfig(delay=-0.0, delay_back=-0.0).describe(H)["delay_back"] == 0.0
     assert str(ChannelConfig(delay=-0.0).describe(H)["delay"]) == "0.0"
+    assert str(run({"channel.delay": -0.0}, stop=0.01).meta["end_to_end_delay"]["configured"]) == "0.0"
     with pytest.raises(ValueError, match="would go unused"):
         NetworkConfig(trace="t.csv", delay_back=0.3)
     with pytest.raises(sysdesc.ParameterError, match="the profile gives both"):

@@ -90,6 +90,11 @@ CONFLICTS = [
     (["run", "free_space", "--trace", "three.csv", "--jitter", "0.01"], "--jitter would go unused"),
     (["run", "free_space", "--max-steps", "1.5e0"], "'1.5e0' is not a whole number"),
     (["run", "free_space", "--max-steps", "inf"], "'inf' is not a whole number"),
+    # argparse takes "-1e-3" and "-inf" for options of their own: the option's own refusal, not
+    # "expected one argument"
+    (["run", "free_space", "--delay-back", "-1e-3"], "--delay-back must be a non-negative number of seconds, not -0.001"),
+    (["ssp", "obstacle", "--out", "o.ssp", "--delay", "-inf"], "--delay must be a non-negative number of seconds, not -inf"),
+    (["run", "free_space", "--stop-time", "-1E2"], "--stop-time must be a non-negative number of seconds, not -100.0"),
     (["sweep-plot", "a.csv", "--x", "T", "--y", "b", "--metric", "pos_rmse"], "is drawn by `teleop plot`)\n"),
 ]
 
@@ -345,3 +350,74 @@ def test_an_archives_channel_takes_the_other_choice_from_the_options(capsys, tmp
         assert run(["run", "free_space", "--engine", "python", *plain, "--stop-time", "0.3", "--out", "b.csv"],
                    capsys)[0] == 0
         assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_an_archive_of_a_channel_without_delay_back_takes_a_profile(capsys, tmp_path):
+    """An archive of a Channel FMU that has no delay_back (one written before T₂ was its
+    parameter) runs with --delay-profile as the scenario does: nothing asks it to reset a
+    delay back it neither has nor binds."""
+    (tmp_path / "p.csv").write_text("0,0.1\n1,0.2\n")
+    assert run(["ssp", "free_space", "--delay", "0.05", "--out", "a.ssp"], capsys)[0] == 0
+    without_delay_back(tmp_path / "a.ssp", tmp_path / "old.ssp")
+    code, _, err = run(["run", "old.ssp", "--delay-profile", "p.csv", "--stop-time", "0.3", "--out", "a.csv"], capsys)
+    assert code == 0, err
+    assert run(["run", "free_space", "--delay-profile", "p.csv", "--stop-time", "0.3", "--out", "b.csv"],
+               capsys)[0] == 0
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def without_delay_back(archive, out):
+    """A copy of ``archive`` whose Channel FMU declares no ``delay_back``: the variable is
+    renamed in its modelDescription.xml (which keeps every index the file refers to)."""
+    import zipfile
+    with zipfile.ZipFile(archive) as src, zipfile.ZipFile(out, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "resources/Channel.fmu":
+                data = _renamed(data, b'name="delay_back"', b'name="former_delay_back"')
+            dst.writestr(item, data)
+    assert b"delay_back" not in zipfile.ZipFile(out).read("resources/parameters.ssv")
+
+
+def _renamed(fmu: bytes, old: bytes, new: bytes) -> bytes:
+    import io
+    import zipfile
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(io.BytesIO(fmu)) as src, zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as dst:
+        for item in src.infolist():
+            data = src.read(item)
+            if item.filename == "modelDescription.xml":
+                assert data.count(old) == 1
+                data = data.replace(old, new)
+            dst.writestr(item, data)
+    return buffer.getvalue()
+
+
+def test_fmus_of_a_channel_without_delay_back_run_the_packet_network(fmus, capsys, tmp_path):
+    """--fmu-dir with a Channel FMU that has no delay_back runs a network with no T₂ given:
+    the unset delay back is not written to it, as it is not on the delay lines."""
+    import shutil
+    folder = tmp_path / "old"
+    folder.mkdir()
+    for name in ("MasterSide", "SlaveSide"):
+        shutil.copy(fmus[name], folder / f"{name}.fmu")
+    (folder / "Channel.fmu").write_bytes(_renamed(fmus["Channel"].read_bytes(), b'name="delay_back"',
+                                                  b'name="former_delay_back"'))
+    code, _, err = run(["run", "free_space", "--fmu-dir", str(folder), "--loss", "0.1", "--stop-time", "0.3",
+                        "--out", "a.csv"], capsys)
+    assert code == 0, err
+    assert run(["run", "free_space", "--loss", "0.1", "--stop-time", "0.3", "--out", "b.csv"], capsys)[0] == 0
+    assert (tmp_path / "a.csv").read_bytes() == (tmp_path / "b.csv").read_bytes()
+
+
+def test_a_delay_back_on_an_archive_of_a_profile_is_refused_in_the_options_words(capsys, tmp_path):
+    (tmp_path / "p.csv").write_text("0,0.1\n1,0.2\n")
+    assert run(["ssp", "free_space", "--delay-profile", "p.csv", "--out", "a.ssp"], capsys)[0] == 0
+    code, _, err = run(["run", "a.ssp", "--delay-back", "0.1", "--stop-time", "0.1", "--out", "a.csv"], capsys)
+    assert code == 2 and err.count("\n") == 1 and "give --delay too" in err
+    assert not (tmp_path / "a.csv").exists() and not (tmp_path / "a.json").exists()
+    # with --delay, which replaces the profile, it is a delay each way
+    assert run(["run", "a.ssp", "--delay", "0.05", "--delay-back", "0.1", "--stop-time", "0.2", "--out", "a.csv"],
+               capsys)[0] == 0
+    e2e = meta_of("a.csv")["end_to_end_delay"]
+    assert (e2e["to_slave_steps"], e2e["to_master_steps"]) == (50, 100)

@@ -71,6 +71,9 @@ step = [0.001, 0.002]
     # one run twice: the summary counted it twice, the table held it once
     ('scenario = "bolt"\n[grid]\n"master.b" = [10, 5, 10.0]\n', "run 3 (master.b = 10) is run 1 again"),
     ('scenario = "bolt"\nmode = "list"\n[grid]\ndelay = [0.1, 0.2, 0.1]\n"master.b" = [1, 2, 1]\n', "run 3 ("),
+    # every negative delay_back is T₂ = delay (the Channel FMU's "unset"): one run under two names
+    ('scenario = "bolt"\n[grid]\ndelay_back = [-1.0, 0.3, -0.5]\n', "run 3 (delay_back = -0.5) is run 1 again"),
+    ('scenario = "bolt"\n[grid]\n"channel.delay_back" = [-2, -1]\n', "a negative delay_back is the delay itself"),
 ])
 def test_bad_specs(tmp_path, text, words):
     with pytest.raises(SpecError) as e:
@@ -78,7 +81,7 @@ def test_bad_specs(tmp_path, text, words):
     assert words in str(e.value)
 
 
-def synthetic(T=0.1, offset=0.0, ch_energy=None, nan=False):
+def synthetic(T=0.1, offset=0.0, ch_energy=None, nan=False, T2=None):
     """A result whose slave is its master delayed by exactly T, plus an offset."""
     from sysdesc import COLUMNS
     t = np.arange(0, 2.0 + 1e-9, 0.01)
@@ -90,6 +93,8 @@ def synthetic(T=0.1, offset=0.0, ch_energy=None, nan=False):
     cols["master.op_fx"] = 10 * (t < 1)
     cols["slave.env_fx"] = -np.interp(t - T, t, cols["master.op_fx"])
     cols["channel.delay_to_slave"] = np.full_like(t, T)
+    if T2 is not None:                # nothing back before T2 (0 until then, as the engines write it)
+        cols["channel.delay_to_master"] = np.where(t >= T2, T2, 0.0)
     cols["channel.energy"] = np.full_like(t, 0.1) if ch_energy is None else ch_energy(t)
     if nan:
         cols["master.ee_y"][50] = np.nan
@@ -98,7 +103,8 @@ def synthetic(T=0.1, offset=0.0, ch_energy=None, nan=False):
 
 def test_metrics_on_known_answers():
     m = metrics(synthetic(T=0.1))
-    assert m["delay_used"] == pytest.approx(0.1)
+    assert m["delay_used"] == pytest.approx(0.1) and m["delay_back_used"] == 0.0       # nothing came back
+    assert metrics(synthetic(T=0.1, T2=0.3))["delay_back_used"] == pytest.approx(0.3)
     assert m["pos_rmse"] < 1e-12 and m["pos_max"] < 1e-12       # the slave is the delayed master
     assert m["force_rmse"] < 1e-12                                 # and mirrors the delayed push
     assert m["peak_force"] == pytest.approx(10.0)
@@ -472,3 +478,16 @@ def test_a_heat_map_of_too_many_values_a_side_is_refused_before_it_is_drawn(tmp_
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "--x 'T' has 201 distinct values; a heat map draws at most 200" in err
     assert not (tmp_path / "t-pos_rmse.png").exists()
+
+
+def test_a_swept_delay_back_of_zero_is_labelled_with_the_delay_it_had(tmp_path):
+    """delay_back 0 rounds to one step, as delay 0 does: the heat map's axis says so, from the
+    runs' delay_back_used (not delay_used, the other way's); a negative one is the delay."""
+    from sysdesc.tools.sweep import heat_map
+    rows = [{"id": f"{T2}-{b}", "delay_back": T2, "b": b, "pos_rmse": 0.01 + T2 * b, "delay_used": 0.2,
+             "delay_back_used": max(T2, 0.001) if T2 >= 0 else 0.2, "error": ""}
+            for T2 in (-1.0, 0.0, 0.2) for b in (1.0, 10.0)]
+    path = tmp_path / "t.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    ax = heat_map(path, "delay_back", "b", "pos_rmse").axes[0]
+    assert [t.get_text() for t in ax.get_xticklabels()] == ["-1 (= delay)", "0 (used 0.001)", "0.2"]

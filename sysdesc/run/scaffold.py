@@ -262,7 +262,7 @@ def end_to_end_delay(system: System, connections: list[dict], h: float) -> dict 
     # the keys of a symmetric channel as they were; T₂'s own beside them when it differs
     asym = ({} if config.delay_back is None
             else {"configured_back": config.delay_back, "channel_steps_back": d_back})
-    return {"configured": params["delay"], "channel_steps": d, **asym, **{f"{k}_steps": v for k, v in steps.items()},
+    return {"configured": config.delay, "channel_steps": d, **asym, **{f"{k}_steps": v for k, v in steps.items()},
             **{f"{k}_seconds": v * h for k, v in steps.items()}}
 
 

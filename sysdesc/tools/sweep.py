@@ -47,6 +47,8 @@ from pathlib import Path
 
 import numpy as np
 
+from fmus.parameters import SAME_DELAY
+
 from ..description.scenarios import SCENARIOS
 from ..description.system import DEFAULT_STEP_SIZE, check_parameter_name, check_start_value, teleop_system
 from ..errors import InputError, NotBatchable, ParameterError, SpecError
@@ -75,7 +77,7 @@ IMPLIED = {"send_period": {"channel.network": 1},
            "playout": {"channel.network": 1, "channel.receiver": 1}}                # playout
 MAX_RUNS = 100_000                  # runs in one sweep, and values in one range
 METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_theta", "peak_force",
-           "channel_energy_min", "energy_created", "passive", "bounded", "delay_used",
+           "channel_energy_min", "energy_created", "passive", "bounded", "delay_used", "delay_back_used",
            "lost", "late", "held", "tank_min", "wall_time")
 # what a run over the packet network and with drift compensation adds to its metrics
 NETWORK_COUNTS = ("lost", "late", "held")
@@ -206,7 +208,7 @@ def _check_targets(axes: dict, aliases: dict, fixed: dict, where) -> None:
             owner[target] = repr(name)
 
 
-def _combinations(axes: dict, mode: str, where) -> list:
+def _combinations(axes: dict, mode: str, where, aliases: dict) -> list:
     count = math.prod(len(v) for v in axes.values()) if mode == "grid" else max(len(v) for v in axes.values())
     if count > MAX_RUNS:
         raise SpecError(f"{where}: {count:.3g} runs, more than the {MAX_RUNS} a sweep may hold; split it")
@@ -216,12 +218,16 @@ def _combinations(axes: dict, mode: str, where) -> list:
         combos = list(zip(*axes.values()))
     else:
         combos = list(itertools.product(*axes.values()))
+    backs = ["channel.delay_back" in (aliases.get(n) or [n]) for n in axes]
     seen = {}
     for i, combo in enumerate(combos):
-        key = tuple(float(v) for v in combo)            # 10 and 10.0 are one run
+        # 10 and 10.0 are one run, and so is every negative delay_back (T2 = delay)
+        key = tuple(SAME_DELAY if back and float(v) < 0 else float(v) for v, back in zip(combo, backs))
         if key in seen:
             shown = ", ".join(f"{n} = {v:g}" for n, v in zip(axes, combo))
-            raise SpecError(f"{where}: run {i + 1} ({shown}) is run {seen[key] + 1} again; give each value once")
+            why = "; a negative delay_back is the delay itself" if any(backs) else ""
+            raise SpecError(f"{where}: run {i + 1} ({shown}) is run {seen[key] + 1} again{why}; "
+                            "give each value once")
         seen[key] = i
     return combos
 
@@ -294,7 +300,7 @@ def load_spec(path) -> dict:
         raise SpecError(f"{where}: batch_size must be a positive whole number, not {batch_size!r}")
     common = {"scenario": scenario, "engine": engine, "stop_time": stop, "output_interval": interval}
     runs = [_case(dict(zip(axes, combo)), fixed, aliases, common, where)
-            for combo in _combinations(axes, mode, where)]
+            for combo in _combinations(axes, mode, where, aliases)]
     unused = sorted({t for name, targets in aliases.items() if name not in axes and name not in BUILT_IN
                      for t in targets})
     return {"path": where, "scenario": scenario, "engine": engine, "names": list(axes), "runs": runs,
@@ -382,11 +388,11 @@ def metrics(r) -> dict:
     peak_force: max |F_env| [N]; channel_energy_min: the least energy in transit [J];
     energy_created: max over t of stored + in transit − work of operator and environment [J]
     (≤ 0 for a passive system, to the sampling of one step); passive: both within tolerance;
-    bounded: everything finite and the stored energy within 1000 × (1 J + the work done).
+    bounded: everything finite and the stored energy within 1000 × (1 J + the work done);
+    delay_used, delay_back_used: T and the same back to the master (T₂) [s].
     """
     t = r["time"]
-    d = r["channel.delay_to_slave"]
-    T = float(np.median(d[d > 0])) if np.any(d > 0) else 0.0
+    T, T2 = (_delay_used(r[f"channel.delay_to_{way}"]) for way in ("slave", "master"))
     late = t >= t[0] + T
     if not late.any():
         late = np.ones_like(t, dtype=bool)
@@ -414,8 +420,14 @@ def metrics(r) -> dict:
         "channel_energy_min": ch_min, "energy_created": float(np.max(created)),
         "passive": bool(ch_min >= -1e-12 * scale and np.max(created) <= 1e-2 * scale),
         "bounded": bool(finite and np.max(stored) <= 1e3 * scale),
-        "delay_used": T, **_network_metrics(r),
+        "delay_used": T, "delay_back_used": T2, **_network_metrics(r),
     }
+
+
+def _delay_used(delays) -> float:
+    """The delay a run had one way [s]: the median of the delays its waves arrived with (0
+    before the first arrived)."""
+    return float(np.median(delays[delays > 0])) if np.any(delays > 0) else 0.0
 
 
 def _in_transit(r) -> np.ndarray:
@@ -927,7 +939,8 @@ UNITS = {"T": "s", "delay": "s", "channel.delay": "s", "delay_back": "s", "chann
          "b": "N s/m", "master.b": "N s/m", "slave.b": "N s/m", "wall_k": "N/m", "slave.wall_k": "N/m",
          "pos_rmse": "m", "pos_max": "m", "theta_rmse": "rad", "force_rmse": "N", "drift": "m",
          "drift_theta": "rad", "peak_force": "N", "channel_energy_min": "J", "energy_created": "J",
-         "delay_used": "s", "wall_time": "s", "passive": "1 = passive", "bounded": "1 = bounded",
+         "delay_used": "s", "delay_back_used": "s", "wall_time": "s",
+         "passive": "1 = passive", "bounded": "1 = bounded",
          "lost": "packets", "late": "packets", "held": "steps", "tank_min": "J", "channel.jitter_std": "s",
          "loss": "1", "channel.loss_probability": "1"}
 
@@ -944,14 +957,17 @@ DESCRIPTIONS = {
     "energy_created": "energy created: max of stored + in transit − work done",
     "passive": "passive: no energy in transit below zero, none created (to 1 % of the work)",
     "bounded": "bounded: finite, stored energy within 1000 × (1 J + work)",
-    "delay_used": "the delay the run had",
+    "delay_used": "the delay the run had to the slave",
+    "delay_back_used": "the delay the run had back to the master",
     "wall_time": "wall time of the run",
     "lost": "packets lost, both directions",
     "late": "packets late (or overtaken), both directions",
     "held": "steps a sample was held, both directions",
     "tank_min": "least energy in the drift compensation's tank",
 }
-DELAY_NAMES = {"T", "delay", "channel.delay"}     # delay_used is the delay to the slave: not delay_back
+# a swept delay, and the metric that says what its runs had
+DELAY_NAMES = {"T": "delay_used", "delay": "delay_used", "channel.delay": "delay_used",
+               "delay_back": "delay_back_used", "channel.delay_back": "delay_back_used"}
 
 
 def _label(name):
@@ -960,12 +976,16 @@ def _label(name):
 
 def _tick_labels(values, name, data):
     """Tick labels of a heat map axis; a delay of 0 is labelled with the delay it really
-    had (at least one step, the delay_used of those runs)."""
+    had (at least one step, the delay_used or delay_back_used of those runs), and a negative
+    delay_back as the delay itself."""
     labels = []
+    metric = DELAY_NAMES.get(name)
     for v in values:
         text = f"{v:g}"
-        if name in DELAY_NAMES and v == 0 and "delay_used" in data:
-            used = data.loc[data[name] == v, "delay_used"].astype(float).dropna()
+        if metric == "delay_back_used" and v < 0:
+            text = f"{v:g} (= delay)"               # the Channel's "unset": T2 = T1
+        elif metric is not None and v == 0 and metric in data:
+            used = data.loc[data[name] == v, metric].astype(float).dropna()
             if len(used):
                 low, high = used.min(), used.max()
                 text = f"0 (used {low:.3g})" if low == high else f"0 (used {low:.3g}–{high:.3g})"
