@@ -91,6 +91,7 @@ class TeleopSlave(Fmi2Slave):
         self._parameters = {}             # value reference -> Parameter row
         self._inputs = set()              # value references of the inputs
         self.start_time = 0.0
+        self._stop = math.inf             # setupExperiment's stopTime: no step ends beyond it
         self._state = INSTANTIATED
         self._failure = None              # first line of the first failure
         self._discarded = False           # it was a doStep's (fmi2Discard): a saved state undoes it
@@ -439,6 +440,7 @@ class TeleopSlave(Fmi2Slave):
             # with whether its physics were of parameters set since: a read builds them then
             self._state, self._h, self._k, unbuilt = state.pop("__clock__")
             self._checked_step = None        # the step and the parameters may be others now
+            self._set_plans.clear()          # they skip the state's checks: a terminated one takes no input
             super()._set_fmu_state(state)
             self.restore_physics(physics)
             self._unbuilt = unbuilt
@@ -459,7 +461,10 @@ class TeleopSlave(Fmi2Slave):
         self._expect(INSTANTIATED)
         if not math.isfinite(start_time):
             raise ValueError(f"start time {start_time!r} is not finite")
+        if stop_time is not None and not stop_time >= start_time:        # NaN too
+            raise ValueError(f"stop time {stop_time!r} is before the start time {start_time!r}")
         self.start_time = float(start_time)
+        self._stop = math.inf if stop_time is None else float(stop_time)
         self._unbuilt = True                # a model of time (the operator's switch) reads it
 
     @callback("init")
@@ -492,9 +497,14 @@ class TeleopSlave(Fmi2Slave):
             # an importer that adds up its steps (tc += h, FMI 2.0 §4.2.2) drifts from t0 + k·h
             # by rounding, k·h·1e-16 and more; a point within half a step of this one names
             # this step, and a step repeated or skipped is a whole step away (NaN is neither)
-            if not abs(current_time - now) < 0.5 * h:
+            if not (current_time == now or abs(current_time - now) < 0.5 * h):    # half of 5e-324 is 0
                 return self.fail(f"doStep refused: currentCommunicationPoint {current_time!r} s is not this "
                                  f"instance's time, {now!r} s")
+            if now + h > self._stop and not same_step(now + h, self._stop):
+                # FMI 2.0 §2.1.6: past a defined stopTime the FMU returns an error (PythonFMU
+                # 0.7's doStep can answer only fmi2Discard or fmi2Fatal)
+                return self.fail(f"doStep refused: the step to {now + h!r} s ends after the stopTime "
+                                 f"{self._stop!r} s of setupExperiment")
             if not checked and not self._first_of_size(step_size):
                 return False
             ok = self.advance()

@@ -314,6 +314,72 @@ def test_wrong_time_or_step_is_refused(make, fmu, t, h):
     assert inst.errors and "\n" not in inst.errors[0]
 
 
+@pytest.mark.parametrize("fmu", ["MasterSide", "Channel"])
+def test_no_step_ends_after_a_defined_stop_time(fmus, fmu):
+    """FMI 2.0 §2.1.6: with stopTimeDefined, computing past stopTime is an error; a step that
+    ends on it (as importers compute it, within rounding) is not; a stopTime before the
+    start time is refused."""
+    inst = _with_experiment(fmus[fmu], 0.0, 0.003)
+    inst.init()
+    t = 0.0
+    for _ in range(3):
+        inst.fmu.doStep(t, 1e-3)
+        t += 1e-3                                          # 0.003 by sums: 0.0030000000000000005
+    _refused(inst.fmu.doStep, t, 1e-3)
+    assert "ends after the stopTime 0.003 s" in inst.errors[0]
+    inst.free()
+    with pytest.raises(Exception, match="status [34]"):
+        _with_experiment(fmus[fmu], 1.0, 0.5)
+
+
+def _with_experiment(path, start, stop):
+    """An Instance whose setupExperiment defines a stop time."""
+    inst = Instance.__new__(Instance)
+    md, unzip = _UNZIPPED.setdefault(path, (read_model_description(path), extract(path)))
+    _COUNT[0] += 1
+    inst.name = f"robust{_COUNT[0]}"
+    inst.vr = {v.name: v.valueReference for v in md.modelVariables}
+    inst.var = {v.name: v for v in md.modelVariables}
+    inst.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                         instanceName=inst.name)
+    inst.fmu.instantiate(callbacks=_callbacks(), loggingOn=True)
+    try:
+        inst.fmu.setupExperiment(startTime=start, stopTime=stop)
+    except Exception:
+        inst.free()
+        raise
+    return inst
+
+
+def test_the_smallest_step_is_taken_at_its_own_time(make):
+    """5e-324 s is positive and finite: half of it rounds to 0, which is no reason to find
+    the step at another instance's time."""
+    inst = make("MasterSide")
+    inst.init()
+    inst.fmu.doStep(0.0, 5e-324)
+    assert not inst.errors
+
+
+def test_a_restored_terminated_state_takes_no_input(make):
+    """FMI 2.0 §4.2.4: after terminate no input is set; a state saved then and restored into
+    an instance that has been setting its inputs is terminated too."""
+    inst = make("MasterSide")
+    inst.init()
+    inst.fmu.doStep(0.0, 1e-3)
+    inst.fmu.terminate()
+    ended = inst.fmu.getFMUstate()
+    live = make("MasterSide")
+    live.init()
+    vrs = [live.vr["s_in_x"], live.vr["s_in_y"]]
+    live.fmu.setReal(vrs, [0.1, 0.2])
+    live.fmu.doStep(0.0, 1e-3)
+    live.fmu.setReal(vrs, [0.1, 0.2])                      # the same list again: its fast path
+    live.fmu.setFMUstate(ended)
+    _refused(live.fmu.setReal, vrs, [0.3, 0.4])
+    assert "set after terminate" in live.errors[0]
+    inst.fmu.freeFMUstate(ended)
+
+
 def test_time_is_checked_against_the_steps_taken(make):
     inst = make("MasterSide")
     inst.init()
