@@ -12,7 +12,7 @@ from fmpy.ssp.simulation import simulate_ssp
 from sysdesc import COLUMNS, ChannelConfig, run_python
 from sysdesc import simulate
 from sysdesc import SCENARIOS
-from sysdesc import Package, write_ssp
+from sysdesc import Package, SSPError, write_ssp
 from sysdesc import Connection, System, teleop_system
 from sysdesc.description.system import CHANNEL, MASTER, SLAVE
 
@@ -134,3 +134,14 @@ def test_varying_delay_written_to_the_archive(fmus, tmp_path):
         assert pkg.system.component(CHANNEL).parameters["delay_profile"]
         got = simulate(pkg.system, 1e-3, stop_time=0.8)
     np.testing.assert_allclose(got.data, run_python("obstacle", stop_time=0.8, channel=config).data, rtol=0, atol=1e-9)
+
+
+@pytest.mark.parametrize("step", [0, -1e-3, float("nan"), True, "x"])
+def test_write_ssp_refuses_a_step_its_reader_would(fmus, tmp_path, step):
+    """An archive of a step that is not a positive number of seconds was written, and then
+    refused by Package and by `teleop run`: it is refused before, and nothing is written."""
+    with pytest.raises(SSPError, match="the step must be a positive number of seconds"):
+        write_ssp(teleop_system("bolt", fmus), tmp_path / "a.ssp", step=step)
+    assert not (tmp_path / "a.ssp").exists()
+    with pytest.raises(SSPError, match="needs a System"):
+        write_ssp("bolt", tmp_path / "a.ssp")

@@ -491,3 +491,62 @@ def test_a_swept_delay_back_of_zero_is_labelled_with_the_delay_it_had(tmp_path):
     pd.DataFrame(rows).to_csv(path, index=False)
     ax = heat_map(path, "delay_back", "b", "pos_rmse").axes[0]
     assert [t.get_text() for t in ax.get_xticklabels()] == ["-1 (= delay)", "0 (used 0.001)", "0.2"]
+
+
+@pytest.mark.parametrize("kw,words", [({"workers": 0}, "workers must be a positive whole number, not 0"),
+                                      ({"workers": 1.5}, "not 1.5"), ({"workers": True}, "not True"),
+                                      ({"out": None}, "out must be a path, not NoneType")])
+def test_run_sweep_refuses_what_would_run_nothing_or_read_elsewhere(tmp_path, kw, words):
+    """workers = 0 submitted no task and reported every run done, with no table."""
+    args = {"out": tmp_path / "o.csv", "workers": 2, **kw}
+    with pytest.raises(SpecError, match=words):
+        run_sweep(spec(tmp_path, 'scenario = "bolt"\nengine = "python"\nstop_time = 0.01\n[grid]\ndelay = [0.1]\n'),
+                  args.pop("out"), progress=False, **args)
+    assert not (tmp_path / "o.csv").exists() and not (tmp_path / "o.csv.parts").exists()
+    with pytest.raises(SpecError, match="a path to a TOML file, not int"):
+        load_spec(0)                      # not standard input, read as file descriptor 0
+
+
+def test_a_sigterm_while_the_cluster_starts_is_raised_once_it_is_whole(monkeypatch, tmp_path):
+    """A SIGTERM inside Dask's start left a cluster half made (and Dask's exit printed its
+    tracebacks): it is noted, raised when the client and cluster exist, and both are closed,
+    the scratch folder removed."""
+    import os
+    import signal
+
+    import dask.distributed
+
+    from sysdesc.tools import sweep
+    closed = []
+
+    class Cluster:
+        def __init__(self):
+            self.teleop_scratch = str(tmp_path / "scratch")
+            os.mkdir(self.teleop_scratch)
+
+        def close(self):
+            closed.append("cluster")
+
+    class Client:
+        def __init__(self, cluster):
+            os.kill(os.getpid(), signal.SIGTERM)            # arrives while the client is made
+            closed.append("made")
+
+        def close(self):
+            closed.append("client")
+
+    class Term(Exception):
+        pass
+
+    def term(signum, frame):
+        raise Term()
+    monkeypatch.setattr(sweep, "_local_cluster", lambda workers: Cluster())
+    monkeypatch.setattr(dask.distributed, "Client", Client)
+    previous = signal.signal(signal.SIGTERM, term)
+    try:
+        with pytest.raises(Term):
+            sweep._client(None, 1)
+        assert signal.getsignal(signal.SIGTERM) is term and signal.getsignal(signal.SIGINT) is not signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    assert closed == ["made", "client", "cluster"] and not os.path.exists(tmp_path / "scratch")

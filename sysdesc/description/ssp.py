@@ -14,6 +14,7 @@ result columns.
 from __future__ import annotations
 
 import math
+import numbers
 import os
 import shutil
 import tempfile
@@ -269,9 +270,16 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
     ------
     SSPError
         For a system that :class:`Package` would refuse to read back (a limit, a result
-        column, an FMU) or a component without an FMU; nothing is written.
+        column, an FMU, a step that is not a positive number of seconds) or a component
+        without an FMU; nothing is written.
     """
+    if not isinstance(system, System):
+        raise SSPError(f"write_ssp needs a System (sysdesc.teleop_system), not {type(system).__name__}")
+    if not isinstance(path, (str, os.PathLike)):
+        raise SSPError(f"write_ssp: the path must be a str or a path, not {type(path).__name__}")
     path = Path(path)
+    if isinstance(step, bool) or not isinstance(step, numbers.Real) or not (math.isfinite(step) and step > 0):
+        raise SSPError(f"{path}: not written: the step must be a positive number of seconds, not {step!r}")
     sources, seen = {}, {}
     for comp in system.components:
         if comp.fmu is None:

@@ -37,6 +37,7 @@ import hashlib
 import itertools
 import json
 import math
+import numbers
 import os
 import shutil
 import tempfile
@@ -269,6 +270,8 @@ def load_spec(path) -> dict:
     SpecError
         For a file that cannot be read or a specification that cannot be run.
     """
+    if not isinstance(path, (str, os.PathLike)):       # an int would be read as a file descriptor
+        raise SpecError(f"a specification is a path to a TOML file, not {type(path).__name__}")
     where = str(path)
     spec = _read_toml(path)
     unknown = set(spec) - SPEC_KEYS
@@ -723,6 +726,11 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
         the first run), an output folder that does not exist, an ``out`` another sweep is
         writing, or a scheduler that does not answer.
     """
+    if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
+        raise SpecError(f"workers must be a positive whole number, not {workers!r}")
+    workers = int(workers)
+    if not isinstance(out, (str, os.PathLike)):
+        raise SpecError(f"out must be a path, not {type(out).__name__}")
     spec = load_spec(spec_path)
     out = Path(out)
     folder = out.parent if str(out.parent) else Path(".")
@@ -809,42 +817,77 @@ def _finish_table(spec: dict, out: Path):
 
 def _client(scheduler, workers: int):
     """A Dask client, and the LocalCluster it owns (None for a --scheduler)."""
-    from dask.distributed import Client, LocalCluster
+    from dask.distributed import Client
     if scheduler:
         return _connect(Client, scheduler), None
-    import signal
     import threading
-    main = threading.current_thread() is threading.main_thread()
-    # the workers start with Ctrl-C ignored (they inherit it): a terminal's Ctrl-C reaches the
-    # whole process group, and each worker printed its KeyboardInterrupt; the sweep alone
-    # takes it, and closing the cluster ends them
-    previous = signal.signal(signal.SIGINT, signal.SIG_IGN) if main else None
+    cluster = client = None
+    try:
+        with _signals_held(threading.current_thread() is threading.main_thread()):
+            cluster = _local_cluster(workers)
+            client = Client(cluster)
+    except BaseException:
+        # a SIGTERM noted while the cluster started is raised here, once it is whole
+        if client is not None:
+            client.close()
+        if cluster is not None:
+            cluster.close()
+            shutil.rmtree(cluster.teleop_scratch, ignore_errors=True)
+        raise
+    return client, cluster
+
+
+@contextmanager
+def _signals_held(main: bool):
+    """The signals while a LocalCluster starts. Ctrl-C is ignored: the workers inherit that (a
+    terminal's Ctrl-C reaches the whole process group, and each worker printed its
+    KeyboardInterrupt; the sweep alone takes it, and closing the cluster ends them), so one
+    pressed in the second or two of the start is not seen (blocking it instead does not hold
+    it: a thread this process does not own, OpenBLAS's, takes it and drops it). SIGTERM and
+    SIGHUP are noted and raised once the cluster is whole: raised inside Dask's start, they
+    left it half made, and Dask's exit printed its tracebacks."""
+    if not main:
+        yield
+        return
+    import signal
+    noted = []
+    previous = {s: signal.signal(s, lambda signum, frame: noted.append(signum))
+                for s in (signal.SIGTERM, signal.SIGHUP)}
+    previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        for s, handler in previous.items():
+            signal.signal(s, handler)
+        for s in dict.fromkeys(noted):
+            signal.raise_signal(s)
+
+
+def _local_cluster(workers: int):
+    """A LocalCluster of ``workers`` single-threaded processes, its scratch space its own."""
+    from dask.distributed import LocalCluster
     import logging
     import warnings
-    try:
-        # nor do they warn of each task an interrupt cancels: a failed run is its row's error;
-        # and the scheduler's HTTP server (no dashboard) takes another port than a busy 8787
-        # without saying so in four lines
-        with warnings.catch_warnings():
-            warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
-            # the workers' scratch space in a folder of the sweep's own, removed with the cluster
-            # (Dask's default, $TMPDIR/dask-scratch-space, keeps its lock files for good)
-            scratch = tempfile.mkdtemp(prefix="teleop_dask_")
-            import dask
-            try:
-                # the nannies take theirs from the configuration, the workers from the argument
-                with dask.config.set({"temporary-directory": scratch}):
-                    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=None, silence_logs=logging.ERROR,
-                                           local_directory=scratch)
-            except BaseException:
-                shutil.rmtree(scratch, ignore_errors=True)
-                raise
-            cluster.teleop_scratch = scratch
-    finally:
-        if main:
-            signal.signal(signal.SIGINT, previous)
-    return Client(cluster), cluster
+    # nor do the workers warn of each task an interrupt cancels: a failed run is its row's
+    # error; and the scheduler's HTTP server (no dashboard) takes another port than a busy
+    # 8787 without saying so in four lines
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
+        # the workers' scratch space in a folder of the sweep's own, removed with the cluster
+        # (Dask's default, $TMPDIR/dask-scratch-space, keeps its lock files for good)
+        scratch = tempfile.mkdtemp(prefix="teleop_dask_")
+        import dask
+        try:
+            # the nannies take theirs from the configuration, the workers from the argument
+            with dask.config.set({"temporary-directory": scratch}):
+                cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                       dashboard_address=None, silence_logs=logging.ERROR,
+                                       local_directory=scratch)
+        except BaseException:
+            shutil.rmtree(scratch, ignore_errors=True)
+            raise
+    cluster.teleop_scratch = scratch
+    return cluster
 
 
 def _connect(Client, scheduler: str):
