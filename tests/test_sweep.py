@@ -550,3 +550,19 @@ def test_a_sigterm_while_the_cluster_starts_is_raised_once_it_is_whole(monkeypat
     finally:
         signal.signal(signal.SIGTERM, previous)
     assert closed == ["made", "client", "cluster"] and not os.path.exists(tmp_path / "scratch")
+
+
+def test_a_sweep_resumed_under_other_names_takes_them(tmp_path):
+    """A run's id hashes what it runs: the same runs swept as T (channel.delay) and then as the
+    built-in delay are one sweep, and the table is this specification's, its axis `delay`
+    with every value, no column `T` left."""
+    out = tmp_path / "o.csv"
+    head = 'scenario = "bolt"\nengine = "python"\nstop_time = 0.02\n'
+    first = spec(tmp_path, head + '[parameters]\nT = ["channel.delay"]\n[grid]\nT = [0.01, 0.02]\n', "a.toml")
+    assert run_sweep(first, out, workers=1, progress=False)["ran"] == 2
+    again = run_sweep(spec(tmp_path, head + "[grid]\ndelay = [0.01, 0.02]\n", "b.toml"), out, workers=1,
+                      progress=False)
+    assert again["ran"] == 0 and again["skipped"] == 2
+    table = pd.read_csv(out)
+    assert "T" not in table and list(table["delay"]) == [0.01, 0.02]
+    assert list(table["delay_used"]) == pytest.approx([0.01, 0.02])

@@ -809,6 +809,12 @@ def _finish_table(spec: dict, out: Path):
         order = {c["id"]: i for i, c in enumerate(spec["runs"])}
         # sorted by a key, not a column: a swept name may be any name the table has not
         table = table.sort_values("id", key=lambda ids: ids.map(order), kind="stable").reset_index(drop=True)
+        # a run's id hashes what it runs, not the names it is swept under: rows of a
+        # specification that named its axes otherwise take this one's names and values
+        values = {c["id"]: c["values"] for c in spec["runs"]}
+        for name in spec["names"]:
+            table[name] = [values[i][name] for i in table["id"]]
+        table = table.drop(columns=[c for c in table.columns if c not in RESERVED and c not in spec["names"]])
         first = ["id"] + [n for n in spec["names"] if n in table] + [m for m in METRICS if m in table] + ["error"]
         table = table[first + [c for c in table.columns if c not in first]]
         _write_table(out, table, _record(spec, table))
