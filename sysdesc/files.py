@@ -34,6 +34,14 @@ def folder_of(path: str | os.PathLike) -> Path:
     return parent if str(parent) else Path(".")
 
 
+def as_path(path, what: str = "a path") -> Path:
+    """``path`` as a Path; InputError for what is neither a str nor a path-like object (None,
+    a number: ``open(5)`` would read file descriptor 5)."""
+    if not isinstance(path, (str, os.PathLike)):
+        raise InputError(f"{what} must be a str or a path, not {type(path).__name__}")
+    return Path(path)
+
+
 def input_file(path: str | os.PathLike, what: str = "") -> Path:
     """``path`` as a Path when it is a regular file to read.
 
@@ -43,7 +51,7 @@ def input_file(path: str | os.PathLike, what: str = "") -> Path:
         Saying which it is not: there is nothing there, a folder, or a device, FIFO or
         socket (``what``, an option's name, prefixes the line).
     """
-    p = Path(path)
+    p = as_path(path, what or "a file to read")
     prefix = f"{what}: " if what else ""
     try:
         mode = os.stat(p).st_mode
@@ -74,7 +82,8 @@ def writable_target(path: str | os.PathLike) -> Path:
     InputError
         When the folder does not exist, or the target exists and is not a regular file.
     """
-    target = Path(os.path.realpath(path)) if os.path.islink(path) else Path(path)
+    path = as_path(path, "an output")
+    target = Path(os.path.realpath(path)) if os.path.islink(path) else path
     if not folder_of(target).is_dir():
         raise InputError(f"output folder {str(folder_of(target))!r} does not exist")
     try:

@@ -25,7 +25,7 @@ from typing import Iterable
 from lxml import etree
 
 from ..errors import SSPError
-from ..files import atomic_files
+from ..files import as_path, atomic_files
 from .system import DEFAULT_STEP_SIZE, Component, Connection, System
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -512,7 +512,7 @@ class Package:
     """An .ssp archive extracted into a temporary folder, removed by :meth:`close`."""
 
     def __init__(self, path: str | os.PathLike):
-        self.path = Path(path)
+        self.path = as_path(path, "an archive")
         if not self.path.is_file():
             raise SSPError(f"{self.path}: no such file")
         self.folder = Path(tempfile.mkdtemp(prefix="teleop_ssp_"))

@@ -105,8 +105,29 @@ def wave_connections() -> list[Connection]:
     return out
 
 
+def _fmu_paths(fmus) -> dict:
+    """``teleop_system``'s fmus: a mapping of FMU names (MasterSide, Channel, SlaveSide) to
+    paths, none of them another name (a misspelt one was found missing only later)."""
+    if fmus is None:
+        return {}
+    if not isinstance(fmus, Mapping):
+        raise InputError(f"fmus must be a dict of FMU name to path (fmus.build.build_fmus()), "
+                         f"not {type(fmus).__name__}")
+    unknown = sorted(map(str, set(fmus) - set(FMU_NAMES.values())))
+    if unknown:
+        raise InputError(f"fmus: {', '.join(unknown)} is not an FMU of the teleoperator "
+                         f"({', '.join(FMU_NAMES.values())})")
+    for name, path in fmus.items():
+        if path is not None and not isinstance(path, (str, os.PathLike)):
+            raise InputError(f"fmus[{name!r}] must be a path, not {type(path).__name__}")
+    return fmus
+
+
 def channel_parameters(config: ChannelConfig) -> dict:
     """The Channel FMU's parameters for a channel configuration."""
+    if not isinstance(config, ChannelConfig):
+        raise InputError(f"channel must be a ChannelConfig (or network= a NetworkConfig), "
+                         f"not {type(config).__name__}")
     p = {"delay": float(config.delay), "jitter": float(config.jitter), "seed": int(config.seed)}
     if config.profile:
         p["delay_profile"] = format_profile(config.profile)
@@ -253,7 +274,7 @@ def teleop_system(scenario: Scenario | str, fmus: dict[str, Path] | None = None,
     (['master', 'channel', 'slave'], 20000.0)
     """
     scenario = get_scenario(scenario)
-    fmus = fmus or {}
+    fmus = _fmu_paths(fmus)
 
     def fmu(role):
         path = fmus.get(FMU_NAMES[role])

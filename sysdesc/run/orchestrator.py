@@ -471,8 +471,13 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
     ComponentFailure
         When an FMU call fails: which component, which call, at what time, and what it logged.
     """
+    if not isinstance(system, System):
+        raise InputError(f"simulate needs a System (sysdesc.teleop_system, or a Package's system), "
+                         f"not {type(system).__name__}")
     if algorithm not in ALGORITHMS:
         raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
+    if workdir is not None and not os.path.isdir(workdir):
+        raise InputError(f"workdir {workdir!r} is not a folder")
     if start_values:
         complete_remedies(system.with_start_values(start_values))
     stop = system.stop_time if stop_time is None else stop_time

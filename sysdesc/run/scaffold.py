@@ -18,6 +18,7 @@ from channel import STEP_TOLERANCE, delay_steps, whole_steps
 
 from ..description.ssp import column_problem
 from ..errors import InputError, Interrupted, TeleopError
+from ..files import as_path
 from .results import Recorder, Result, ResultFile
 
 if TYPE_CHECKING:
@@ -319,7 +320,8 @@ class RunScaffold:
                              f"{rows * len(self.names) * 8 / 2**30:.1f} GiB of memory: stream them to a file "
                              "(out=) or record less often (output_interval=)")
         if out is not None:
-            _check_room(Path(out), rows, len(self.names))
+            out = as_path(out, "out")
+            _check_room(out, rows, len(self.names))
         self.sink = ResultFile(out, self.names) if out is not None else None
         self.recorder = Recorder(self.names, rows, self.sink, summarise=DELAY_COLUMNS)
         self.record = self.recorder.add

@@ -42,7 +42,7 @@ from master_slave import Bolt, GripHandle, Wall
 from ..description.scenarios import SCENARIOS
 from ..description.system import effective_parameters, teleop_system
 from ..errors import InputError
-from ..files import atomic_files
+from ..files import as_path, atomic_files
 from ..run.results import Result, read_sidecar, register_plotter, sidecar_path
 from .compare import read_table
 
@@ -553,7 +553,7 @@ def quiet_drawing():
 def save_figure(fig: object, out_path: str | os.PathLike) -> Path:
     """Write a matplotlib figure as PNG, atomically, and close it."""
     import matplotlib.pyplot as plt
-    out = Path(out_path)
+    out = as_path(out_path, "a figure's path")
     try:
         with atomic_files(out) as (tmp,), quiet_drawing():
             fig.savefig(tmp, dpi=DPI, format="png")

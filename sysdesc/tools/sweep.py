@@ -394,6 +394,14 @@ def metrics(r) -> dict:
     bounded: everything finite and the stored energy within 1000 × (1 J + the work done);
     delay_used, delay_back_used: T and the same back to the master (T₂) [s].
     """
+    from ..description.system import COLUMNS
+    from ..run.results import Result
+    if not isinstance(r, Result):
+        raise InputError(f"metrics needs a Result (run_python, simulate, read_result), not {type(r).__name__}")
+    missing = [c for c in COLUMNS if c not in r.names]
+    if missing:
+        raise InputError(f"metrics needs a teleoperator's result; this one has no {missing[0]!r} "
+                         f"(docs/model.md §11)")
     t = r["time"]
     T, T2 = (_delay_used(r[f"channel.delay_to_{way}"]) for way in ("slave", "master"))
     late = t >= t[0] + T
