@@ -248,7 +248,9 @@ class TeleopSlave(Fmi2Slave):
         self._unbuilt = False
         for name, value in self.parameter_values().items():
             setattr(self, name, P.check_parameter(self.FMU, name, value))
-        self._build(DEFAULT_STEP)
+        # a placeholder step until the first doStep gives one: one whose substeps no check
+        # refuses (a max_internal_step of 1e-10 s is no reason to refuse the FMU here)
+        self._build(min(DEFAULT_STEP, self.max_step()))
 
     def _get_each(self, vrs):
         """getReal value by value, for any Real variable."""
@@ -537,8 +539,8 @@ class TeleopSlave(Fmi2Slave):
         except ValueError as err:
             return self.fail(f"doStep refused: {err}")
         if self._h is None:
-            if same_step(step_size, DEFAULT_STEP):
-                self._h = DEFAULT_STEP
+            if same_step(step_size, self._built_h):
+                self._h = self._built_h
             else:
                 self._h = step_size
                 self._build(step_size)
@@ -561,6 +563,7 @@ class TeleopSlave(Fmi2Slave):
         raise NotImplementedError
 
     def _build(self, h):
+        """Build the physics for a communication step h [s], and keep h as ``_built_h``."""
         raise NotImplementedError
 
 
@@ -664,6 +667,7 @@ class SideComponent(TeleopSlave):
         return self.max_internal_step
 
     def _build(self, h):
+        self._built_h = h
         self.side = P.build_side(self.ROLE, self.parameter_values(), h, self.start_time)
         self._pays = self.side.compensation is not None
         self.invalidate()
@@ -729,6 +733,7 @@ class ChannelComponent(TeleopSlave):
         self._build(DEFAULT_STEP)
 
     def _build(self, h):
+        self._built_h = h
         self.line = P.build_channel(self.parameter_values(), h, self.start_time)
         self._carries = bool(self.drift_compensation)
         self.invalidate()

@@ -46,6 +46,12 @@ CALLS = {
     "read nothing": (lambda: sysdesc.read_result(None), sysdesc.InputError,
                      "a file to read must be a str or a path, not NoneType"),
     "compare with nothing": (lambda: sysdesc.compare(None, "b.csv"), sysdesc.CompareError, "not NoneType"),
+    "a step of True": (lambda: sysdesc.run_python("bolt", stop_time=0.01, step_size=True), sysdesc.InputError,
+                       "step size must be a positive number, not True"),
+    "a stop time as text": (lambda: sysdesc.run_python("bolt", stop_time="0.1"), sysdesc.InputError,
+                            "stop time must be a non-negative number, not '0.1'"),
+    "a stop time of 400 digits": (lambda: sysdesc.run_batch("bolt", [{}], stop_time=10**400), sysdesc.InputError,
+                                  "not 10000000000000000000… (401 characters)"),
 }
 
 
@@ -66,3 +72,13 @@ def test_a_scenario_is_taken_by_name_or_as_itself():
     assert (by_name.data == itself.data).all()
     assert [r.data.tolist() for r in sysdesc.run_batch(sysdesc.SCENARIOS["obstacle"], [{}], stop_time=0.02)] == \
         [by_name.data.tolist()]
+
+
+@pytest.mark.parametrize("tolerance", [float("nan"), -1.0, True, "x", {"master.ee_x": float("inf")}])
+def test_compare_refuses_a_tolerance_the_command_line_refuses(tolerance, tmp_path):
+    """NaN held a column to nothing and True to 1: refused as `teleop compare --tolerance` refuses them."""
+    path = tmp_path / "a.csv"
+    sysdesc.run_python("bolt", stop_time=0.01, out=path)
+    with pytest.raises(sysdesc.CompareError, match="must be a non-negative number"):
+        sysdesc.compare(path, path, tolerance=tolerance)
+    assert sysdesc.compare(path, path, tolerance=0.0).passed

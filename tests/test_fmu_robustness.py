@@ -527,3 +527,17 @@ def test_each_fmu_names_the_project_version_that_made_it(fmus):
         root = ElementTree.fromstring(zipfile.ZipFile(path).read("modelDescription.xml"))
         assert root.get("version") == declared
         assert root.get("generationTool").startswith(f"ipc-teleop {declared} (PythonFMU ")
+
+
+def test_a_short_internal_step_is_checked_at_the_step_that_needs_it(make):
+    """max_internal_step = 1e-10 s takes 1e5 substeps at h = 10 µs, within the 10⁶ allowed:
+    the FMU initialises (it was refused there, against its 1 ms placeholder) and steps; a step
+    of 1 ms, 10⁷ substeps, is refused at that doStep."""
+    inst = make("MasterSide")
+    inst.init(max_internal_step=1e-10)
+    inst.fmu.doStep(0.0, 1e-5)
+    assert not inst.errors
+    other = make("MasterSide")
+    other.init(max_internal_step=1e-10)
+    _refused(other.fmu.doStep, 0.0, 1e-3)
+    assert "substeps" in other.errors[0]

@@ -7,6 +7,7 @@ so their results and JSON sidecars have the same shape.
 from __future__ import annotations
 
 import math
+import numbers
 import signal
 import sys
 import threading
@@ -32,25 +33,35 @@ MAX_MEMORY_BYTES = 2 << 30   # rows a run keeps in memory, when it does not stre
 def check_positive(name: str, value: object) -> float:
     """``value`` as a float, or an InputError naming ``name`` when it is not a positive
     finite number."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a positive number, not {value!r}") from None
+    v = _number(name, value, "positive")
     if not (v > 0.0 and math.isfinite(v)):
-        raise InputError(f"{name} must be a positive number, not {value!r}")
+        raise InputError(f"{name} must be a positive number, not {_shown(value)}")
     return v
 
 
 def check_non_negative(name: str, value: object) -> float:
     """``value`` as a float, or an InputError naming ``name`` when it is negative, NaN or
     infinite."""
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise InputError(f"{name} must be a non-negative number, not {value!r}") from None
+    v = _number(name, value, "non-negative")
     if not (v >= 0.0 and math.isfinite(v)):
-        raise InputError(f"{name} must be a non-negative number, not {value!r}")
+        raise InputError(f"{name} must be a non-negative number, not {_shown(value)}")
     return v
+
+
+def _number(name: str, value: object, kind: str) -> float:
+    # a number, not what float() also takes: True ran as 1 s, and "0.001" as a step
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise InputError(f"{name} must be a {kind} number, not {_shown(value)}")
+    try:
+        return float(value)
+    except (TypeError, ValueError, OverflowError):
+        raise InputError(f"{name} must be a {kind} number, not {_shown(value)}") from None
+
+
+def _shown(value: object) -> str:
+    """``repr(value)``, cut short when long (a whole number of 400 digits)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}… ({len(text)} characters)"
 
 
 def number_of_steps(span: float, h: float) -> int:

@@ -11,6 +11,8 @@ reference itself: a file failed against itself.
 
 from __future__ import annotations
 
+import math
+import numbers
 import os
 
 from dataclasses import dataclass
@@ -194,6 +196,12 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
                            "the largest error has nowhere to be measured")
     rows = []
     per_column = tolerance if isinstance(tolerance, dict) else {None: tolerance}
+    for key, tol in per_column.items():
+        # as --tolerance refuses them: NaN held nothing, True held to 1, "x" failed in numpy
+        if tol is not None and (isinstance(tol, bool) or not isinstance(tol, numbers.Real)
+                                or not (tol >= 0 and math.isfinite(tol))):
+            raise CompareError(f"tolerance{'' if key is None else ' for ' + str(key)} must be a non-negative "
+                               f"number, not {tol!r}")
     unknown = [c for c in per_column if c is not None and c not in shared]
     if unknown:
         raise CompareError(f"--tolerance {unknown[0]}: not a column both files share")
