@@ -50,7 +50,7 @@ _COUNT = [0]
 class Instance:
     """An instantiated FMU (setupExperiment done), its value references and its log."""
 
-    def __init__(self, path):
+    def __init__(self, path, start=0.0, stop=None):
         if path not in _UNZIPPED:
             _UNZIPPED[path] = (read_model_description(path), extract(path))
         md, unzip = _UNZIPPED[path]
@@ -61,7 +61,11 @@ class Instance:
         self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
                              instanceName=self.name)
         self.fmu.instantiate(callbacks=_callbacks(), loggingOn=True)
-        self.fmu.setupExperiment(startTime=0.0)
+        try:
+            self.fmu.setupExperiment(startTime=start, stopTime=stop)
+        except Exception:
+            self.free()
+            raise
 
     @property
     def errors(self):
@@ -319,7 +323,7 @@ def test_no_step_ends_after_a_defined_stop_time(fmus, fmu):
     """FMI 2.0 §2.1.6: with stopTimeDefined, computing past stopTime is an error; a step that
     ends on it (as importers compute it, within rounding) is not; a stopTime before the
     start time is refused."""
-    inst = _with_experiment(fmus[fmu], 0.0, 0.003)
+    inst = Instance(fmus[fmu], 0.0, 0.003)
     inst.init()
     t = 0.0
     for _ in range(3):
@@ -329,26 +333,7 @@ def test_no_step_ends_after_a_defined_stop_time(fmus, fmu):
     assert "ends after the stopTime 0.003 s" in inst.errors[0]
     inst.free()
     with pytest.raises(Exception, match="status [34]"):
-        _with_experiment(fmus[fmu], 1.0, 0.5)
-
-
-def _with_experiment(path, start, stop):
-    """An Instance whose setupExperiment defines a stop time."""
-    inst = Instance.__new__(Instance)
-    md, unzip = _UNZIPPED.setdefault(path, (read_model_description(path), extract(path)))
-    _COUNT[0] += 1
-    inst.name = f"robust{_COUNT[0]}"
-    inst.vr = {v.name: v.valueReference for v in md.modelVariables}
-    inst.var = {v.name: v for v in md.modelVariables}
-    inst.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
-                         instanceName=inst.name)
-    inst.fmu.instantiate(callbacks=_callbacks(), loggingOn=True)
-    try:
-        inst.fmu.setupExperiment(startTime=start, stopTime=stop)
-    except Exception:
-        inst.free()
-        raise
-    return inst
+        Instance(fmus[fmu], 1.0, 0.5)
 
 
 def test_the_smallest_step_is_taken_at_its_own_time(make):
