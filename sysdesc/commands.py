@@ -659,10 +659,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(f"--out: {str(out)!r} must end in .parquet or .csv")
     try:
         done = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers)
-    except KeyboardInterrupt:
+    except (KeyboardInterrupt, OSError) as e:
         from .tools.sweep import parts_folder
         parts = parts_folder(out)
         kept = len(list(parts.glob("*.json"))) if parts.is_dir() else 0
+        if kept and isinstance(e, OSError):         # a full disk: what is kept, in the one line
+            raise RuntimeError(f"{e}; {kept} finished runs kept in {parts}: the same command resumes") from None
         if kept:
             _say(f"teleop: {kept} finished runs kept in {parts}; the same command resumes")
         raise

@@ -120,3 +120,22 @@ def test_a_sweep_leaves_nothing_in_the_temporary_folder(tmp_path, monkeypatch):
     (tmp_path / "s.toml").write_text(SPEC)
     assert run_sweep(tmp_path / "s.toml", tmp_path / "r.csv", workers=1, progress=False)["ran"] == 2
     assert list(scratch.iterdir()) == []
+
+
+def test_a_full_disk_says_which_runs_are_kept_in_its_one_line(tmp_path, monkeypatch, capsys):
+    """The table cannot be written (no space left): the runs finished stay in the parts
+    folder, and the one line of the failure says so, and that the same command resumes."""
+    import errno
+
+    from sysdesc.cli import main
+    (tmp_path / "s.toml").write_text(SPEC)
+
+    def full(*args):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "o.csv"))
+    monkeypatch.setattr(sweep, "_finish_table", full)
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", "s.toml", "--out", "o.csv", "--workers", "1"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "No space left on device" in err
+    assert "2 finished runs kept in o.csv.parts: the same command resumes" in err
+    assert len(list((tmp_path / "o.csv.parts").glob("*.json"))) == 2
