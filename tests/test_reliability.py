@@ -132,12 +132,24 @@ def test_the_package_imports_its_api_when_first_used():
 
 
 @pytest.mark.parametrize("after", [0.15, 0.3, 0.45])
-def test_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, after):
+def test_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, tmp_path_factory, after):
     """A real SIGINT while `teleop` starts (the import of the library took 0.3–0.6 s):
-    no traceback, an interrupted status, nothing written."""
-    proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "run", "free_space", "--engine", "python",
-                             "--stop-time", "600", "--out", "r.csv"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True)
+    no traceback, an interrupted status, nothing written. Timed from the end of Python's own
+    start (its site import, as a sitecustomize marks it), which on a busy machine took more
+    than 0.15 s, and in which Python itself prints a KeyboardInterrupt's traceback (as it does
+    in the 7 ms that importing sysdesc.cli takes before main can catch one)."""
+    hook = tmp_path_factory.mktemp("hook")
+    mark = hook / "started"
+    (hook / "sitecustomize.py").write_text(f"open({str(mark)!r}, 'w').close()\n")
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join(filter(None, [str(hook), os.environ.get("PYTHONPATH")]))}
+    # as the teleop script starts: main imported, no runpy
+    proc = subprocess.Popen([sys.executable, "-c", "import sys; from sysdesc.cli import main; sys.exit(main())",
+                             "run", "free_space", "--engine", "python", "--stop-time", "600", "--out", "r.csv"],
+                            cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env)
+    deadline = time.monotonic() + 60
+    while not mark.exists() and proc.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.005)
+    assert mark.exists(), proc.communicate()[1]
     time.sleep(after)
     proc.send_signal(signal.SIGINT)
     out, err = proc.communicate(timeout=120)
