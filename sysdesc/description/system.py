@@ -320,10 +320,11 @@ def complete_remedies(system: System) -> System:
                                  f"{values[SLAVE].get(choice)}: both sides must {choice.replace('_', ' ')} alike")
         if values[MASTER].get(choice, 0):
             system.component(CHANNEL).parameters[choice] = values[MASTER][choice]
-    _check_network_only(effective_parameters(system.component(CHANNEL)))
+    channel = effective_parameters(system.component(CHANNEL))
+    _check_network_only(channel)
     try:
         # the delay lines' settings refused as the Channel would refuse them, at its initialization
-        channel_config(effective_parameters(system.component(CHANNEL)))
+        channel_config(channel)
         on = remedies_of(system)
     except ValueError as err:
         raise ParameterError(str(err)) from None

@@ -51,7 +51,8 @@ import numpy as np
 from fmus.parameters import SAME_DELAY
 
 from ..description.scenarios import SCENARIOS
-from ..description.system import DEFAULT_STEP_SIZE, check_parameter_name, check_start_value, teleop_system
+from ..description.system import (COLUMNS, DEFAULT_STEP_SIZE, check_parameter_name, check_start_value,
+                                  teleop_system)
 from ..errors import InputError, NotBatchable, ParameterError, SpecError
 from ..files import atomic_files, strict_json, writable_target
 
@@ -394,7 +395,6 @@ def metrics(r) -> dict:
     bounded: everything finite and the stored energy within 1000 × (1 J + the work done);
     delay_used, delay_back_used: T and the same back to the master (T₂) [s].
     """
-    from ..description.system import COLUMNS
     from ..run.results import Result
     if not isinstance(r, Result):
         raise InputError(f"metrics needs a Result (run_python, simulate, read_result), not {type(r).__name__}")
