@@ -11,7 +11,9 @@ the process (which a busy neighbour on a shared core disturbs less):
 - the floor: the same 9 calls (3 getReal, 3 setReal, 3 doStep, as many values each as the
   orchestrator passes) on a trivial PythonFMU FMU (Real inputs and outputs, a do_step that
   returns True) under fmpy, built into a temporary folder: alone, and made at every step
-  of the in-process loop (what 9 PythonFMU calls cost among Python physics);
+  of the in-process loop (what 9 PythonFMU calls cost among Python physics); that loop is
+  the fastest an FMU loop on PythonFMU can be, and bounds its real-time factor and its ratio
+  to the in-process loop;
 - 9 ctypes calls of the C library's labs, alone and among the physics: the share of that
   interleaving which any foreign call pays, PythonFMU or not;
 - both loops again with the physics held (every step a no-op returning the outputs of the
@@ -47,6 +49,7 @@ from sysdesc.run.scaffold import RunScaffold
 
 STOP, H = 6.0, 1e-3
 STEPS = round(STOP / H)
+FLOORED = "in-process loop + 9 trivial calls"    # the floor made at every step of the in-process loop
 TRIVIAL = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
 
@@ -286,7 +289,7 @@ def measure(args, tmp):
         "in-process loop": lambda: loop_time(in_process_loop),
         "FMU loop": lambda: loop_time(fmu_loop, fmus, cache),
         "in-process loop + a no-op call": lambda: loop_time(in_process_loop, lambda: None),
-        "in-process loop + 9 trivial calls": lambda: loop_time(in_process_loop, calls),
+        FLOORED: lambda: loop_time(in_process_loop, calls),
         "9 trivial calls alone": lambda: floor_alone(calls),
         "in-process loop + 9 ctypes calls of labs": lambda: loop_time(in_process_loop, c_calls()),
         "9 ctypes calls of labs alone": lambda: floor_alone(c_calls()),
@@ -326,7 +329,7 @@ def report(med, repeat):
         print(f"  {name:36s} {wall:7.3f}s {cpu:7.3f}s {spread:6.0f}% {STOP / wall:9.1f}x")
     print("per communication step [µs]            wall     CPU")
     layer = [us("FMU loop", i) - us("in-process loop", i) for i in (0, 1)]
-    among = [us("in-process loop + 9 trivial calls", i) - us("in-process loop + a no-op call", i) for i in (0, 1)]
+    among = [us(FLOORED, i) - us("in-process loop + a no-op call", i) for i in (0, 1)]
     alone = [us("9 trivial calls alone", i) for i in (0, 1)]
     held = [us("FMU loop, physics held", i) - us("in-process loop, physics held", i) for i in (0, 1)]
     c_among = [us("in-process loop + 9 ctypes calls of labs", i) - us("in-process loop + a no-op call", i)
@@ -350,6 +353,12 @@ def report(med, repeat):
     print(f"  FMI layer, physics held / floor alone {held[0] / alone[0]:5.2f} [{held[1] / alone[1]:4.2f}]")
     print(f"  real-time factor, in-process loop     {STOP / med['in-process loop'][0]:5.1f}   (>= 20)")
     print(f"  real-time factor, FMU loop            {STOP / med['FMU loop'][0]:5.1f}   (>= 12)")
+    # no FMU loop on PythonFMU does better than the in-process loop making the same 9 calls on a
+    # trivial FMU: the ceiling the two targets above meet
+    print(f"  real-time factor, in-process loop + 9 trivial calls {STOP / med[FLOORED][0]:5.1f}   "
+          f"(the most an FMU loop can reach)")
+    print(f"  in-process loop + 9 trivial calls / in-process loop {ratio(FLOORED, 'in-process loop'):5.2f}   "
+          f"(the least FMU loop / in-process loop can be)")
     print(f"  fmpy.ssp / FMU loop                   {ratio('fmpy.ssp', 'FMU loop'):5.2f}   (> 1)")
     if "libcosim" in med:
         print(f"  libcosim / FMU loop                   {ratio('libcosim', 'FMU loop'):5.2f}   (> 1)")

@@ -6,7 +6,9 @@ Prints the median loop time of ``run_python`` over the repetitions (the loop wit
 recording of every communication point, not start-up or file writing), the real-time
 factor and the time per communication step; the same for the whole ``run --engine python``
 process; and the time of one ``Side.step`` and one ``Side.observe``, the parts of a
-communication step that are physics (two of each per step). A benchmark, not a test:
+communication step that are physics (two of each per step); and the floor of a step with
+these equations: the two sides' generated RK4 steps alone, their observations and the
+channel, with no loop, wrapper or record, and the real-time factor it allows. A benchmark, not a test:
 nothing fails. On shared cores the numbers vary from run to run; compare runs made one
 after the other. With ``--against REV`` the loop of git revision REV's engine is timed too,
 each round one process of each, interleaved (82202c1: the engine before issue 13's
@@ -84,12 +86,16 @@ def side_times(repeat: int):
     out = {}
     for name, side in (("master", master), ("slave", slave)):
         state, wave = side.get_state(), side.s_in
-        steps, observes = [], []
+        steps, observes, advances = [], [], []
+        y, t, dt = list(side.y), side.time, side.h / side.substeps
         for _ in range(repeat):
             side.set_state(state)               # every repetition steps over the same interval
             steps.append(per_call(lambda: side.step(wave), 200))
             observes.append(per_call(side.observe))
-        out[name] = statistics.median(steps), statistics.median(observes)
+            advances.append(per_call(lambda: side._advance(y, t, dt, side.substeps, wave, side.w_in), 200))
+        out[name] = statistics.median(steps), statistics.median(observes), statistics.median(advances)
+    s_m, s_s = master.wave_out(), slave.wave_out()
+    out["channel"] = statistics.median(per_call(lambda: line.step(s_m, s_s)) for _ in range(repeat))
     return out
 
 
@@ -116,8 +122,18 @@ def main():
           f"{loop / steps * 1e6:6.1f} us per communication step (fastest {min(loops) / steps * 1e6:.1f})")
     print(f"  whole process   {whole:7.3f} s   real-time factor {simulated / whole:5.1f}x   "
           f"(start-up, imports, CSV and JSON writing included)")
-    for name, (step, observe) in side_times(args.repeat).items():
+    times = side_times(args.repeat)
+    channel = times.pop("channel")
+    for name, (step, observe, _) in times.items():
         print(f"  {name:6s} Side.step {step * 1e6:6.1f} us   Side.observe {observe * 1e6:5.1f} us")
+    # what a step cannot go below with these equations: the arithmetic of the generated RK4
+    # step of each side, their observations for the record, the channel; no loop, no record
+    advance = sum(a for _, _, a in times.values())
+    observe = sum(o for _, o, _ in times.values())
+    floor = advance + observe + channel
+    print(f"  floor: the generated steps alone {advance * 1e6:.1f} us + observe {observe * 1e6:.1f} us + "
+          f"channel {channel * 1e6:.1f} us = {floor * 1e6:.1f} us per step: real-time factor at most "
+          f"{r.meta['step'] / floor:.1f}x")
     if args.against:
         medians = against(args.against, args.repeat)
         here, then = medians["here"], medians[args.against]

@@ -11,12 +11,18 @@ h = 1 ms recorded every 5 ms (the batch counts its setup and per-case results). 
 examples/sweep_obstacle_batch.toml (T × b × wall stiffness, 10 values each, 6 s a run);
 its wall time counts the cluster's start and the metrics of every run.
 
+The numpy floor at N = 1000 is what the batched step cannot go below: the sin and cos calls
+and the arithmetic operations of the generated step, each timed alone on 2000 lanes, nothing
+else; with the scalar engine's rate it bounds the ratio any batch on numpy can reach.
+
 With ``--against REV`` the scalar engine of git revision REV is timed too, in a process of
 its own between the rounds, and the batch of N = 1000 is given against it (82202c1: the
 scalar engine before issue 13, the one its trial of a batched engine was measured against).
 """
 
 import argparse
+import ast
+import inspect
 import os
 import statistics
 import subprocess
@@ -26,7 +32,10 @@ import time
 import tracemalloc
 from pathlib import Path
 
+import numpy as np
+
 import sysdesc
+from master_slave.side import generate_3r
 from sysdesc.run.batch import run_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -140,6 +149,28 @@ def feature_rates(stop, n, runs, extra):
     return scalar, n * round(stop / H) / (time.perf_counter() - start)
 
 
+def numpy_floor(n, repeat=2000):
+    """A lower bound on the batch's time per run-step [µs] at n cases: only the sin and cos
+    calls and the arithmetic operations of the generated step (one substep, as free_space
+    takes), each timed alone on 2n lanes, nothing else (wrenches, lines, records, checks).
+    Returns (µs a run-step, sin and cos calls, operations, µs a trig call, µs an operation)."""
+    advance = next(f for f in ast.walk(ast.parse(inspect.getsource(generate_3r())))
+                   if isinstance(f, ast.FunctionDef) and f.name == "advance")
+    trig = sum(isinstance(e, ast.Call) and getattr(e.func, "id", "") in ("sin", "cos") for e in ast.walk(advance))
+    ops = sum(isinstance(e, (ast.BinOp, ast.UnaryOp)) for e in ast.walk(advance))
+    rng = np.random.default_rng(1)
+    a, b = rng.uniform(-np.pi, np.pi, 2 * n), rng.uniform(-np.pi, np.pi, 2 * n)
+
+    def each(f):
+        start = time.perf_counter()
+        for _ in range(repeat):
+            f()
+        return (time.perf_counter() - start) / repeat * 1e6
+    t_trig = min(0.5 * (each(lambda: np.sin(a)) + each(lambda: np.cos(a))) for _ in range(3))
+    t_op = min(each(lambda: a * b) for _ in range(3))
+    return (trig * t_trig + ops * t_op) / n, trig, ops, t_trig, t_op
+
+
 def memory_per_case(stop, n, extra=None):
     """Peak bytes a batch of n cases allocates, per case."""
     tracemalloc.start()
@@ -196,6 +227,10 @@ def main():
     print("  batched engine:       N   run-steps/s   µs a run-step   × scalar")
     for n, (_, steps, ratio) in rows.items():
         print(f"                     {n:5d}   {steps:11.0f}   {1e6 / steps:13.2f}   {ratio:7.1f}")
+    floor, trig, ops, t_trig, t_op = numpy_floor(1000)
+    print(f"  numpy floor at N = 1000: {trig} sin/cos ({t_trig:.1f} µs each) and {ops} operations "
+          f"({t_op:.2f} µs each) on 2000 lanes = {floor:.2f} µs a run-step, at most "
+          f"{1e6 / floor / s_steps:.1f}x the scalar engine")
     print("  memory per case (peak allocated / N, 0.5 s runs):",
           ", ".join(f"N = {n}: {memory_per_case(0.5, n) / 1024:.0f} KiB" for n in (10, 100, 1000)))
     print("  with the remedies and the packet network (0.5 s runs, batch of N = 1000, one round):")

@@ -54,10 +54,23 @@ def test_the_sweep_benchmark_runs_its_engines():
     assert sweep.memory_per_case(0.01, 2, sweep.FEATURES["network, 10 % loss, compensation"]) > 0
 
 
-def test_the_engine_benchmark_times_both_sides():
+def test_the_engine_benchmark_times_both_sides_and_the_channel():
     engine = load("engine_speed")
     times = engine.side_times(1)
-    assert set(times) == {"master", "slave"} and all(t > 0 for pair in times.values() for t in pair)
+    channel = times.pop("channel")
+    assert set(times) == {"master", "slave"} and all(t > 0 for three in times.values() for t in three)
+    assert channel > 0
+
+
+def test_the_batch_floor_counts_the_sines_and_cosines_of_the_rk4_step():
+    """Each of RK4's four stages takes 14: sin and cos of the three absolute link angles (the
+    pose, 6), cos and sin of q2, q2 + q3 and q3 (mass matrix and Coriolis terms, 6), and the
+    sines of the orientation springs k_c and k_v (2); the wave sent at the end takes one
+    more, its k_v spring's."""
+    floor, trig, ops, t_trig, t_op = load("sweep_speed").numpy_floor(2, repeat=10)
+    assert trig == 4 * 14 + 1
+    assert ops > 0 and t_trig > 0 and t_op > 0
+    assert floor == pytest.approx((trig * t_trig + ops * t_op) / 2)
 
 
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="valgrind is not installed")
