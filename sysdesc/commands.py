@@ -525,8 +525,9 @@ def cmd_run(args: argparse.Namespace) -> int:
             try:
                 result = simulate(pkg.system, step_size=args.step or pkg.step or DEFAULT_STEP,
                                   meta={"source": str(ssp_path)}, **options)
-            except (errors.ParameterError, errors.SystemDescriptionError) as e:
-                # what the archive describes: the line names it, as its reading's errors do
+            except errors.InputError as e:
+                # what the archive describes (its experiment's times and step too): the line
+                # names it, as its reading's errors do
                 text = str(e)
                 raise type(e)(text if text.startswith(str(ssp_path)) else f"{ssp_path}: {text}") from None
         label = ssp_path.name

@@ -234,7 +234,8 @@ ARCHIVE_ERRORS = [("not a zip", "not a zip archive"), ("malformed", "not well-fo
                   ("schema", "SSP 1.0 schema"), ("fmu missing", "is not in the archive"),
                   ("no connector", "declares no connector 's_in_master_q'"),
                   ("no variable", "component 'master' has no variable 's_in_q'"),
-                  ("type mismatch", "joins Real to Integer"), ("reversed", "must run from an output to an input"),
+                  ("type mismatch", "connector 's_in_x' is an Integer here and a Real in its FMU"),
+                  ("reversed", "must run from an output to an input"),
                   ("zip slip", "outside the archive")]
 
 

@@ -16,9 +16,11 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import re
 import shutil
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path, PurePosixPath
 from typing import Iterable
 
@@ -80,6 +82,10 @@ MAX_COMPONENTS = 16
 MAX_CONNECTIONS = 1024
 MAX_CONNECTORS = 1024             # declared in all components together
 MAX_PARAMETERS = 4096             # parameter values bound, inline and from .ssv files together
+# the compression methods zipfile decompresses in this Python (bzip2 and LZMA when it has them)
+READABLE_METHODS = {zipfile.ZIP_STORED: "stored", zipfile.ZIP_DEFLATED: "deflate",
+                    **({zipfile.ZIP_BZIP2: "bzip2"} if zipfile.bz2 else {}),
+                    **({zipfile.ZIP_LZMA: "LZMA"} if zipfile.lzma else {})}
 MAX_COLUMNS = 1024                # result columns: each is 8 bytes in every row of a block
 # a result column goes between double quotes in the CSV header, which fmpy's reader splits
 # on commas; the results annotation separates items by white space and column from target by "="
@@ -341,8 +347,19 @@ def _named_entries(zf: zipfile.ZipFile, where, target: Path) -> list:
     name would land outside ``target`` or no file system takes it."""
     infos = zf.infolist()
     _check_count(where, infos)
+    seen = set()
     for info in infos:
         _check_entry_name(where, info.filename, target)
+        name = entry_name(info.filename)
+        if name in seen:
+            # zipfile reads the last of them, another tool the first: which one would run?
+            raise SSPError(f"{where}: entry {name!r} is in the archive twice")
+        seen.add(name)
+        if info.flag_bits & 0x1:
+            raise SSPError(f"{where}: entry {info.filename!r} is encrypted; an archive's entries must not be")
+        if info.compress_type not in READABLE_METHODS:
+            raise SSPError(f"{where}: entry {info.filename!r} is compressed by method {info.compress_type}, "
+                           f"which cannot be read here ({', '.join(READABLE_METHODS.values())} can)")
     return infos
 
 
@@ -396,15 +413,15 @@ def safe_extract(archive: str | os.PathLike, target: str | os.PathLike, only: It
             wanted = {entry_name(n) for n in only}
             infos = [i for i in infos if entry_name(i.filename) in wanted]
         _check_sizes(archive, infos)
-        try:
-            for info in infos:
+        for info in infos:
+            try:
                 zf.extract(info, target)
-        except (zipfile.BadZipFile, OSError, EOFError) as e:
-            raise SSPError(f"{archive}: cannot be extracted: {e}") from None
+            except (zipfile.BadZipFile, OSError, EOFError, zlib.error, RuntimeError, NotImplementedError) as e:
+                raise SSPError(f"{archive}: entry {info.filename!r} cannot be extracted (damaged?): {e}") from None
     return target
 
 
-def check_fmu(path: str | os.PathLike, where: str, component: str | None = None) -> int:
+def check_fmu(path: str | os.PathLike, where: str, component: str | None = None):
     """Check an FMU before anything unpacks it, as :func:`safe_extract` checks an archive
     (fmpy's ``extract`` checks no size): its entries' names, count, sizes and compression
     ratios, its modelDescription and that it is for co-simulation.
@@ -420,8 +437,8 @@ def check_fmu(path: str | os.PathLike, where: str, component: str | None = None)
 
     Returns
     -------
-    int
-        The bytes its entries take when unpacked.
+    (int, fmpy.model_description.ModelDescription)
+        The bytes its entries take when unpacked, and its model description.
 
     Raises
     ------
@@ -450,7 +467,7 @@ def check_fmu(path: str | os.PathLike, where: str, component: str | None = None)
         raise SSPError(f"{where} is not a readable FMU ({of}{' '.join(str(e).split())})") from None
     if md.coSimulation is None:
         raise SSPError(f"{where} is not a co-simulation FMU ({of}it is for model exchange only)")
-    return total
+    return total, md
 
 
 def _referenced(ssd_root) -> set[str]:
@@ -478,29 +495,55 @@ def _parse(data: bytes, where: str):
 
 
 def _settings(element):
-    s = element.find("ssd:Annotations/ssc:Annotation[@type='org.ipc-teleop']/teleop:Settings", NS)
-    return dict(s.attrib) if s is not None else {}
+    found = element.findall("ssd:Annotations/ssc:Annotation[@type='org.ipc-teleop']/teleop:Settings", NS)
+    if len(found) > 1:
+        raise SSPError(f"{SSD_NAME}: {etree.QName(element).localname} {element.get('name') or ''} has "
+                       f"{len(found)} {ANNOTATION} settings; which one would hold?".replace("  ", " "))
+    return dict(found[0].attrib) if found else {}
 
 
-def _read_parameter_set(ps, where):
+def _read_parameter_set(ps, where, details=None):
+    """{name: value} of an ssv:ParameterSet, each typed as its element says; ``details``, when
+    given, gets {name: (element, unit or None)}."""
     out = {}
     for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
         name = p.get("name")
         value = next(iter(p), None)
         if value is None:
             raise SSPError(f"{where}: parameter {name!r} has no value")
+        if name in out:
+            raise SSPError(f"{where}: parameter {name!r} is given twice in one parameter set")
         kind, text = etree.QName(value).localname, value.get("value")
         try:
-            out[name] = (float(text) if kind == "Real" else int(text) if kind in ("Integer", "Enumeration")
+            out[name] = (_double(text) if kind == "Real" else _int(text) if kind in ("Integer", "Enumeration")
                          else text.lower() in ("true", "1") if kind == "Boolean" else text)
         except (TypeError, ValueError):
             raise SSPError(f"{where}: parameter {name!r}: {text!r} is not a {kind}") from None
+        if details is not None:
+            details[name] = (kind, value.get("unit"))
     return out
+
+
+# the lexical forms of XML Schema's double and int (Python's float and int also take "1_000")
+_DOUBLE = re.compile(r"\s*([+-]?(\d+(\.\d*)?|\.\d+)([eE][+-]?\d+)?|[+-]?INF|NaN)\s*")
+_INT = re.compile(r"\s*[+-]?\d+\s*")
+
+
+def _double(text) -> float:
+    if not isinstance(text, str) or not _DOUBLE.fullmatch(text):
+        raise ValueError(text)
+    return float(text.replace("INF", "inf"))
+
+
+def _int(text) -> int:
+    if not isinstance(text, str) or not _INT.fullmatch(text):
+        raise ValueError(text)
+    return int(text)
 
 
 def _number(text, what, where):
     try:
-        v = float(text)
+        v = _double(text)
     except (TypeError, ValueError):
         raise SSPError(f"{where}: {what} {text!r} is not a number") from None
     if not math.isfinite(v):
@@ -519,7 +562,7 @@ class Package:
         try:
             # the description first: only what it refers to is extracted after it
             safe_extract(self.path, self.folder, only=[SSD_NAME])
-            ssd, copy = self.folder / SSD_NAME, None
+            ssd, copy, root = self.folder / SSD_NAME, None, None
             if ssd.is_file():
                 root = _read_xml(ssd, SSD_NAME)
                 check_counts(root)
@@ -527,7 +570,8 @@ class Package:
                 referenced = _referenced(root)
                 safe_extract(self.path, self.folder, only=referenced | {SSV_NAME})
                 copy = self.folder / SSV_NAME if entry_name(SSV_NAME) not in map(entry_name, referenced) else None
-            self.system, self.step = read_ssd(self.folder)
+            self.system, self.step = read_ssd(self.folder, root)
+            del root                                   # a 32 MiB ssd takes twenty times that parsed
             if copy is not None and copy.is_file():
                 check_ssv_copy(copy, self.system)
         except SSPError as e:
@@ -585,13 +629,15 @@ def _same_value(a, b) -> bool:
     return float(a) == float(b) or (math.isnan(float(a)) and math.isnan(float(b)))
 
 
-def read_ssd(folder: str | os.PathLike) -> tuple[System, float | None]:
+def read_ssd(folder: str | os.PathLike, root=None) -> tuple[System, float | None]:
     """Read ``SystemStructure.ssd`` of an extracted archive.
 
     Parameters
     ----------
     folder : str or os.PathLike
         The folder the archive was extracted into.
+    root : lxml element, optional
+        The file's tree, when the caller has parsed, counted and validated it already.
 
     Returns
     -------
@@ -610,10 +656,12 @@ def read_ssd(folder: str | os.PathLike) -> tuple[System, float | None]:
     ssd_file = folder / SSD_NAME
     if not ssd_file.is_file():
         raise SSPError(f"the archive has no {SSD_NAME} at its root")
-    root = _read_xml(ssd_file, SSD_NAME)
-    check_counts(root)
-    validate(root)
+    if root is None:
+        root = _read_xml(ssd_file, SSD_NAME)
+        check_counts(root)
+        validate(root)
     sysel = root.find("ssd:System", NS)
+    _check_supported(sysel)
     components, connectors, read = [], {}, _Reading(folder)
     for el in sysel.findall("ssd:Elements/ssd:Component", NS):
         comp, declared = _read_component(el, read, SSD_NAME)
@@ -631,6 +679,22 @@ def read_ssd(folder: str | os.PathLike) -> tuple[System, float | None]:
     return System(components, connections, outputs, start, stop, sysel.get("name") or root.get("name")), step
 
 
+def _check_supported(sysel) -> None:
+    """SSPError for what the SSP standard lets a system say and this reader would otherwise
+    ignore, running other values than the archive means: elements other than FMU components
+    (a nested system, a signal dictionary), a connection's transformation of its value."""
+    for el in sysel.findall("ssd:Elements/*", NS):
+        if etree.QName(el).localname != "Component":
+            raise SSPError(f"{SSD_NAME}: element {el.get('name')!r} is a {etree.QName(el).localname}; only FMU "
+                           "components run here (no nested systems or signal dictionaries)")
+    for el in sysel.findall("ssd:Connections/ssd:Connection", NS):
+        for t in el:
+            if etree.QName(t).namespace == NS["ssc"]:
+                raise SSPError(f"{SSD_NAME}: connection {el.get('startElement')}.{el.get('startConnector')} -> "
+                               f"{el.get('endElement')}.{el.get('endConnector')} has a "
+                               f"{etree.QName(t).localname}, which is not applied here")
+
+
 class _Reading:
     """What reading one description has looked at so far: each distinct file once (an FMU
     checked, an .ssv parsed), the bytes they take unpacked, the parameter values read."""
@@ -641,11 +705,14 @@ class _Reading:
         self.bytes = 0
         self.parameters = 0
 
-    def fmu(self, path: Path, source: str, component: str) -> None:
+    def fmu(self, path: Path, source: str, component: str) -> dict:
+        """The FMU's variables by name, once it is checked (:func:`check_fmu`)."""
         if path not in self.fmus:
+            unpacked, md = check_fmu(path, entry_name(source), component)
+            self.fmus[path] = {v.name: v for v in md.modelVariables}
             # the FMU's file, and its own entries once the orchestrator unpacks it
-            self.fmus[path] = check_fmu(path, entry_name(source), component)
-            self.bytes += path.stat().st_size + self.fmus[path]
+            self.bytes += path.stat().st_size + unpacked
+        return self.fmus[path]
 
     def ssv(self, path: Path, source: str):
         if path not in self.ssvs:
@@ -673,10 +740,12 @@ def _read_component(el, read: _Reading, where: str):
     if el.get("type", FMU_TYPE) != FMU_TYPE:
         raise SSPError(f"{where}: component {name!r} is of type {el.get('type')!r}; only FMUs run here")
     fmu = _inside(read.folder, source, where, f"component {name!r}: {source!r} is not in the archive")
-    read.fmu(fmu, source, name)
-    params = {}
+    variables = read.fmu(fmu, source, name)
+    params, given = {}, {}
     for binding in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
-        params.update(_read_binding(binding, read, name, where))
+        params.update(_read_binding(binding, read, name, where, given))
+    for param, (kind, unit) in given.items():
+        _check_typed(variables.get(param), kind, unit, f"{where}: component {name!r}: parameter {param!r}")
     multiple = _number(_settings(el).get("stepMultiple", "1"), "stepMultiple", where)
     if not (1 <= multiple <= MAX_STEP_MULTIPLE and float(multiple).is_integer()):
         raise SSPError(f"{where}: component {name!r}: stepMultiple must be a whole number from 1 to "
@@ -684,8 +753,26 @@ def _read_component(el, read: _Reading, where: str):
     connectors = {}
     for c in el.findall("ssd:Connectors/ssd:Connector", NS):
         t = next(iter(c), None)
-        connectors[(name, c.get("name"))] = (c.get("kind"), etree.QName(t).localname if t is not None else None)
+        kind = etree.QName(t).localname if t is not None else None
+        connectors[(name, c.get("name"))] = (c.get("kind"), kind)
+        if kind is not None:
+            _check_typed(variables.get(c.get("name")), kind, t.get("unit"),
+                         f"{where}: component {name!r}: connector {c.get('name')!r}")
     return Component(name, fmu, params, int(multiple)), connectors
+
+
+def _check_typed(variable, kind: str, unit: str | None, what: str) -> None:
+    """SSPError when a value or connector of SSP type ``kind`` in ``unit`` is not of the FMU
+    variable's type, or in another unit than the variable's: this reader converts neither."""
+    if variable is None:
+        return                                   # an unknown name is refused where it is used
+    if kind != variable.type:
+        raise SSPError(f"{what} is {_article(kind)} {kind} here and {_article(variable.type)} {variable.type} in "
+                       "its FMU; SSP types must match")
+    declared = variable.unit or (variable.declaredType.unit if variable.declaredType is not None else None)
+    if unit is not None and unit != declared:
+        raise SSPError(f"{what} is in {unit!r} here and in {declared or 'no unit'!r} in its FMU; units are not "
+                       "converted here: use the FMU's unit, or none")
 
 
 def _inside(folder: Path, relative: str, where: str, message: str) -> Path:
@@ -696,8 +783,15 @@ def _inside(folder: Path, relative: str, where: str, message: str) -> Path:
     return path
 
 
-def _read_binding(binding, read: _Reading, component: str, where: str) -> dict:
-    """The parameter values of one ParameterBinding: inline sets, then a referenced .ssv."""
+def _read_binding(binding, read: _Reading, component: str, where: str, given: dict) -> dict:
+    """The parameter values of one ParameterBinding: inline sets, then a referenced .ssv;
+    ``given`` gets each one's SSP type and unit."""
+    of = f"{where}: component {component!r}"
+    if binding.find("ssd:ParameterMapping", NS) is not None:
+        raise SSPError(f"{of}: a parameter mapping is not applied here; bind the values as the FMU names them")
+    if binding.get("source") and binding.get("sourceBase", "SSD") != "SSD":
+        raise SSPError(f"{of}: a parameter file relative to the component (sourceBase "
+                       f"{binding.get('sourceBase')!r}) is not read here; give its path in the archive")
     prefix = binding.get("prefix", "")
     sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
     source = binding.get("source")
@@ -708,8 +802,10 @@ def _read_binding(binding, read: _Reading, component: str, where: str) -> dict:
     params = {}
     for ps in sets:
         read.count_parameters(len(ps.findall("ssv:Parameters/ssv:Parameter", NS)))
-        for k, v in _read_parameter_set(ps, where).items():
-            params[k[len(prefix):] if prefix and k.startswith(prefix) else k] = v
+        details = {}
+        for k, v in _read_parameter_set(ps, where, details).items():
+            name = k[len(prefix):] if prefix and k.startswith(prefix) else k
+            params[name], given[name] = v, details[k]
     return params
 
 
@@ -748,7 +844,7 @@ def _check_one_source_per_input(connections, where: str) -> None:
 
 
 def _article(word) -> str:
-    return "an" if word and word[0] in "aeiou" else "a"
+    return "an" if word and word[0].lower() in "aeiou" else "a"
 
 
 def _read_outputs(sysel, connectors, names, where: str) -> dict:

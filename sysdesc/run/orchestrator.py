@@ -28,7 +28,8 @@ from ctypes import byref, c_void_p
 from functools import partial
 from pathlib import Path
 
-from fmpy import extract, read_model_description
+from fmpy import extract, read_model_description, sharedLibraryExtension
+from fmpy import platform as fmpy_platform
 from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2Discard, fmi2Real, fmi2ValueReference, fmi2Warning
 
@@ -106,8 +107,16 @@ class _Instance:
         # changes back afterwards: two runs in threads doing so at once would leave the
         # process in the other's folder, which is removed when that run ends
         with _LOADING:
-            self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
-                                 modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+            cwd = os.getcwd()
+            try:
+                self.fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipdir,
+                                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName=component.name)
+            except Exception as e:
+                os.chdir(cwd)                # fmpy does not change back when the loader fails
+                # the loader's reason (not an ELF file, …) is the end of fmpy's message
+                reason = str(e).rsplit(": ", 1)[-1]
+                raise SystemDescriptionError(f"component {component.name!r}: the binary of "
+                                             f"{Path(component.fmu).name} cannot be loaded: {reason}") from None
         self.logs = logs
         self.instantiated = False
         self.reads, self.read_vrs = [], []
@@ -248,10 +257,20 @@ def _load(system: System, work, cache, logs: _Logs) -> tuple[list[_Instance], di
                 raise SystemDescriptionError(f"component {comp.name!r}: {comp.fmu} is not a readable FMU ({e})") from None
             if md.coSimulation is None:
                 raise SystemDescriptionError(f"component {comp.name!r}: {comp.fmu} is not a co-simulation FMU")
+            _check_binary(comp, folder, md)
             unzipped[key] = (folder, md)
             digests[Path(key).name] = _digest(key)
         instances.append(_Instance(comp, *unzipped[key], logs))
     return instances, digests
+
+
+def _check_binary(comp, folder, md) -> None:
+    """SystemDescriptionError unless the unpacked FMU has the shared library fmpy will load
+    on this platform (binaries/PLATFORM/modelIdentifier.so)."""
+    library = f"binaries/{fmpy_platform}/{md.coSimulation.modelIdentifier}{sharedLibraryExtension}"
+    if not (Path(folder) / library).is_file():
+        raise SystemDescriptionError(f"component {comp.name!r}: {Path(comp.fmu).name} has no {library}, "
+                                     "the binary this platform runs")
 
 
 def _wire(system: System, instances: list[_Instance], h: float, n: int):
@@ -478,8 +497,9 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
     if workdir is not None and not os.path.isdir(workdir):
         raise InputError(f"workdir {workdir!r} is not a folder")
-    if start_values:
-        complete_remedies(system.with_start_values(start_values))
+    # the system's own settings are checked together whether or not start values change them:
+    # an archive's bindings can ask for what the physics refuses, or would ignore
+    complete_remedies(system.with_start_values(start_values))
     stop = system.stop_time if stop_time is None else stop_time
     names = ("time",) + tuple(system.outputs)
     logs = _Logs()

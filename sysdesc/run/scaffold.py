@@ -28,6 +28,7 @@ if TYPE_CHECKING:
 PROGRESS_WIDTH = 25          # characters of the progress bar
 MAX_STEPS = 10 ** 8          # steps a run may take unless told it may take more (hours of wall time)
 MAX_MEMORY_BYTES = 2 << 30   # rows a run keeps in memory, when it does not stream them to a file
+TIME_RESOLUTION = 1e-3       # the most a time t_k may be off (its double's ulp), as a share of the step
 
 
 def check_positive(name: str, value: object) -> float:
@@ -316,6 +317,12 @@ class RunScaffold:
         if stop < self.t0:
             raise InputError(f"stop time {stop:g} s is before the start time {self.t0:g} s")
         self.n = steps_within(self.t0, stop, self.h, max_steps)
+        far = max(abs(self.t0), abs(stop))
+        if math.ulp(far) > TIME_RESOLUTION * self.h:
+            # t_k = t0 + k·h must tell the steps apart: a double holds 1e16 s only to 2 s
+            raise InputError(f"a time of {far:g} s is held only to {math.ulp(far):.3g} s, more than "
+                             f"{TIME_RESOLUTION:g} of the step of {self.h:g} s: the result's times would not "
+                             "tell the steps apart; start and stop nearer 0 s")
         self.every = recording_stride(output_interval, self.h)
         self.names = tuple(names)
         # an archive's columns are checked as it is read; a System built in Python is checked here
