@@ -270,11 +270,12 @@ def _check_out(path_text, default, suffixes=None, inputs=()):
         writable_target(out)
     except errors.InputError as e:
         raise UsageError(f"--out: {e}") from None
-    written = [out] + ([out.with_suffix(".json")] if out.suffix.lower() == ".csv" else [])
+    from .run.results import sidecar_path
+    written = [out] + ([sidecar_path(out)] if out.suffix.lower() == ".csv" else [])
     for option, given in inputs:
         for target in written:
             if given and target.exists() and Path(given).exists() and os.path.samefile(target, given):
-                raise UsageError(f"--out {out} would write over {option} {given}, which the run reads; "
+                raise UsageError(f"--out {out} would write over {option} {given}, which the command reads; "
                                  "choose another --out")
     return out
 
@@ -339,7 +340,14 @@ def _summary(result, out: Path, label: str) -> str:
     return (f"{label}: {m['steps'] * m['step']:g} s simulated{since} in {m['wall_time']:.2f} s"
             + (f" ({rtf:.1f}x real time)" if rtf else "")
             + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({m['rows']} rows) and "
-            f"{out.with_suffix('.json').name}")
+            f"{_sidecar_shown(out)}")
+
+
+def _sidecar_shown(out: Path) -> str:
+    """The JSON written beside ``out``: by its name, or by its path when a link put it elsewhere."""
+    from .run.results import sidecar_path
+    side = sidecar_path(out)
+    return side.name if side == out.with_suffix(".json") else str(side)
 
 
 NETWORK_OPTIONS = ("send_period", "jitter_model", "correlation_time", "trace", "in_order", "loss", "gilbert_elliott",
@@ -639,9 +647,10 @@ def cmd_compare(args: argparse.Namespace) -> int:
 def cmd_plot(args: argparse.Namespace) -> int:
     from . import plot_result
     input_file(args.result)
-    out = _check_out(args.out, Path(args.result).with_suffix(".png"), (".png",))
     from .run.results import sidecar_path
     sidecar = sidecar_path(args.result)
+    out = _check_out(args.out, Path(args.result).with_suffix(".png"), (".png",),
+                     inputs=(("the result", args.result), ("its sidecar", sidecar)))
     plot_result(args.result, out)
     if not sidecar.exists():
         _say(f"teleop: warning: no {sidecar.name} beside {Path(args.result).name}: the task and the channel are "
@@ -690,7 +699,8 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     results = input_file(args.results)
     if args.x == args.y:
         raise UsageError(f"--x and --y are both {args.x!r}: a heat map needs two different parameters")
-    out = _check_out(args.out, results.with_name(f"{results.stem}-{args.metric}.png"), (".png",))
+    out = _check_out(args.out, results.with_name(f"{results.stem}-{args.metric}.png"), (".png",),
+                     inputs=(("the results", results),))
     sweep_plot(results, args.x, args.y, args.metric, out)
     _report(f"wrote {out}")
     return 0

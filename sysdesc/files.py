@@ -222,7 +222,10 @@ def atomic_files(*paths: str | os.PathLike, clean: bool = True) -> Iterator[list
 
 def strict_json(value: object) -> object:
     """``value`` with every NaN and infinity replaced by None, so that it is strict JSON
-    (RFC 8259 has no NaN) and any JSON reader takes it."""
+    (RFC 8259 has no NaN) and any JSON reader takes it; numpy's numbers and arrays as
+    Python's."""
+    if type(value).__module__ == "numpy" and hasattr(value, "tolist"):
+        value = value.tolist()
     if isinstance(value, float):
         return value if math.isfinite(value) else None
     if isinstance(value, dict):

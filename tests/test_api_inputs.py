@@ -1,6 +1,9 @@
 """The Python API given what it does not take: one TeleopError naming the argument, as the
 command line gives, not an AttributeError from deep inside."""
 
+import json
+
+import numpy as np
 import pytest
 
 import sysdesc
@@ -82,3 +85,27 @@ def test_compare_refuses_a_tolerance_the_command_line_refuses(tolerance, tmp_pat
     with pytest.raises(sysdesc.CompareError, match="must be a non-negative number"):
         sysdesc.compare(path, path, tolerance=tolerance)
     assert sysdesc.compare(path, path, tolerance=0.0).passed
+
+
+def test_a_streamed_result_does_not_read_a_later_runs_rows(tmp_path):
+    """Two runs to one out=: the first Result read the second's rows under its own metadata."""
+    out = tmp_path / "r.csv"
+    first = sysdesc.run_python("free_space", stop_time=0.5, out=out)
+    second = sysdesc.run_python("obstacle", stop_time=0.2, out=out)
+    assert second.data.shape[0] == second.meta["rows"] == 201
+    with pytest.raises(sysdesc.InputError, match="no longer the file this run wrote"):
+        first.data
+    again = sysdesc.run_python("free_space", stop_time=0.5, out=tmp_path / "s.csv")
+    assert again.data.shape[0] == again.meta["rows"] == 501
+
+
+def test_numpy_numbers_in_meta_are_written_and_what_json_cannot_hold_is_refused_first(fmus, tmp_path):
+    """An np.int64 in meta ran the whole run, then lost it to a TypeError from json."""
+    system = sysdesc.teleop_system("free_space", fmus)
+    r = sysdesc.simulate(system, stop_time=0.01, out=tmp_path / "m.csv", meta={"case": np.int64(7),
+                                                                              "gains": np.array([1.5, 2.0])})
+    meta = json.loads((tmp_path / "m.json").read_text())
+    assert (meta["case"], meta["gains"]) == (7, [1.5, 2.0]) and r.meta["case"] == 7
+    with pytest.raises(sysdesc.InputError, match="meta cannot be written to the result's JSON"):
+        sysdesc.simulate(system, stop_time=0.01, out=tmp_path / "n.csv", meta={"f": object()})
+    assert not (tmp_path / "n.csv").exists()

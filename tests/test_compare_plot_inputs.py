@@ -113,10 +113,36 @@ def test_a_reference_with_no_time_inside_the_result_is_refused(tmp_path):
         sysdesc.compare(res, ref)
 
 
-def test_a_partial_overlap_is_compared_over_what_is_shared(tmp_path):
-    # x = t in both: wherever the two meet they agree exactly
+def test_a_partial_overlap_is_compared_over_what_is_shared_and_fails(tmp_path):
+    # x = t in both: wherever the two meet they agree exactly, but 2 to 3 s is not covered
     check = sysdesc.compare(ramp(tmp_path / "res.csv", 0.0, 2.0), ramp(tmp_path / "ref.csv", 1.0, 3.0))
-    assert check.passed and check.columns[0].max_error == 0.0
+    assert check.columns[0].passed and check.columns[0].max_error == 0.0
+    assert not check.passed and check.short == "the result covers 0 to 2 s, the reference 1 to 3 s"
+
+
+@pytest.mark.parametrize("end,covers", [(1.5, False), (5.9, False), (5.999, True), (6.0, True)])
+def test_a_result_cut_short_fails_though_what_it_has_agrees(tmp_path, capsys, end, covers):
+    """A run stopped early (a crash, a shorter --stop-time) agrees with the reference as far
+    as it goes. It covers the reference's 0 to 6 s only when it reaches to within half a
+    sample (10 ms) of the end."""
+    ref = ramp(tmp_path / "ref.csv", 0.0, 6.0, n=301)
+    times = [t for t in np.linspace(0.0, 6.0, 301).tolist() if t < end - 1e-9] + [end]
+    res = write_csv(tmp_path / "res.csv", [(t, t) for t in times])
+    check = sysdesc.compare(res, ref)
+    assert check.columns[0].passed and check.passed == covers
+    code, out, _ = run(["compare", res, ref], capsys)
+    assert code == (0 if covers else 1)
+    assert out.strip().splitlines()[-1].startswith("FAIL: the result covers 0 to") != covers, out
+
+
+def test_a_result_lacking_a_reference_column_fails_unless_columns_are_chosen(tmp_path, capsys):
+    ref = write_csv(tmp_path / "ref.csv", [(t, t, -t) for t in (0.0, 1.0, 2.0)], ("time", "x", "y"))
+    res = ramp(tmp_path / "res.csv", 0.0, 2.0, n=3)
+    check = sysdesc.compare(res, ref)
+    assert check.columns[0].passed and not check.passed and check.missing == ("y",)
+    code, out, _ = run(["compare", res, ref], capsys)
+    assert code == 1 and out.strip().splitlines()[-1] == "FAIL: the result lacks 1 of the reference's columns: y"
+    assert sysdesc.compare(res, ref, ["x"]).passed
 
 
 def test_a_column_named_twice_is_compared_once(tmp_path, capsys):
@@ -219,15 +245,40 @@ def test_the_library_imports_no_scipy():
 
 
 def test_a_result_too_large_to_read_whole_is_refused_before_it_is_read(tmp_path, capsys, monkeypatch):
-    """compare and plot read a CSV whole, at about five times its size: beyond the bound they
-    say so in one line instead of running the machine out of memory."""
-    from sysdesc.tools import compare as module
+    """compare, plot and read_result read a CSV whole, at about five times its size: beyond
+    the bound they say so in one line instead of running the machine out of memory."""
+    import fmpy.util
+    from sysdesc.run import results as module
     path = write_csv(tmp_path / "r.csv", [(0.0, 1.0, 1.0), (1.0, 2.0, 2.0)], NAMES)
     monkeypatch.setattr(module, "MAX_TABLE_BYTES", path.stat().st_size - 1)
-    monkeypatch.setattr(module, "read_csv", lambda p: pytest.fail("read"))
+    monkeypatch.setattr(fmpy.util, "read_csv", lambda p: pytest.fail("read"))
     for command in (["compare", path, path], ["plot", path]):
         code, _, err = run(command, capsys)
-        assert code == 2 and "compare and plot read results of up to" in one_error_line(err)
+        assert code == 2 and "results are read whole, up to 0 GiB" in one_error_line(err)
+    with pytest.raises(sysdesc.InputError, match="results are read whole"):
+        sysdesc.read_result(path)
+
+
+@pytest.mark.parametrize("rows,words", [
+    ([(0.0, 1.0, 1.0), (2.0, 2.0, 2.0), (1.0, 3.0, 3.0)], "time goes backwards at row 3 (2 s, then 1 s)"),
+    ([(0.0, 1.0, 1.0), (float("nan"), 2.0, 2.0)], "its time column holds a value that is not a finite number"),
+    ([], "not a result CSV (a header and no rows)"),
+])
+def test_read_result_refuses_what_compare_refuses(tmp_path, rows, words):
+    """read_result took time going backwards (metrics then interpolated on unsorted times),
+    a NaN time, and named a header alone an IndexError."""
+    path = write_csv(tmp_path / "r.csv", rows, NAMES)
+    with pytest.raises(sysdesc.InputError) as caught:
+        sysdesc.read_result(path)
+    assert words in str(caught.value)
+
+
+def test_read_result_takes_a_run_of_one_row(tmp_path):
+    """A run of no step (stop time = start time) writes one row, and reads back."""
+    out = tmp_path / "one.csv"
+    sysdesc.run_python("free_space", stop_time=0.0, out=out)
+    back = sysdesc.read_result(out)
+    assert back.data.shape == (1, len(back.names)) and back["time"].tolist() == [0.0]
 
 
 def test_a_heat_map_of_values_near_the_largest_double_draws_quietly_or_is_refused(tmp_path, capsys):
@@ -244,3 +295,37 @@ def test_a_heat_map_of_values_near_the_largest_double_draws_quietly_or_is_refuse
         warnings.simplefilter("error")
         code, _, err = run(["sweep-plot", tmp_path / "one.csv", "--x", "T", "--y", "b", "--metric", "pos_rmse"], capsys)
     assert code == 0 and err == ""
+
+
+@pytest.mark.parametrize("how", ["a link to the result", "the result itself"])
+def test_plot_does_not_write_its_figure_over_the_result_it_reads(tmp_path, capsys, how):
+    """`--out fig.png`, a link to the result CSV, turned the result into a PNG; so did a
+    result whose own name ends in .png drawn onto itself."""
+    result = tmp_path / "r.csv"
+    sysdesc.run_python("free_space", stop_time=0.05, out=result)
+    if how == "a link to the result":
+        out = tmp_path / "fig.png"
+        out.symlink_to(result)
+    else:
+        out = tmp_path / "r.png"
+        result.rename(out)
+        result.with_suffix(".json").rename(out.with_suffix(".json"))
+        result = out
+    before = result.read_bytes()
+    code, _, err = run(["plot", result, "--out", out], capsys)
+    assert code == 2 and "would write over the result" in one_error_line(err)
+    assert result.read_bytes() == before
+
+
+def test_the_json_of_a_result_written_through_a_link_goes_beside_the_file_written(tmp_path, capsys):
+    """The CSV is written through the link; its JSON went beside the link, leaving a stale
+    one beside the CSV. Read back through the link, the result finds it."""
+    target, link = tmp_path / "keep.csv", tmp_path / "link.csv"
+    target.write_text("")
+    (tmp_path / "keep.json").write_text("{}")
+    link.symlink_to(target)
+    code, out, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--out", link], capsys)
+    assert code == 0, err
+    assert not (tmp_path / "link.json").exists() and f"and {tmp_path / 'keep.json'}" in out
+    assert json.loads((tmp_path / "keep.json").read_text())["rows"] == 51
+    assert sysdesc.read_result(link).meta["scenario"] == "free_space"

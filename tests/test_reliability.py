@@ -434,7 +434,7 @@ def test_a_real_bound_to_an_integer_is_refused(archive, tmp_path, capsys):
     p = rewrite(archive, tmp_path / "i.ssp", edit=edit)
     assert '<ssv:Real value="1.0"/>' in zipfile.ZipFile(p).read("SystemStructure.ssd").decode()
     code, _, err = run(["run", str(p), "--out", str(tmp_path / "r.csv")], capsys)
-    assert code == 2 and "slave.environment_model is a 32-bit Integer" in err, err
+    assert code == 2 and "parameter 'environment_model' is a Real here and an Integer in its FMU" in err, err
 
 
 @pytest.mark.parametrize("argv,words", [

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import hashlib
 import itertools
+import json
 import os
 import shutil
 import tempfile
@@ -37,6 +38,7 @@ from channel import whole_steps
 
 from ..description.system import DEFAULT_STEP_SIZE, System, check_step, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
+from ..files import strict_json
 from .results import Result
 from .engine import ALGORITHMS
 from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, run_record
@@ -262,6 +264,18 @@ def _load(system: System, work, cache, logs: _Logs) -> tuple[list[_Instance], di
             digests[Path(key).name] = _digest(key)
         instances.append(_Instance(comp, *unzipped[key], logs))
     return instances, digests
+
+
+def _check_meta(meta) -> None:
+    """InputError, before the run, for metadata its JSON sidecar could not hold."""
+    if meta is None:
+        return
+    if not isinstance(meta, dict):
+        raise InputError(f"meta must be a dict, not {type(meta).__name__}")
+    try:
+        json.dumps(strict_json(meta))
+    except (TypeError, ValueError, RecursionError) as e:
+        raise InputError(f"meta cannot be written to the result's JSON: {e}") from None
 
 
 def _check_binary(comp, folder, md) -> None:
@@ -497,6 +511,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
     if workdir is not None and not os.path.isdir(workdir):
         raise InputError(f"workdir {workdir!r} is not a folder")
+    _check_meta(meta)
     # the system's own settings are checked together whether or not start values change them:
     # an archive's bindings can ask for what the physics refuses, or would ignore
     complete_remedies(system.with_start_values(start_values))

@@ -30,8 +30,12 @@ BLOCK_ROWS = 4096          # rows a streamed run keeps in memory before writing 
 
 
 def sidecar_path(csv_path: str | os.PathLike) -> Path:
-    """The metadata file that goes with a result: ``run.csv`` → ``run.json``."""
-    return Path(csv_path).with_suffix(".json")
+    """The metadata file that goes with a result: ``run.csv`` → ``run.json``, beside the file
+    a symbolic link names (the CSV is written through the link, and its JSON goes with it)."""
+    path = Path(csv_path)
+    if os.path.islink(path):
+        path = Path(os.path.realpath(path))
+    return path.with_suffix(".json")
 
 
 class Result:
@@ -68,11 +72,23 @@ class Result:
         if data is None and self.path is None:
             raise ValueError("a Result needs its data or the path of the file holding them")
         self._data = data
+        # the file a streamed run wrote, as it was then: another run may write the same path
+        self._written = _identity(self.path) if data is None else None
 
     @property
     def data(self) -> np.ndarray:
-        """Rows × columns [SI units], read from :attr:`path` on first use after a streamed run."""
+        """Rows × columns [SI units], read from :attr:`path` on first use after a streamed run.
+
+        Raises
+        ------
+        InputError
+            When the file is no longer the one the run wrote (written again since, by another
+            run to the same ``out``, or removed).
+        """
         if self._data is None:
+            if _identity(self.path) != self._written:
+                raise InputError(f"{self.path} is no longer the file this run wrote (written again since, or "
+                                 "removed): its rows are not this result's; give each run its own out=")
             self._data = read_result(self.path).data
         return self._data
 
@@ -108,6 +124,15 @@ class Result:
         return f"<Result {self.meta.get('scenario') or self.meta.get('system', '')}: {len(self.names)} columns, {rows}>"
 
 
+def _identity(path):
+    """What tells one file at ``path`` from another written there later (None: no file)."""
+    try:
+        st = os.stat(path)
+    except OSError:
+        return None
+    return st.st_dev, st.st_ino, st.st_size, st.st_mtime_ns
+
+
 # the tools layer registers its figure writer here, so that a Result can draw itself
 # without the running layer importing the tools above it
 _PLOTTER = None
@@ -134,19 +159,78 @@ def read_result(path: str | os.PathLike) -> Result:
     Raises
     ------
     InputError
-        When the file is missing or is not a result CSV (time first, numbers only).
+        When the file is missing or is not a result CSV (see :func:`checked_table`).
+    """
+    table = checked_table(path)
+    names = table.dtype.names
+    data = np.column_stack([np.asarray(table[n], dtype=float) for n in names]).reshape(len(table), len(names))
+    return Result(names, data, read_sidecar(path), Path(path))
+
+
+MAX_TABLE_BYTES = 1 << 30         # a result CSV read whole: about 5 GiB of memory
+
+
+def checked_table(path: str | os.PathLike) -> np.ndarray:
+    """Read a result CSV as a structured array (fmpy's ``read_csv``), one field a column,
+    ``time`` first, refusing what is no result.
+
+    Raises
+    ------
+    InputError
+        For a missing file, one of more than ``MAX_TABLE_BYTES``, one fmpy cannot read (why
+        it has no table's shape, when that is why), one whose first column is not time, or
+        whose time is not finite or goes backwards (equal times, an event's two sides, are
+        allowed).
     """
     from fmpy.util import read_csv
     path = input_file(path)
+    size = os.path.getsize(path)
+    if size > MAX_TABLE_BYTES:
+        # read whole, a CSV takes about five times its size in memory
+        raise InputError(f"{path}: {size / 2**30:.1f} GiB; results are read whole, up to "
+                         f"{MAX_TABLE_BYTES >> 30} GiB (millions of rows): record less often (--output-interval)")
     try:
-        table = read_csv(str(path))
+        data = read_csv(str(path))
     except Exception as e:
-        raise InputError(f"{path}: not a result CSV ({type(e).__name__}: {e})") from None
-    names = table.dtype.names
-    if names is None or names[0] != "time":
-        raise InputError(f"{path}: not a result CSV (the first column must be time)")
-    data = np.column_stack([np.asarray(table[n], dtype=float) for n in names]).reshape(len(table), len(names))
-    return Result(names, data, read_sidecar(path), path)
+        raise InputError(f"{path}: not a result CSV ({_shape_problem(path) or f'{type(e).__name__}: {e}'})") from None
+    if data.dtype.names is None or data.dtype.names[0] != "time":
+        first = repr(data.dtype.names[0]) if data.dtype.names else "none"
+        bom = " (a byte-order mark before it)" if data.dtype.names and data.dtype.names[0].startswith("\ufeff") else ""
+        raise InputError(f"{path}: not a result CSV: its first column is {_cut(first)}{bom}, not time")
+    t = np.atleast_1d(np.asarray(data["time"], dtype=float))
+    if not np.all(np.isfinite(t)):
+        raise InputError(f"{path}: its time column holds a value that is not a finite number")
+    back = np.flatnonzero(np.diff(t) < 0)
+    if back.size:
+        raise InputError(f"{path}: time goes backwards at row {back[0] + 2} ({t[back[0]]:g} s, then {t[back[0] + 1]:g} s)")
+    return np.atleast_1d(data)
+
+
+def _cut(text: str, most: int = 80) -> str:
+    """``text``, cut short (a first row of another separator is the whole line)."""
+    return text if len(text) <= most else text[:most] + f"… ({len(text)} characters)"
+
+
+def _shape_problem(path) -> str | None:
+    """Why a CSV fmpy could not read has no table's shape (read again only on that failure):
+    empty, a header and no rows, or a row of another number of fields than the header's;
+    None otherwise."""
+    import csv
+    try:
+        with open(path, newline="", encoding="utf-8", errors="replace") as f:
+            rows = csv.reader(f)
+            header = next(rows, None)
+            if not header:
+                return "it is empty: no header, no rows"
+            n = 1
+            for n, row in enumerate(rows, start=2):
+                if len(row) != len(header):
+                    return f"line {n} has {len(row)} fields and the header {len(header)}"
+            if n == 1:
+                return "a header and no rows"
+    except (OSError, csv.Error):
+        return None
+    return None
 
 
 def read_sidecar(path: str | os.PathLike) -> dict:

@@ -18,11 +18,10 @@ import os
 from dataclasses import dataclass
 
 import numpy as np
-from fmpy.util import read_csv
 from numpy.lib.stride_tricks import sliding_window_view
 
 from ..errors import CompareError, InputError
-from ..files import input_file
+from ..run.results import checked_table
 
 # fmpy.util.validate_signal's num, dx and dy: points of the band, its width in time in points,
 # its height as a fraction of the reference's range
@@ -60,30 +59,24 @@ class ColumnComparison:
 
 @dataclass(frozen=True)
 class Comparison:
-    """The comparison of a result with a reference: one :class:`ColumnComparison` a column."""
+    """The comparison of a result with a reference: one :class:`ColumnComparison` a column,
+    the reference's columns the result lacks (when no columns were chosen), and how the
+    result falls short of the reference's time span (empty when it covers it). It passes
+    when every column passes and nothing is missing or short: a run cut off, or missing a
+    column, does not pass on what it has."""
 
     columns: tuple[ColumnComparison, ...]
     passed: bool
+    missing: tuple[str, ...] = ()
+    short: str = ""
 
     def __str__(self) -> str:
         return format_table(self)
 
 
-MAX_TABLE_BYTES = 1 << 30         # a result CSV read whole: about 5 GiB of memory
-
-
 def read_table(path: str | os.PathLike) -> np.ndarray:
-    """Read a result CSV as a structured array, refusing what cannot be compared or drawn.
-
-    Parameters
-    ----------
-    path : path-like
-        A CSV in the cross-check layout.
-
-    Returns
-    -------
-    numpy.ndarray
-        Structured, one field a column, ``time`` first.
+    """Read a result CSV as a structured array, refusing what cannot be compared or drawn:
+    what :func:`~sysdesc.run.results.read_table` refuses, and fewer than two rows.
 
     Raises
     ------
@@ -93,50 +86,13 @@ def read_table(path: str | os.PathLike) -> np.ndarray:
         two sides, are allowed).
     """
     try:
-        input_file(path)
+        data = checked_table(path)
     except InputError as e:
         raise CompareError(str(e)) from None
-    size = os.path.getsize(path)
-    if size > MAX_TABLE_BYTES:
-        # read whole, a CSV takes about five times its size in memory
-        raise CompareError(f"{path}: {size / 2**30:.1f} GiB; compare and plot read results of up to "
-                           f"{MAX_TABLE_BYTES >> 30} GiB (millions of rows): record less often (--output-interval)")
-    try:
-        data = read_csv(path)
-    except Exception as e:
-        raise CompareError(f"{path}: not a result CSV ({_shape_problem(path) or f'{type(e).__name__}: {e}'})") from None
-    if data.dtype.names is None or data.dtype.names[0] != "time":
-        first = repr(data.dtype.names[0]) if data.dtype.names else "none"
-        bom = " (a byte-order mark before it)" if data.dtype.names and data.dtype.names[0].startswith("\ufeff") else ""
-        raise CompareError(f"{path}: not a result CSV: its first column is {first}{bom}, not time")
     if data.size < 2:
         raise CompareError(f"{path}: {data.size} row{'s' * (data.size != 1)} (a run of no step?): a comparison or "
                            "a figure needs at least two")
-    t = np.asarray(data["time"], dtype=float)
-    if not np.all(np.isfinite(t)):
-        raise CompareError(f"{path}: its time column holds a value that is not a finite number")
-    back = np.flatnonzero(np.diff(t) < 0)
-    if back.size:
-        raise CompareError(f"{path}: time goes backwards at row {back[0] + 2} ({t[back[0]]:g} s, then {t[back[0] + 1]:g} s)")
     return data
-
-
-def _shape_problem(path) -> str | None:
-    """Why a CSV fmpy could not read has no table's shape (read again only on that failure):
-    empty, or a row of another number of fields than the header's; None otherwise."""
-    import csv
-    try:
-        with open(path, newline="", encoding="utf-8", errors="replace") as f:
-            rows = csv.reader(f)
-            header = next(rows, None)
-            if not header:
-                return "it is empty: no header, no rows"
-            for n, row in enumerate(rows, start=2):
-                if len(row) != len(header):
-                    return f"line {n} has {len(row)} fields and the header {len(header)}"
-    except (OSError, csv.Error):
-        return None
-    return None
 
 
 def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, columns: list[str] | None = None,
@@ -165,7 +121,9 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     the result's samples inside the reference's span, the error the reference's samples
     inside the result's. Files whose time ranges do not overlap (by more than an instant),
     or a reference without a sample in the result's span, have nothing to compare, and are
-    refused rather than passed.
+    refused rather than passed. A result that overlaps the reference but does not cover its
+    span (to within half its sample spacing), or lacks some of its columns (unless
+    ``columns`` chooses), is compared on what it has and fails.
 
     Returns
     -------
@@ -178,11 +136,14 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
         that do not overlap (see the notes).
     """
     res, ref = read_table(result_path), read_table(reference_path)
-    shared = [n for n in ref.dtype.names[1:] if n in res.dtype.names]
+    have = set(res.dtype.names)
+    shared = [n for n in ref.dtype.names[1:] if n in have]
+    missing = () if columns else tuple(n for n in ref.dtype.names[1:] if n not in have)
     if columns:
-        missing = [c for c in columns if c not in shared]
-        if missing:
-            raise CompareError(f"column {missing[0]!r} is not in both {result_path} and {reference_path}")
+        both = set(shared)
+        absent = [c for c in columns if c not in both]
+        if absent:
+            raise CompareError(f"column {absent[0]!r} is not in both {result_path} and {reference_path}")
         shared = list(dict.fromkeys(columns))
     if not shared:
         raise CompareError(f"{result_path} and {reference_path} share no column")
@@ -209,7 +170,17 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
         tol = per_column.get(name, per_column.get(None))
         rows.append(_compare_column(name, t, np.asarray(res[name], float), t_ref, np.asarray(ref[name], float),
                                     inside, tol))
-    return Comparison(tuple(rows), all(r.passed for r in rows))
+    short = _short_of(t, t_ref)
+    return Comparison(tuple(rows), all(r.passed for r in rows) and not missing and not short, missing, short)
+
+
+def _short_of(t, t_ref) -> str:
+    """How the result's times t fall short of the reference's span (empty when they cover
+    it to within half the reference's sample spacing)."""
+    slack = 0.5 * float(np.median(np.diff(t_ref))) if len(t_ref) > 1 else 0.0
+    if t[0] <= t_ref[0] + slack and t[-1] >= t_ref[-1] - slack:
+        return ""
+    return f"the result covers {t[0]:g} to {t[-1]:g} s, the reference {t_ref[0]:g} to {t_ref[-1]:g} s"
 
 
 def band(t_ref, y_ref) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -283,4 +254,10 @@ def format_table(comparison: Comparison) -> str:
         lines.append(f"{r.column:<{width}}  {r.max_error:12.3e}  {tol}  {100 * r.outside_band:11.1f}%  "
                      + ("pass" if r.passed else f"FAIL ({r.failed})"))
     lines.append(f"{sum(r.passed for r in rows)} of {len(rows)} columns pass")
+    if comparison.missing:
+        shown = ", ".join(comparison.missing[:5]) + (f" and {len(comparison.missing) - 5} more"
+                                                     if len(comparison.missing) > 5 else "")
+        lines.append(f"FAIL: the result lacks {len(comparison.missing)} of the reference's columns: {shown}")
+    if comparison.short:
+        lines.append(f"FAIL: {comparison.short}")
     return "\n".join(lines)
