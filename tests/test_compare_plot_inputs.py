@@ -188,6 +188,19 @@ def test_plot_refuses_what_compare_refuses(tmp_path, capsys, rows, words):
     ('{"parameters": {"slave": {"environment_model": -1.5}}}', "must be one of 0, 1, 2, 3, not -1.5"),
     # another run's sidecar, beside this CSV
     ('{"rows": 1001}', "r.json says 1001 rows and"),
+    # numbers no double holds, and text where the title formats a number: exit 1 before
+    ('{"scenario": "obstacle", "parameters": {"slave": {"wall_x": 1' + "0" * 400 + '}}}',
+     "parameters.slave.wall_x must be a finite number, not 10000000000000000000… (401 characters)"),
+    ('{"step": 1' + "0" * 400 + '}', "step must be a positive number"),
+    ('{"channel": {"kind": "constant", "delay": 1' + "0" * 400 + '}}', "channel.delay must be a finite number"),
+    ('{"channel": {"kind": "network", "delay": 0.1, "receiver": "playout", "playout_delay": "q"}}',
+     'channel.playout_delay must be a finite number, not "q"'),
+    ('{"channel": {"kind": "network", "delay": 0.1, "jitter": "exponential", "jitter_mean": "x"}}',
+     "channel.jitter_mean must be a finite number"),
+    ('{"channel": {"kind": "network", "delay": 0.1, "jitter": "ar1", "correlation_time": [1]}}',
+     "channel.correlation_time must be a finite number"),
+    ('{"rows": "3"}', 'rows must be a whole number, not "3"'),
+    ('{"rows": 3.0}', "rows must be a whole number, not 3.0"),
 ])
 def test_plot_refuses_a_sidecar_it_cannot_use_naming_file_and_field(tmp_path, capsys, sidecar, words):
     path = write_csv(tmp_path / "r.csv", GOOD, NAMES)
@@ -329,3 +342,22 @@ def test_the_json_of_a_result_written_through_a_link_goes_beside_the_file_writte
     assert not (tmp_path / "link.json").exists() and f"and {tmp_path / 'keep.json'}" in out
     assert json.loads((tmp_path / "keep.json").read_text())["rows"] == 51
     assert sysdesc.read_result(link).meta["scenario"] == "free_space"
+
+
+@pytest.mark.parametrize("kind", ["folder", "FIFO", "link to /dev/zero"])
+def test_a_sidecar_that_is_no_regular_file_is_named_not_dropped(tmp_path, capsys, kind):
+    """It was dropped without a word (the warning asked whether it existed, the reader whether
+    it was a file), and the figure drawn as free_space; a FIFO would have blocked a reader."""
+    import os
+    path = write_csv(tmp_path / "r.csv", GOOD, NAMES)
+    side = tmp_path / "r.json"
+    if kind == "folder":
+        side.mkdir()
+    elif kind == "FIFO":
+        os.mkfifo(side)
+    else:
+        side.symlink_to("/dev/zero")
+    code, _, err = run(["plot", path], capsys)
+    assert code == 2 and "r.json: not a regular file" in one_error_line(err)
+    with pytest.raises(sysdesc.InputError, match="not a regular file"):
+        sysdesc.read_result(path)

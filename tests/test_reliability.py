@@ -666,7 +666,7 @@ def test_a_run_whose_csv_could_not_fit_on_its_disk_is_refused_before_it_starts(t
     usage = collections.namedtuple("usage", "total used free")
     rows, columns = 6002, 24               # 6 s at 1 ms, t = 0 and the stop: at most one more than the steps
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 0, rows * columns * 10 - 1))
-    with pytest.raises(sysdesc.InputError, match="6e\\+03 rows of 24 columns would take at least 0.0 GiB"):
+    with pytest.raises(sysdesc.InputError, match="6e\\+03 rows of 24 columns would take at least 1.4 MiB"):
         sysdesc.run_python("free_space", out=tmp_path / "r.csv")
     assert list(tmp_path.iterdir()) == []
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 0, rows * columns * 10))

@@ -244,6 +244,8 @@ def read_sidecar(path: str | os.PathLike) -> dict:
     """
     side = sidecar_path(path)
     if not side.is_file():
+        if os.path.lexists(side):                # a folder, a FIFO, /dev/zero: not to be read, nor dropped unsaid
+            raise InputError(f"{side}: not a regular file; a result's metadata is a JSON file beside it")
         return {}
     try:
         meta = json.loads(side.read_text())

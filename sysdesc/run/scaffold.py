@@ -103,6 +103,11 @@ def recording_stride(output_interval: float | None, h: float) -> int:
     if output_interval is None:
         return 1
     interval = check_positive("output interval", output_interval)
+    if interval / h >= 2.0 ** 53:
+        # beyond 2⁵³ steps a double no longer tells a whole number of them from another
+        raise InputError(f"output interval {interval:g} s is {interval / h:.3g} steps of {h:g} s, more than the "
+                         "2^53 a time can count; give at most the run's length (its first and last rows are "
+                         "always recorded)")
     steps = whole_steps(interval, h)
     if steps < 1 or abs(interval / h - steps) > STEP_TOLERANCE * max(1.0, interval / h):
         below, above = max(1, math.floor(interval / h)), max(1, math.ceil(interval / h))
@@ -128,9 +133,18 @@ def _check_room(out: Path, rows: int, columns: int) -> None:
     free = usage.free
     need = rows * columns * BYTES_PER_VALUE
     if need > free:
-        raise InputError(f"{rows:.3g} rows of {columns} columns would take at least {need / 2**30:.1f} GiB, and "
-                         f"{out.parent or '.'} has {free / 2**30:.1f} GiB free: record less often (output_interval) "
+        raise InputError(f"{rows:.3g} rows of {columns} columns would take at least {_bytes(need)}, and "
+                         f"{out.parent or '.'} has {_bytes(free)} free: record less often (output_interval) "
                          "or run less long")
+
+
+def _bytes(n: float) -> str:
+    """A size in the largest binary unit it reaches: 0.5 MiB is 512 KiB, not 0.0 GiB."""
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024:
+            return f"{n:.0f} {unit}" if unit == "B" else f"{n:.1f} {unit}"
+        n /= 1024
+    return f"{n:.1f} TiB"
 
 
 def versions(fmi: bool = True) -> dict:

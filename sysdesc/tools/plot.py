@@ -137,7 +137,9 @@ def _check(r: Result) -> None:
     where = sidecar_path(r.path) if r.path else "the result's metadata"
 
     def refuse(field, value, kind):
-        raise InputError(f"{where}: {field} must be {kind}, not {json.dumps(value, default=repr)}")
+        text = json.dumps(value, default=repr)
+        text = text if len(text) <= 40 else f"{text[:20]}… ({len(text)} characters)"
+        raise InputError(f"{where}: {field} must be {kind}, not {text}")
 
     def mapping(field, value):
         if value is not None and not isinstance(value, dict):
@@ -145,9 +147,9 @@ def _check(r: Result) -> None:
         return value or {}
 
     def number(field, value, positive=False):
-        # bool is an int to Python, but true is no coordinate
+        # bool is an int to Python, but true is no coordinate; an int of 400 digits is no float
         if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)
-                                  or not math.isfinite(value) or (positive and not value > 0)):
+                                  or not _finite(value) or (positive and not value > 0)):
             refuse(field, value, "a positive number" if positive else "a finite number")
 
     for field in ("scenario", "system", "engine"):
@@ -160,9 +162,10 @@ def _check(r: Result) -> None:
         if channel.get("delay") is None:
             raise InputError(f"{where}: channel.delay is missing, and channel.kind is {channel['kind']!r}")
         number("channel.delay", channel["delay"])
+    number("step", r.meta.get("step"), positive=True)
     for name in ("delay_realised", "delay_back", "delay_back_realised",
                  "jitter" if channel.get("kind") == "jitter" else "jitter_std",
-                 "loss_probability", "send_period"):
+                 "loss_probability", "send_period", "jitter_mean", "correlation_time", "playout_delay"):
         number(f"channel.{name}", channel.get(name))
     for name in ("coupling", "wave_sampling", "loss") + (("jitter",) if channel.get("kind") == "network" else ()):
         if channel.get(name) is not None and not isinstance(channel[name], str):
@@ -172,6 +175,7 @@ def _check(r: Result) -> None:
     end_to_end = mapping("end_to_end_delay", r.meta.get("end_to_end_delay"))
     if not end_to_end.get("varying"):
         number("end_to_end_delay.to_slave_seconds", end_to_end.get("to_slave_seconds"))
+        number("end_to_end_delay.to_master_seconds", end_to_end.get("to_master_seconds"))
     slave = mapping("parameters.slave", mapping("parameters", r.meta.get("parameters")).get("slave"))
     _check_origin(r, where, slave.get("environment_model"), refuse)
     for name in ("wall_x", "bolt_cx", "handle_cx", "handle_cy"):
@@ -192,13 +196,22 @@ def _check(r: Result) -> None:
                                      "which the energy balance needs")
 
 
+def _finite(value) -> bool:
+    try:
+        return math.isfinite(value)
+    except OverflowError:                      # an int beyond the largest double
+        return False
+
+
 def _check_origin(r: Result, where, model, refuse) -> None:
     """Refuse an environment model no environment has, and another run's sidecar (its row
     count not the CSV's): drawn with either, the figure would be of the wrong task or delay."""
     if model not in (None, *range(len(ENVIRONMENTS) + 1)) or isinstance(model, bool):
         refuse("parameters.slave.environment_model", model, f"one of {', '.join(map(str, range(len(ENVIRONMENTS) + 1)))}")
     rows = r.meta.get("rows")
-    if isinstance(rows, int) and not isinstance(rows, bool) and r.path and rows != len(r["time"]):
+    if rows is not None and (isinstance(rows, bool) or not isinstance(rows, int) or rows < 0):
+        refuse("rows", rows, "a whole number")
+    if rows is not None and r.path and rows != len(r["time"]):
         raise InputError(f"{where} says {rows} rows and {r.path} has {len(r['time'])}: it is not this "
                          "result's sidecar")
 
