@@ -45,6 +45,23 @@ def test_the_sidecar_says_what_ran(engine, capsys):
     e2e = m["end_to_end_delay"]
     assert e2e["varying"] and e2e["to_slave_seconds"]["min"] == seen.min() and e2e["to_slave_seconds"]["max"] == seen.max()
     assert e2e["to_slave_seconds"]["mean"] == pytest.approx(seen.mean(), rel=1e-12)
+    assert e2e["over_rows"] == len(seen) == m["rows"] - 1
+
+
+def test_the_delays_of_a_coarser_record_say_over_how_many_rows_they_are(tmp_path, monkeypatch, capsys):
+    """The same jittered run recorded every step and every 0.25 s: the second's figures are
+    over its 4 rows after the first (its extremes may be another), and it says so."""
+    monkeypatch.chdir(tmp_path)
+    stats = {}
+    for interval in ("0.001", "0.25"):
+        code, _, err = run(["run", "handle", "--engine", "python", "--jitter", "0.02", "--seed", "5", "--stop-time",
+                            "1", "--output-interval", interval, "--out", f"j{interval}.csv"], capsys)
+        assert code == 0, err
+        e2e = meta_of(f"j{interval}.csv")["end_to_end_delay"]
+        seen = np.genfromtxt(f"j{interval}.csv", delimiter=",", names=True, deletechars="")["channel.delay_to_slave"]
+        assert e2e["over_rows"] == len(seen) - 1 and e2e["to_slave_seconds"]["max"] == seen[1:].max()
+        stats[interval] = e2e["over_rows"]
+    assert stats == {"0.001": 1000, "0.25": 4}
 
 
 CONFLICTS = [

@@ -361,3 +361,15 @@ def test_a_sidecar_that_is_no_regular_file_is_named_not_dropped(tmp_path, capsys
     assert code == 2 and "r.json: not a regular file" in one_error_line(err)
     with pytest.raises(sysdesc.InputError, match="not a regular file"):
         sysdesc.read_result(path)
+
+
+def test_read_result_refuses_a_sidecar_of_another_row_count(tmp_path):
+    """Another run's JSON beside the CSV (or a pair caught between its two renames) gave the
+    rows of one run the metadata of another; plot already refused it."""
+    out = tmp_path / "r.csv"
+    sysdesc.run_python("free_space", stop_time=0.05, out=out)
+    assert sysdesc.read_result(out).meta["rows"] == 51
+    side = out.with_suffix(".json")
+    side.write_text(side.read_text().replace('"rows": 51', '"rows": 101'))
+    with pytest.raises(sysdesc.InputError, match="r.json says 101 rows and .* has 51: it is not this result's"):
+        sysdesc.read_result(out)

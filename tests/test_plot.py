@@ -252,3 +252,18 @@ def test_the_title_names_the_parameters_a_run_changed_from_its_scenario():
     line = sysdesc.plot_result(sysdesc.run_python("obstacle", stop_time=0.1, start_values=many)) \
         ._suptitle.get_text().split("\n")[1]
     assert line.count(" = ") == 6 and line.endswith("and 2 more (in the sidecar's parameters)")
+
+
+def test_every_title_stays_within_the_figure(runs):
+    """The bolt's force panel, in the last column beside a delay panel (a profile adds it),
+    had its title cut at the figure's right edge; each title's drawn extent must lie inside
+    the figure's, on every task and with the delay panel."""
+    profiled = sysdesc.run_python("bolt", stop_time=2.0, output_interval=0.01,
+                                  channel=sysdesc.ChannelConfig(profile=((0.0, 0.1), (2.0, 0.3))))
+    for r in [*runs.values(), profiled]:
+        fig = sysdesc.plot_result(r)
+        fig.canvas.draw()
+        renderer, box = fig.canvas.get_renderer(), fig.bbox
+        for text in [a.title for a in fig.axes if a.get_visible()] + [fig._suptitle]:
+            extent = text.get_window_extent(renderer)
+            assert box.x0 <= extent.x0 and extent.x1 <= box.x1, (r.meta["scenario"], text.get_text())

@@ -164,7 +164,13 @@ def read_result(path: str | os.PathLike) -> Result:
     table = checked_table(path)
     names = table.dtype.names
     data = np.column_stack([np.asarray(table[n], dtype=float) for n in names]).reshape(len(table), len(names))
-    return Result(names, data, read_sidecar(path), Path(path))
+    meta = read_sidecar(path)
+    rows = meta.get("rows")
+    if isinstance(rows, int) and not isinstance(rows, bool) and rows != len(data):
+        # another run's sidecar, or the pair caught between its two renames
+        raise InputError(f"{sidecar_path(path)} says {rows} rows and {path} has {len(data)}: it is not this "
+                         "result's sidecar")
+    return Result(names, data, meta, Path(path))
 
 
 MAX_TABLE_BYTES = 1 << 30         # a result CSV read whole: about 5 GiB of memory

@@ -166,7 +166,10 @@ def observed(meta: dict, names, last, summary: dict) -> dict:
     over the packet network the counts in the last row ``last``."""
     meta = dict(meta)
     if meta.get("end_to_end_delay") is None and summary:
-        meta["end_to_end_delay"] = {"varying": True, **{
+        # over the recorded rows only: a coarser output interval sees fewer of the delays, and
+        # the record says over how many rows its figures are
+        rows = meta.get("rows")
+        meta["end_to_end_delay"] = {"varying": True, "over_rows": rows - 1 if isinstance(rows, int) else None, **{
             "to_" + name.rsplit("_", 1)[1] + "_seconds": stats for name, stats in summary.items()}}
     packets = {name.split(".", 1)[1]: float(value) for name, value in zip(names, last if last is not None else ())
                if name.startswith("channel.") and name.split("_to_")[0][8:] in PACKET_COUNTS}

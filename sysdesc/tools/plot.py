@@ -107,6 +107,7 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
     fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 8.5), constrained_layout=True, squeeze=False)
     for a, panel in zip(axes.flat, panels):
         panel(a, r)
+        a.title.set_wrap(True)          # a long title in the last column was cut at the figure's edge
     for a in list(axes.flat)[len(panels):]:
         a.set_visible(False)
     label = r.meta.get("scenario") or r.meta.get("system") or (r.path.stem if r.path else "result")
@@ -116,8 +117,9 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
         label += f" with the slave's environment_model {r.meta['parameters']['slave']['environment_model']} ({task})"
     step = r.meta.get("step")
     h = f", h = {step:g} s" if isinstance(step, numbers.Real) and not isinstance(step, bool) else ""
-    fig.suptitle(f"{label}{_delay_label(r.meta)}{_remedies_label(r.meta)} (engine {r.meta.get('engine', '?')}{h}): "
-                 f"master solid, slave dashed{_changes_label(r.meta)}")
+    title = (f"{label}{_delay_label(r.meta)}{_remedies_label(r.meta)} (engine {r.meta.get('engine', '?')}{h}): "
+             f"master solid, slave dashed{_changes_label(r.meta)}")
+    fig.suptitle(title, wrap=True)
     if out is None:
         return fig
     return save_figure(fig, out)
