@@ -79,8 +79,6 @@ CONFLICTS = [
     (["run", "free_space", "--set", "channel.correlation_time=0.5", "--jitter", "0.01", "--jitter-model", "ar1",
       "--correlation-time", "0.3"], "the network options (--jitter-model, --correlation-time) both set"),
     (["run", "free_space", "--output-interval", "0.0015"], "nearest that are: 0.001 s or 0.002 s"),
-    # it said 1e+300 was not a whole number of steps, and the nearest that were: 1e+300 s
-    (["run", "free_space", "--output-interval", "1e300"], "is 1e+303 steps of 0.001 s, more than the 2^53"),
     (["run", "free_space", "--engine", "python", "--output-interval", "0.0015"], "not a whole number of steps"),
     (["run", "free_space", "--delay-profile", "three.csv"], "expected two numbers"),
     (["plot", "a.csv", "--out", "fig.xyz"], "must end in .png"),

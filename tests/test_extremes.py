@@ -87,8 +87,10 @@ def test_a_delay_of_1e308_runs_alike_on_every_engine(name):
     assert (batch.data == scalar.data).all()
 
 
-def test_an_output_interval_longer_than_the_run_records_the_first_and_last_point():
-    r = run_python("free_space", stop_time=0.05, output_interval=1e308)
+@pytest.mark.parametrize("interval", [1.0, 1e300, 1e308])
+def test_an_output_interval_longer_than_the_run_records_the_first_and_last_point(interval):
+    """1e300 s was refused as no whole number of steps, the nearest named 1e+300 s."""
+    r = run_python("free_space", stop_time=0.05, output_interval=interval)
     assert [float(t) for t in r["time"]] == [0.0, 0.05]
 
 

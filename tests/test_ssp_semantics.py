@@ -227,3 +227,17 @@ def test_an_archives_experiment_the_run_refuses_names_the_archive(obstacle_ssp, 
                keep_ssv=True)
     err = refused(["run", str(p)], capsys, scratch, tmp_path / "r.csv")
     assert f"{p}: 6e+300 steps of 1e-300 s to reach 6 s: more than the limit" in err, err
+
+
+def test_comments_in_the_description_are_only_comments(obstacle_ssp, tmp_path, capsys):
+    """A comment before a connector's type, a parameter's value or inside a connection was
+    taken for that element: exit 1 with lxml's 'Invalid input tag'."""
+    p = edited(obstacle_ssp, tmp_path / "x.ssp",
+               ('<ssd:Connector name="s_out_x" kind="output">', '<ssd:Connector name="s_out_x" kind="output"><!-- a -->'),
+               ('<ssv:Parameter name="wall_x">', '<ssv:Parameter name="wall_x"><!-- b -->'),
+               (FIRST_CONNECTION, FIRST_CONNECTION[:-2] + '><!-- c --></ssd:Connection>'))
+    for archive, out in ((obstacle_ssp, tmp_path / "a.csv"), (p, tmp_path / "b.csv")):
+        code, _, err = run(["run", str(archive), "--stop-time", "0.2", "--out", str(out)], capsys)
+        assert code == 0, err
+    a, b = sysdesc.read_result(tmp_path / "a.csv"), sysdesc.read_result(tmp_path / "b.csv")
+    assert a.names == b.names and all((a[c] == b[c]).all() for c in a.names)

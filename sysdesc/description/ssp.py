@@ -497,8 +497,8 @@ def _parse(data: bytes, where: str):
 def _settings(element):
     found = element.findall("ssd:Annotations/ssc:Annotation[@type='org.ipc-teleop']/teleop:Settings", NS)
     if len(found) > 1:
-        raise SSPError(f"{SSD_NAME}: {etree.QName(element).localname} {element.get('name') or ''} has "
-                       f"{len(found)} {ANNOTATION} settings; which one would hold?".replace("  ", " "))
+        named = " ".join(filter(None, (etree.QName(element).localname, element.get("name"))))
+        raise SSPError(f"{SSD_NAME}: {named} has {len(found)} {ANNOTATION} settings; which one would hold?")
     return dict(found[0].attrib) if found else {}
 
 
@@ -508,7 +508,7 @@ def _read_parameter_set(ps, where, details=None):
     out = {}
     for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
         name = p.get("name")
-        value = next(iter(p), None)
+        value = next(p.iterchildren(etree.Element), None)          # not a comment
         if value is None:
             raise SSPError(f"{where}: parameter {name!r} has no value")
         if name in out:
@@ -688,7 +688,7 @@ def _check_supported(sysel) -> None:
             raise SSPError(f"{SSD_NAME}: element {el.get('name')!r} is a {etree.QName(el).localname}; only FMU "
                            "components run here (no nested systems or signal dictionaries)")
     for el in sysel.findall("ssd:Connections/ssd:Connection", NS):
-        for t in el:
+        for t in el.iterchildren(etree.Element):
             if etree.QName(t).namespace == NS["ssc"]:
                 raise SSPError(f"{SSD_NAME}: connection {el.get('startElement')}.{el.get('startConnector')} -> "
                                f"{el.get('endElement')}.{el.get('endConnector')} has a "
@@ -752,7 +752,7 @@ def _read_component(el, read: _Reading, where: str):
                        f"{MAX_STEP_MULTIPLE}, not {multiple!r}")
     connectors = {}
     for c in el.findall("ssd:Connectors/ssd:Connector", NS):
-        t = next(iter(c), None)
+        t = next(c.iterchildren(etree.Element), None)              # not a comment
         kind = etree.QName(t).localname if t is not None else None
         connectors[(name, c.get("name"))] = (c.get("kind"), kind)
         if kind is not None:

@@ -103,12 +103,11 @@ def recording_stride(output_interval: float | None, h: float) -> int:
     if output_interval is None:
         return 1
     interval = check_positive("output interval", output_interval)
-    if interval / h >= 2.0 ** 53:
-        # beyond 2⁵³ steps a double no longer tells a whole number of them from another
-        raise InputError(f"output interval {interval:g} s is {interval / h:.3g} steps of {h:g} s, more than the "
-                         "2^53 a time can count; give at most the run's length (its first and last rows are "
-                         "always recorded)")
     steps = whole_steps(interval, h)
+    if interval / h >= 2.0 ** 53:
+        # longer than any run (a double no longer tells whole steps apart there): the run's
+        # first and last rows, as for any interval beyond its length
+        return steps
     if steps < 1 or abs(interval / h - steps) > STEP_TOLERANCE * max(1.0, interval / h):
         below, above = max(1, math.floor(interval / h)), max(1, math.ceil(interval / h))
         nearest = f"{below * h:g} s" + (f" or {above * h:g} s" if above != below else "")
