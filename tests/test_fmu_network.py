@@ -15,6 +15,7 @@ import numpy as np
 import pytest
 
 import sysdesc
+import sysdesc.run.orchestrator
 from channel import ChannelConfig, NetworkConfig
 from fmus.parameters import PARAMETERS, network_config
 from sysdesc.description.system import COLUMNS, remedies_of
@@ -142,10 +143,12 @@ def test_bad_values_are_refused_naming_parameter_value_and_range(key, value, wor
     ("channel", {"trace": "0 0.02", "jitter_model": 1}, ("trace", "jitter_model")),
     ("slave", {"drift_tank_gate": 2.0}, ("tank_gate", "2.0")),
 ])
-def test_the_fmus_refuse_bad_values_at_initialization(fmus, component, values, words):
-    """The FMU's own checks, past the description's (bound here without them): the run
-    fails at initialization, and what the FMU logged names the parameter and the value.
-    (Values out of a parameter's declared range: tests/test_fmu_robustness.py, BAD_VALUES.)"""
+def test_the_fmus_refuse_bad_values_at_initialization(fmus, component, values, words, monkeypatch):
+    """The FMU's own checks, past the description's (bound here without them, and without
+    the check simulate makes of a system's settings together): the run fails at
+    initialization, and what the FMU logged names the parameter and the value. (Values out
+    of a parameter's declared range: tests/test_fmu_robustness.py, BAD_VALUES.)"""
+    monkeypatch.setattr(sysdesc.run.orchestrator, "complete_remedies", lambda system: system)
     system = sysdesc.teleop_system("free_space", fmus, network=NetworkConfig(), wave_sampling="average",
                                    drift_compensation=True)
     system.component(component).parameters.update(values)

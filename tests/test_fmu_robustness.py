@@ -430,7 +430,10 @@ def test_many_failures_leave_the_fmu_class_alive(fmus):
 FAILING_THEN_GOOD = """
 import sys, tempfile
 import sysdesc
+import sysdesc.run.orchestrator
 from sysdesc.cli import main
+# the FMU's own check is the point: simulate's check of the settings together is passed by
+sysdesc.run.orchestrator.complete_remedies = lambda system: system
 d = tempfile.mkdtemp()
 fmus = sysdesc.build_fmus(sysdesc.fmu_dir())
 for i in range(6):
