@@ -15,9 +15,10 @@ as the same sample delivered twice, a shrinking one as samples skipped, and Ṫ 
 older sample than one already delivered. This line therefore
   1. never goes back: it delivers the newest sample that is due, holding the last one
      delivered when the delay grows faster than time (Ṫ ≥ 1);
-  2. scales each delivery by √r̂, r̂ ≤ 1 a running mean of how many samples the output
-     advanced per step (the discrete 1 − Ṫ): a delay growing at Ṫ = ½ delivers every
-     sample twice at √½ of its amplitude rather than once whole and once as nothing;
+  2. scales each delivery by √r̂ while r̂ < 1, r̂ a running mean of how many samples the
+     output advanced per step (the discrete 1 − Ṫ, above 1 while the delay shrinks, when
+     nothing is scaled): a delay growing at Ṫ = ½ delivers every sample twice at √½ of its
+     amplitude rather than once whole and once as nothing;
   3. keeps an energy credit, the hard guarantee: the energy h·½|s|² of every sample the
      output has passed is credited once, each delivery is debited, and a delivery worth
      more than the credit is scaled down to it. What skipped samples carried (a shrinking

@@ -194,7 +194,8 @@ def _channel_rows() -> list[Parameter]:
                       "one-way delay T2 slave to master when it is not T1; negative (the default): T2 = delay "
                       "(refused with a delay_profile or a trace)"),
             Parameter("delay_profile", "String", "", "",
-                      "optional (time delay) rows 't0 d0; t1 d1; …' [s]; overrides delay"),
+                      "optional (time delay) rows 't0 d0; t1 d1; …' [s]; overrides delay. On the delay lines "
+                      "the delay at the time a sample is due, over the packet network at the time it is sent"),
             Parameter("jitter", "Real", 0.0, "s", "standard deviation of Gaussian delay jitter drawn each step, "
                       "on the delay lines (refused with network 1, whose jitter is jitter_model's)", 0.0),
             Parameter("seed", "Integer", 0, "", "seed of the random generators: the jitter, and the network's "

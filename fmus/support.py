@@ -67,10 +67,12 @@ def callback(kind: str):
     return wrap
 
 
-def same_step(a: float, b: float) -> bool:
+def same_step(a: float, b: float, t: float = 0.0) -> bool:
     """Importers compute a step as a difference of grid times (0.002 − 0.001 is not 0.001):
-    steps within a billionth of each other are the same step."""
-    return abs(a - b) <= P.channel.STEP_TOLERANCE * max(abs(a), abs(b))
+    steps within a billionth of each other are the same step, and so are those within two
+    units in the last place of the time t [s] they are taken at (far from 0 the difference
+    of two grid times is off by that much: at 8192 s, 1.8e-12 s, two billionths of 1 ms)."""
+    return abs(a - b) <= P.channel.STEP_TOLERANCE * max(abs(a), abs(b)) + 2.0 * math.ulp(abs(t) + abs(a))
 
 
 class TeleopSlave(Fmi2Slave):
@@ -422,7 +424,8 @@ class TeleopSlave(Fmi2Slave):
     def _get_fmu_state(self):
         state = super()._get_fmu_state()
         state["__physics__"] = self.physics_state()
-        state["__clock__"] = [self._state, self._h, self._k, self._unbuilt]
+        # setupExperiment's times too: a state restored into a new instance runs on its clock
+        state["__clock__"] = [self._state, self._h, self._k, self._unbuilt, self.start_time, self._stop]
         state["__fmu__"] = [self.FMU, P.__name__]      # the module names the build (its digest)
         return state
 
@@ -440,7 +443,7 @@ class TeleopSlave(Fmi2Slave):
                                  f"{self.FMU} ({P.__name__})")
             physics = state.pop("__physics__")
             # with whether its physics were of parameters set since: a read builds them then
-            self._state, self._h, self._k, unbuilt = state.pop("__clock__")
+            self._state, self._h, self._k, unbuilt, self.start_time, self._stop = state.pop("__clock__")
             self._checked_step = None        # the step and the parameters may be others now
             self._set_plans.clear()          # they skip the state's checks: a terminated one takes no input
             super()._set_fmu_state(state)
@@ -492,7 +495,7 @@ class TeleopSlave(Fmi2Slave):
             if not checked:
                 if self._remnant(current_time, step_size):
                     return True
-                if not self._step_size_valid(step_size):
+                if not self._step_size_valid(step_size, current_time):
                     return False
             h = self._h or step_size
             now = self.start_time + self._k * h
@@ -524,10 +527,10 @@ class TeleopSlave(Fmi2Slave):
         return (h is not None and 0.0 < step_size <= 1e-6 * h
                 and abs(current_time + step_size - (self.start_time + self._k * h)) <= 1e-6 * h)
 
-    def _step_size_valid(self, step_size) -> bool:
+    def _step_size_valid(self, step_size, current_time) -> bool:
         if not (math.isfinite(step_size) and step_size > 0.0):
             return self.fail(f"doStep refused: communication step {step_size!r} s must be positive and finite")
-        if self._h is not None and step_size != self._h and not same_step(step_size, self._h):
+        if self._h is not None and step_size != self._h and not same_step(step_size, self._h, current_time):
             return self.fail(f"communication step {step_size} s differs from the first, {self._h} s")
         return True
 
@@ -634,8 +637,10 @@ class SideComponent(TeleopSlave):
             (f"{w}_m", "N.m", f"{who} wrench on the end effector, moment"),
             ("energy_stored", "J", "kinetic energy of arm and M_c plus potentials of k_c and k_v"
              + ("" if master else ", and the drift compensation's tank when it is on")),
-            ("energy_dissipated", "J", "energy dissipated in b_c and b_v since the start"),
-            ("energy_port", "J", "energy delivered into the channel, integral of f·v_n"),
+            ("energy_dissipated", "J", "energy dissipated in b_c and b_v since the start; with averaged wave "
+             "sampling also what the port produced and the channel was not sent (docs/drift_compensation.md §1)"),
+            ("energy_port", "J", "energy delivered into the channel, integral of f·v_n; with averaged wave "
+             "sampling the sampled sum of h(½|s̄|² − ½|s⁻|²) (docs/drift_compensation.md §1)"),
             ("work_" + w, "J", f"work done on the arm by the {who}")))
         self.outputs_of("state", lambda: self.side.y[:15], (
             [(f"q{i + 1}", "rad", f"joint {i + 1} angle") for i in range(3)]

@@ -595,6 +595,11 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     write_ssp(system, out, step=args.step or DEFAULT_STEP)
     _report(f"wrote {out}: {args.scenario}, {len(system.components)} components, "
           f"{len(system.connections)} connections, parameters bound")
+    texts = [f"{c.name}.{k}" for c in system.components for k, v in c.parameters.items() if isinstance(v, str) and v]
+    if texts:
+        # measured: OMSimulator logs "Unknown ParameterBinding-type" and runs the default; fmpy's .ssv has no String
+        _say(f"teleop: warning: {', '.join(texts)} is a String parameter, which fmpy and OMSimulator do not read: "
+             "there the archive runs with the constant delay; this project and libcosim read it")
     return 0
 
 

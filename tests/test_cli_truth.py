@@ -438,3 +438,14 @@ def test_a_delay_back_on_an_archive_of_a_profile_is_refused_in_the_options_words
                capsys)[0] == 0
     e2e = meta_of("a.csv")["end_to_end_delay"]
     assert (e2e["to_slave_steps"], e2e["to_master_steps"]) == (50, 100)
+
+
+def test_teleop_ssp_warns_that_fmpy_and_omsimulator_read_no_string_parameter(tmp_path, capsys):
+    """OMSimulator ran an archive of a delay profile on the constant delay, exit 0 (fmpy too,
+    documented): the archive is written, and the one warning names the parameter."""
+    (tmp_path / "p.csv").write_text("0,0.05\n1,0.3\n")
+    code, out, err = run(["ssp", "obstacle", "--delay-profile", "p.csv", "--out", "e.ssp"], capsys)
+    assert code == 0 and "wrote e.ssp" in out and (tmp_path / "e.ssp").is_file()
+    assert err.count("\n") == 1 and "warning: channel.delay_profile is a String parameter" in err, err
+    code, _, err = run(["ssp", "obstacle", "--out", "plain.ssp"], capsys)
+    assert code == 0 and err == ""

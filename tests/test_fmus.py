@@ -308,6 +308,43 @@ def test_state_get_set_and_serialize(fmus, name, params):
     assert np.ptp(np.array(first), axis=0).max() > 0
 
 
+def test_a_serialized_state_keeps_the_experiments_start_time(fmus):
+    """A state saved at t0 + 200 h of an experiment started at 0.25 s, restored into a fresh
+    instance (only instantiated: its own start time 0), steps on from 0.45 s as the first
+    would have: the state held the step counter but not the start time, and the fresh
+    instance refused 0.45 s as 'not this instance's time, 0.2 s'."""
+    md = read_model_description(fmus["MasterSide"])
+    outs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    fmu, _ = _instance(fmus["MasterSide"], "late")
+    fmu.reset()
+    fmu.setupExperiment(startTime=0.25)
+    fmu.enterInitializationMode()
+    fmu.exitInitializationMode()
+    t = [0.25 + k * 1e-3 for k in range(301)]
+    for k in range(200):
+        fmu.doStep(t[k], t[k + 1] - t[k])
+    blob = fmu.serializeFMUstate(fmu.getFMUstate())
+    fmu.doStep(t[200], t[201] - t[200])
+    expected = fmu.getReal(outs)
+    fresh = FMU2Slave(guid=md.guid, unzipDirectory=extract(fmus["MasterSide"]),
+                      modelIdentifier=md.coSimulation.modelIdentifier, instanceName="fresh")
+    fresh.instantiate()
+    fresh.setFMUstate(fresh.deSerializeFMUstate(blob))
+    fresh.doStep(t[200], t[201] - t[200])
+    assert fresh.getReal(outs) == expected
+
+
+def test_fmpy_runs_an_fmu_far_from_time_zero(fmus):
+    """fmpy steps by differences of grid times, t0 + (n + 1)h − (t0 + nh): at 8200 s they are
+    off from 1 ms by ulp(8200 s) = 1.8e-12 s, two billionths, and the Channel cut the run off
+    after 5 steps ('communication step … differs from the first'). Every step of the second
+    of 8200 to 8201 s is taken; the channel's delay, constant, reads 0.2 s throughout."""
+    r = simulate_fmu(fmus["Channel"], start_time=8200.0, stop_time=8201.0, output_interval=1e-3,
+                     output=["delay_to_slave"])
+    assert len(r) == 1001 and r["time"][-1] == pytest.approx(8201.0)
+    assert np.all(r["delay_to_slave"][1:] == pytest.approx(0.2))
+
+
 @pytest.mark.slow
 def test_fmus_do_not_shadow_an_installed_project(fmus, tmp_path):
     """In a process that has the project's own master_slave imported, an FMU uses its

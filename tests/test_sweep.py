@@ -117,6 +117,26 @@ def test_metrics_on_known_answers():
     assert not metrics(synthetic(nan=True))["bounded"]
 
 
+def test_energy_dissipated_without_its_source_is_energy_created():
+    """The metric left out the dissipated energy: 2 J dissipated with nothing stored, in
+    transit or worked read as 0 J created and passive. Created: 0 + 0 + 2 − 0 = 2 J, beyond
+    1 % of (1 J + no work)."""
+    r = synthetic()
+    r.data[:, r.names.index("master.energy_dissipated")] = r["time"]         # 0 to 2 J over 2 s
+    m = metrics(r)
+    assert m["energy_created"] == pytest.approx(2.0) and m["energy_dissipated"] == pytest.approx(2.0)
+    assert not m["passive"]
+
+
+def test_the_metrics_energy_is_the_engines(tmp_path):
+    """One source: the sweep's energy_created is sysdesc.run.engine.energy_created's largest
+    value, on delay lines and under power coupling (the ports' energy in transit)."""
+    from sysdesc.run.engine import energy_created, run_python
+    for options in ({}, {"coupling": "power"}):
+        r = run_python("obstacle", stop_time=1.0, output_interval=0.01, **options)
+        assert metrics(r)["energy_created"] == float(np.max(energy_created(r)))
+
+
 @pytest.fixture(autouse=True)
 def fmu_cache(fmus, monkeypatch):
     monkeypatch.setenv("TELEOP_FMU_CACHE", str(fmus["MasterSide"].parent))

@@ -139,3 +139,16 @@ def test_a_full_disk_says_which_runs_are_kept_in_its_one_line(tmp_path, monkeypa
     assert err.count("\n") == 1 and "No space left on device" in err
     assert "2 finished runs kept in o.csv.parts: the same command resumes" in err
     assert len(list((tmp_path / "o.csv.parts").glob("*.json"))) == 2
+
+
+def test_a_table_of_the_earlier_energy_created_is_not_resumed(tmp_path, no_runs):
+    """Its energy_created left out the dissipated energy: a resumed table would hold rows of
+    both definitions. A table written before has no energy_dissipated column, which tells it."""
+    (tmp_path / "s.toml").write_text(SPEC)
+    out = tmp_path / "r.csv"
+    spec = sweep.load_spec(tmp_path / "s.toml")
+    first = spec["runs"][0]
+    pd.DataFrame([{"id": first["id"], "T": 0.01, "energy_created": 0.0, "passive": True, "error": ""}]).to_csv(
+        out, index=False)
+    with pytest.raises(SpecError, match="its rows were written before energy_created counted the energy dissipated"):
+        run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)

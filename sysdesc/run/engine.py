@@ -43,11 +43,23 @@ def build_physics(system: System, h: float) -> tuple:
             build_side(SLAVE, values[SLAVE], h, t0))
 
 
+def energy_in_transit(result: Result) -> np.ndarray:
+    """The energy in the channel [J] at every row: its own account of the waves, or under
+    power coupling (no waves to account for) what the two ports put in, ∫(P_master +
+    P_slave) dt, which the Channel FMU cannot see: the same on every engine."""
+    params = (getattr(result, "meta", None) or {}).get("parameters") or {}
+    if (params.get(MASTER) or {}).get("coupling"):
+        return result[f"{MASTER}.energy_port"] + result[f"{SLAVE}.energy_port"]
+    return result[f"{CHANNEL}.energy"]
+
+
 def energy_created(result: Result) -> np.ndarray:
     """Energy created since t₀ [J] at every row: stored (both sides, tanks included, less their
-    start) + in transit + dissipated − the work of operator and environment. A passive
-    teleoperator keeps it ≤ 0 up to the integrator's error; its maximum is what leaked in."""
-    total = result[f"{CHANNEL}.energy"] - result[f"{CHANNEL}.energy"][0]
+    start) + in transit (:func:`energy_in_transit`) + dissipated − the work of operator and
+    environment. A passive teleoperator keeps it ≤ 0 up to the integrator's error; its maximum
+    is what leaked in."""
+    transit = energy_in_transit(result)
+    total = transit - transit[0]
     for side, work in ((MASTER, "work_op"), (SLAVE, "work_env")):
         stored = result[f"{side}.energy_stored"]
         total = total + (stored - stored[0]) + result[f"{side}.energy_dissipated"] - result[f"{side}.{work}"]
@@ -86,7 +98,7 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
         The wave a side sends: sampled at the end of the step (default), or its step average
         (1/h)∫s⁺ dt, energy-consistent at any step (docs/drift_compensation.md §1).
     drift_compensation : DriftCompensation, dict or bool, optional
-        The tank-paid drift compensation on both sides (``master_slave.remedies``); None or
+        The tank-paid drift compensation, on the slave side (``master_slave.remedies``); None or
         False: off (default).
     coupling : {"wave", "power"}
         Scattering (default), or the baseline without it: the master's node twist goes to the

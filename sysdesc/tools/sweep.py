@@ -79,7 +79,8 @@ IMPLIED = {"send_period": {"channel.network": 1},
            "playout": {"channel.network": 1, "channel.receiver": 1}}                # playout
 MAX_RUNS = 100_000                  # runs in one sweep, and values in one range
 METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_theta", "peak_force",
-           "channel_energy_min", "energy_created", "passive", "bounded", "delay_used", "delay_back_used",
+           "channel_energy_min", "energy_created", "energy_dissipated", "passive", "bounded", "delay_used",
+           "delay_back_used",
            "lost", "late", "held", "tank_min", "wall_time")
 # what a run over the packet network and with drift compensation adds to its metrics
 NETWORK_COUNTS = ("lost", "late", "held")
@@ -390,11 +391,15 @@ def metrics(r) -> dict:
     |F_env(t) + F_op(t − T)| [N], the environment's force against the operator's, delayed;
     drift / drift_theta: |p_master − p_slave| and |θ_master − θ_slave| at the end [m, rad];
     peak_force: max |F_env| [N]; channel_energy_min: the least energy in transit [J];
-    energy_created: max over t of stored + in transit − work of operator and environment [J]
-    (≤ 0 for a passive system, to the sampling of one step); passive: both within tolerance;
+    energy_created: max over t of stored + in transit + dissipated − work of operator and
+    environment [J] (``sysdesc.run.engine.energy_created``: 0 at t₀, ≤ 0 up to the
+    integrator's and the sampling's error for a passive system); energy_dissipated: in both
+    sides' dampers by the end [J]; passive: the channel never below 0 and the energy created
+    within 1 % of the work done;
     bounded: everything finite and the stored energy within 1000 × (1 J + the work done);
     delay_used, delay_back_used: T and the same back to the master (T₂) [s].
     """
+    from ..run.engine import energy_created, energy_in_transit
     from ..run.results import Result
     if not isinstance(r, Result):
         raise InputError(f"metrics needs a Result (run_python, simulate, read_result), not {type(r).__name__}")
@@ -416,9 +421,8 @@ def metrics(r) -> dict:
     theta = r["slave.ee_theta"][late] - delayed("master.ee_theta")
     force = np.hypot(r["slave.env_fx"][late] + delayed("master.op_fx"), r["slave.env_fy"][late] + delayed("master.op_fy"))
     stored = r["master.energy_stored"] + r["slave.energy_stored"]
-    work = r["master.work_op"] + r["slave.work_env"]
-    channel = _in_transit(r)
-    created = stored + channel - work - (stored[0] + channel[0])
+    channel = energy_in_transit(r)
+    created = energy_created(r)
     scale = 1.0 + float(np.max(np.abs(r["master.work_op"])) + np.max(np.abs(r["slave.work_env"])))
     ch_min = float(np.min(channel))
     finite = bool(np.all(np.isfinite(r.data)))
@@ -429,6 +433,7 @@ def metrics(r) -> dict:
         "drift_theta": float(abs(r["master.ee_theta"][-1] - r["slave.ee_theta"][-1])),
         "peak_force": float(np.max(np.hypot(r["slave.env_fx"], r["slave.env_fy"]))),
         "channel_energy_min": ch_min, "energy_created": float(np.max(created)),
+        "energy_dissipated": float(r["master.energy_dissipated"][-1] + r["slave.energy_dissipated"][-1]),
         "passive": bool(ch_min >= -1e-12 * scale and np.max(created) <= 1e-2 * scale),
         "bounded": bool(finite and np.max(stored) <= 1e3 * scale),
         "delay_used": T, "delay_back_used": T2, **_network_metrics(r),
@@ -439,16 +444,6 @@ def _delay_used(delays) -> float:
     """The delay a run had one way [s]: the median of the delays its waves arrived with (0
     before the first arrived)."""
     return float(np.median(delays[delays > 0])) if np.any(delays > 0) else 0.0
-
-
-def _in_transit(r) -> np.ndarray:
-    """The energy in the channel [J]: its own account of the waves, or, under power coupling
-    (no waves to account for), what the two ports put in, ∫(P_master + P_slave) dt — the same
-    on both engines."""
-    params = (getattr(r, "meta", None) or {}).get("parameters") or {}
-    if (params.get("master") or {}).get("coupling"):
-        return r["master.energy_port"] + r["slave.energy_port"]
-    return r["channel.energy"]
 
 
 def _network_metrics(r) -> dict:
@@ -803,6 +798,11 @@ def _todo(spec: dict, out: Path, parts: Path):
     for p in unreadable:
         p.unlink(missing_ok=True)
     have = set(done["id"]) if "id" in done else set()
+    if have and "energy_dissipated" not in done:
+        # rows of before it: their energy_created left out the dissipated energy (0 whenever
+        # the created was less), and a table of both definitions would compare neither
+        raise SpecError(f"--out {out}: its rows were written before energy_created counted the energy "
+                        "dissipated; choose another --out, or remove it and its .parts folder to run them again")
     foreign = have - {c["id"] for c in spec["runs"]}
     if foreign:
         raise SpecError(f"--out {out}: holds {len(foreign)} runs this specification does not have (of an earlier "
@@ -996,6 +996,7 @@ UNITS = {"T": "s", "delay": "s", "channel.delay": "s", "delay_back": "s", "chann
          "b": "N s/m", "master.b": "N s/m", "slave.b": "N s/m", "wall_k": "N/m", "slave.wall_k": "N/m",
          "pos_rmse": "m", "pos_max": "m", "theta_rmse": "rad", "force_rmse": "N", "drift": "m",
          "drift_theta": "rad", "peak_force": "N", "channel_energy_min": "J", "energy_created": "J",
+         "energy_dissipated": "J",
          "delay_used": "s", "delay_back_used": "s", "wall_time": "s",
          "passive": "1 = passive", "bounded": "1 = bounded",
          "lost": "packets", "late": "packets", "held": "steps", "tank_min": "J", "channel.jitter_std": "s",
@@ -1011,7 +1012,8 @@ DESCRIPTIONS = {
     "drift_theta": "orientation drift between master and slave at the end",
     "peak_force": "largest environment force |F_env|",
     "channel_energy_min": "least energy in transit in the channel",
-    "energy_created": "energy created: max of stored + in transit − work done",
+    "energy_created": "energy created: max of stored + in transit + dissipated − work done",
+    "energy_dissipated": "energy dissipated in both sides' dampers by the end",
     "passive": "passive: no energy in transit below zero, none created (to 1 % of the work)",
     "bounded": "bounded: finite, stored energy within 1000 × (1 J + work)",
     "delay_used": "the delay the run had to the slave",
