@@ -141,6 +141,19 @@ class Side:
             self.payload_delay = 0.0         # now − the payload's send time [s]
             self.sampling_loss = 0.0         # Σ (∫½|s⁺|² dt − h½|s̄|²) [J]
         self.stored0 = self.stored_energy()
+        self._check_start()
+
+    def _check_start(self) -> None:
+        """ValueError when what the side puts out at its start is not finite: parameters each
+        in range that the arithmetic cannot carry together (b = 5e-324 divides the waves by
+        zero, a link of 1e300 m stores an infinite energy) would send NaN from t0 and fail
+        only at the first step."""
+        values = dict(zip(self.OBSERVED, self.observe()))
+        values.update(zip(("s_out_x", "s_out_y", "s_out_theta"), self.wave_out()))
+        bad = next((name for name, v in values.items() if not math.isfinite(v)), None)
+        if bad is not None:
+            raise ValueError(f"the {self.role} side's {bad} at the start is {values[bad]}: its parameters are beyond "
+                             "what double arithmetic carries (a value near 0 or near 1e308)")
 
     # the equations bound to this side's constants and model, rebuilt after unpickling
     _LINKED = ("_wrench", "_is_3r", "_port_node", "_sent_wave", "_ipc_rates", "_stored_energy",

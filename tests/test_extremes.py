@@ -118,3 +118,21 @@ def test_a_grip_handle_around_the_end_effector_is_refused_with_its_reason(tmp_pa
     assert list(tmp_path.iterdir()) == []
     # the handle task itself starts on the circle, and runs
     assert main(["run", "handle", "--engine", engine, "--stop-time", "0.05"]) == 0
+
+
+@pytest.mark.parametrize("values,words", [
+    ({"master.b": 5e-324}, "the master side's s_out_x at the start is nan"),     # the declared min: b > 0
+    ({"slave.arm_a1": 1e300}, "the slave side's energy_stored at the start is nan"),
+])
+def test_parameters_the_arithmetic_cannot_carry_are_refused_at_the_start(fmus, values, words):
+    """Each value in its declared range, together beyond doubles: the FMU sent NaN from its
+    initialization with status OK and refused only its first step; the in-process engine
+    wrote a first row of NaN. Each engine now refuses before the first step, saying why."""
+    import sysdesc
+    with pytest.raises(InputError, match=words):
+        run_python("free_space", stop_time=0.01, start_values=values)
+    with pytest.raises(sysdesc.ComponentFailure) as failure:
+        sysdesc.simulate(sysdesc.teleop_system("free_space", fmus), stop_time=0.01, start_values=values)
+    assert failure.value.call == "exitInitializationMode" and words in str(failure.value)
+    with pytest.raises(sysdesc.ParameterError, match=words):
+        run_batch("free_space", [values], stop_time=0.01)
