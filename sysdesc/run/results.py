@@ -161,7 +161,12 @@ def read_result(path: str | os.PathLike) -> Result:
     InputError
         When the file is missing or is not a result CSV (see :func:`checked_table`).
     """
-    table = checked_table(path)
+    return table_result(checked_table(path), path)
+
+
+def table_result(table: np.ndarray, path: str | os.PathLike) -> Result:
+    """The Result of a CSV's rows read as :func:`checked_table` reads them, with its sidecar's
+    metadata; InputError for a sidecar of another row count."""
     names = table.dtype.names
     data = np.column_stack([np.asarray(table[n], dtype=float) for n in names]).reshape(len(table), len(names))
     meta = read_sidecar(path)

@@ -76,7 +76,7 @@ class Comparison:
 
 def read_table(path: str | os.PathLike) -> np.ndarray:
     """Read a result CSV as a structured array, refusing what cannot be compared or drawn:
-    what :func:`~sysdesc.run.results.read_table` refuses, and fewer than two rows.
+    what :func:`~sysdesc.run.results.checked_table` refuses, and fewer than two rows.
 
     Raises
     ------

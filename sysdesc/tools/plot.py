@@ -43,7 +43,7 @@ from ..description.scenarios import SCENARIOS
 from ..description.system import effective_parameters, teleop_system
 from ..errors import InputError
 from ..files import as_path, atomic_files
-from ..run.results import Result, read_sidecar, register_plotter, sidecar_path
+from ..run.results import Result, register_plotter, sidecar_path, table_result
 from .compare import read_table
 
 SIDES = (("master", "-"), ("slave", "--"))
@@ -127,10 +127,7 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
 
 def _read(path) -> Result:
     """The result in a CSV, read as compare reads it, and its sidecar's metadata."""
-    table = read_table(path)
-    names = table.dtype.names
-    return Result(names, np.column_stack([np.asarray(table[n], dtype=float) for n in names]), read_sidecar(path),
-                  path)
+    return table_result(read_table(path), path)
 
 
 def _check(r: Result) -> None:
