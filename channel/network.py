@@ -47,7 +47,7 @@ from __future__ import annotations
 
 import heapq
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 
 from .delay import (DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, direction_delay, finite,
                     unsigned_zero)
@@ -59,6 +59,7 @@ RECEIVERS = ("newest", "playout")
 MISSING = ("hold", "zero")
 JITTERS = ("none", "gaussian", "exponential", "ar1")
 LOSSES = ("none", "bernoulli", "gilbert_elliott")
+GILBERT_ELLIOTT = ("p_good_bad", "p_bad_good", "loss_good", "loss_bad")   # the settings only that model reads
 COUNTS = ("sent", "lost", "late", "delivered", "held", "zeroed")
 
 
@@ -478,6 +479,11 @@ class NetworkConfig:
             # a probability no model reads: the run would lose nothing, silently
             raise ValueError(f"loss_probability = {self.loss_probability!r} is read by loss 'bernoulli' only, "
                              f"and loss is {self.loss!r}: set loss 'bernoulli' (loss_model 1)")
+        if self.loss != "gilbert_elliott":
+            for name in GILBERT_ELLIOTT:
+                if getattr(self, name) != _DEFAULTS[name]:
+                    raise ValueError(f"{name} = {getattr(self, name)!r} is read by loss 'gilbert_elliott' only, "
+                                     f"and loss is {self.loss!r}: set loss 'gilbert_elliott' (loss_model 2)")
         _choice("receiver", self.receiver, RECEIVERS)
         _non_negative("playout_delay", self.playout_delay)
         _choice("missing", self.missing, MISSING)
@@ -518,6 +524,9 @@ class NetworkConfig:
         ``passive`` as for :class:`NetworkLine`."""
         return WaveChannel(self.line(h, t0, 0, average=average, passive=passive),
                            self.line(h, t0, 1, average=average, passive=passive))
+
+
+_DEFAULTS = {f.name: f.default for f in fields(NetworkConfig)}
 
 
 def make_network_line(config: NetworkConfig | None = None, h: float = 1e-3, t0: float = 0.0,

@@ -419,6 +419,20 @@ def test_a_loss_probability_no_model_reads_is_refused(loss):
     NetworkConfig(loss="bernoulli", loss_probability=0.2)
 
 
+@pytest.mark.parametrize("loss", ["none", "bernoulli"])
+@pytest.mark.parametrize("setting, value", [("p_good_bad", 0.1), ("p_bad_good", 0.5), ("loss_good", 0.01),
+                                            ("loss_bad", 0.5)])
+def test_a_gilbert_elliott_setting_no_model_reads_is_refused(loss, setting, value):
+    """The Gilbert–Elliott settings are read by that model alone, as loss_probability is by the
+    Bernoulli one: away from the defaults that lose nothing (never bad; a bad state losing
+    all), with another model they would change nothing."""
+    with pytest.raises(ValueError, match=f"^{setting} = {value} is read by loss 'gilbert_elliott' only, "
+                                         f"and loss is '{loss}'"):
+        NetworkConfig(loss=loss, **{setting: value})
+    NetworkConfig(loss=loss, p_good_bad=0.0, p_bad_good=1.0, loss_good=0.0, loss_bad=1.0)
+    NetworkConfig(loss="gilbert_elliott", **{setting: value})
+
+
 def test_bad_model_arguments_raise():
     for make in (lambda: BernoulliLoss(1.2), lambda: GilbertElliottLoss(0.1, 0.1, -0.2, 0.5),
                  lambda: GilbertElliottLoss(1.5), lambda: AR1Jitter(ConstantDelay(0.1), -0.01),
