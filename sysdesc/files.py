@@ -14,6 +14,7 @@ same target removes those no living writer holds (a streamed result may be gigab
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import math
 import os
@@ -157,7 +158,7 @@ def remove_stale(target: Path) -> list[Path]:
 
 
 @contextmanager
-def atomic_files(*paths: str | os.PathLike, clean: bool = True) -> Iterator[list[str]]:
+def atomic_files(*paths: str | os.PathLike, clean: bool = True, durable: bool = True) -> Iterator[list[str]]:
     """Temporary files beside each of ``paths``, renamed onto them (last path last) only
     when the block completes, and removed otherwise.
 
@@ -169,6 +170,10 @@ def atomic_files(*paths: str | os.PathLike, clean: bool = True) -> Iterator[list
         Remove the targets' stale temporary files first (:func:`remove_stale`, which lists
         the folder). False for a writer of many files into one folder that cleans up after
         itself (a sweep's row files: each write would list them all).
+    durable : bool
+        Flush the files to the disk before the renames, and the renames after, so that a
+        power cut leaves the old files or the new ones, whole. False for files whose loss
+        costs only their writing again (a sweep's row files: about a millisecond each).
 
     Yields
     ------
@@ -208,15 +213,44 @@ def atomic_files(*paths: str | os.PathLike, clean: bool = True) -> Iterator[list
             if e.filename is None or e.filename in temps:
                 raise OSError(e.errno, e.strerror or str(e), ", ".join(map(str, paths))) from None
             raise
+        if durable:
+            _flush(held, paths)
         with _folder_lock(folder_of(t) for t in targets):
             for tmp, t in zip(temps, targets):
                 os.chmod(tmp, _mode_for(t, mask))
                 os.replace(tmp, t)
         temps.clear()
+        if durable:
+            _sync_folders({folder_of(t) for t in targets})
     finally:
         for tmp in temps:
             Path(tmp).unlink(missing_ok=True)
         for fd in held:
+            os.close(fd)
+
+
+def _flush(fds, paths) -> None:
+    """fsync each file; a failure to write (a full disk) named by the outputs, as a write's."""
+    for fd in fds:
+        try:
+            os.fsync(fd)
+        except OSError as e:
+            if e.errno not in (errno.EINVAL, errno.ENOTSUP):    # a file system that cannot
+                raise OSError(e.errno, e.strerror or str(e), ", ".join(map(str, paths))) from None
+
+
+def _sync_folders(folders) -> None:
+    """Flush each folder's entries (the renames into it) to the disk, where it can."""
+    for folder in folders:
+        try:
+            fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+        except OSError:
+            continue
+        try:
+            os.fsync(fd)
+        except OSError:                         # a file system that cannot: the renames stand
+            pass
+        finally:
             os.close(fd)
 
 

@@ -640,6 +640,44 @@ def test_a_full_disk_names_the_file_an_atomic_write_was_for(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_result_pair_reaches_the_disk_before_its_renames_and_the_renames_after(tmp_path, monkeypatch):
+    """A rename is durable only once the renamed file's data and then its folder's entry are
+    on the disk (POSIX fsync; rename alone may be reordered before the data after a power
+    cut, leaving an empty result under the right name). A sweep's row files, which a resume
+    writes again when damaged, skip it."""
+    import sysdesc
+    import sysdesc.files as files
+    events = []
+    real_fsync, real_replace = os.fsync, os.replace
+    monkeypatch.setattr(files.os, "fsync", lambda fd: events.append(("fsync", stat.S_ISDIR(os.fstat(fd).st_mode)))
+                        or real_fsync(fd))
+    monkeypatch.setattr(files.os, "replace", lambda a, b: events.append(("replace", Path(b).name)) or real_replace(a, b))
+    sysdesc.write_result(tmp_path / "r.csv", sysdesc.run_python("free_space", stop_time=0.01))
+    assert events == [("fsync", False), ("fsync", False), ("replace", "r.json"), ("replace", "r.csv"),
+                      ("fsync", True)]
+    events.clear()
+    from sysdesc.files import atomic_files
+    with atomic_files(tmp_path / "row.json", clean=False, durable=False) as (tmp,):
+        Path(tmp).write_text("{}")
+    assert events == [("replace", "row.json")]
+
+
+def test_a_failed_flush_names_the_output_and_leaves_the_old_file(tmp_path, monkeypatch):
+    import errno
+
+    import sysdesc.files as files
+
+    def full(fd):
+        raise OSError(errno.ENOSPC, "No space left on device")
+    (tmp_path / "row.json").write_text("old")
+    monkeypatch.setattr(files.os, "fsync", full)
+    with pytest.raises(OSError) as e:
+        with files.atomic_files(tmp_path / "row.json") as (tmp,):
+            Path(tmp).write_text("new")
+    assert e.value.errno == errno.ENOSPC and e.value.filename == str(tmp_path / "row.json")
+    assert [p.name for p in tmp_path.iterdir()] == ["row.json"] and (tmp_path / "row.json").read_text() == "old"
+
+
 def test_json_nested_beyond_the_parser_is_refused_or_rebuilt_not_a_crash(tmp_path, capsys):
     """A sidecar nested too deeply is refused with one line naming it (exit 2, not a
     RecursionError's exit 1); a build-info.json that is JSON but no build's record (a list,

@@ -684,7 +684,7 @@ def _record(spec: dict, table) -> dict:
 
 def _write_part(parts: Path, row: dict):
     # a stray temporary file among the rows is removed when the rows are read back (resume)
-    with atomic_files(parts / f"{row['id']}.json", clean=False) as (tmp,):
+    with atomic_files(parts / f"{row['id']}.json", clean=False, durable=False) as (tmp,):
         Path(tmp).write_text(json.dumps(strict_json(row), sort_keys=True, allow_nan=False))
 
 
