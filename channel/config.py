@@ -6,13 +6,13 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .delay import DEFAULT_DELAY, check_delay_back, direction_delay, finite, make_delay_model, unsigned_zero
+from .delay import DEFAULT_DELAY, check_delay_back, direction_delay, finite, make_delay_model, shown, unsigned_zero
 from .line import DelayLine, WaveChannel, delay_steps
 
 
 def _non_negative(name: str, value: float) -> None:
-    if not (isinstance(value, (int, float)) and finite(value) and value >= 0.0):
-        raise ValueError(f"channel {name} must be a non-negative number of seconds, not {value!r}")
+    if isinstance(value, bool) or not (isinstance(value, (int, float)) and finite(value) and value >= 0.0):
+        raise ValueError(f"channel {name} must be a non-negative number of seconds, not {shown(value)}")
 
 
 @dataclass(frozen=True)
@@ -48,6 +48,8 @@ class ChannelConfig:
     def __post_init__(self):
         _non_negative("delay", self.delay)
         _non_negative("jitter", self.jitter)
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ValueError(f"channel seed must be a whole number, not {shown(self.seed)}")
         check_delay_back(self.delay_back, self.profile)
         # −0 s is 0 s: recorded, and titled, as such
         object.__setattr__(self, "delay", unsigned_zero(self.delay))

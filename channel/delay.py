@@ -148,6 +148,17 @@ def finite(value) -> bool:
         return False
 
 
+def cut(text: str, most: int = 40) -> str:
+    """``text`` for a message, cut to its first most/2 characters when longer than ``most``
+    (a trace of 10⁵ rows made one line of megabytes)."""
+    return text if len(text) <= most else f"{text[:most // 2]}… ({len(text)} characters)"
+
+
+def shown(value, most: int = 40) -> str:
+    """``repr(value)`` for a message, cut short as :func:`cut` does."""
+    return cut(repr(value), most)
+
+
 def unsigned_zero(value):
     """``value``, with −0.0 made 0.0 (None and every other value as they are)."""
     return 0.0 if value is not None and value == 0 and math.copysign(1.0, value) < 0 else value

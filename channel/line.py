@@ -55,6 +55,23 @@ STEP_TOLERANCE = 1e-9
 MAX_COUNT = 2 ** 62
 
 
+# samples one line may hold on their way: a delay (or a playout wait) as long as a run of
+# more steps than this would hold one per step, about 300 B each (1.2 GiB here)
+MAX_HELD = 2 ** 22
+
+
+class TooMuchInTransit(ValueError):
+    """A line would hold more than MAX_HELD samples on their way."""
+
+
+def check_held(held: int, h: float) -> None:
+    """Refuse a line ``held`` samples on their way, sent every h [s] or less often, past MAX_HELD."""
+    if held > MAX_HELD:
+        raise TooMuchInTransit(f"the channel would hold more than {MAX_HELD} samples on their way on one line "
+                               f"(a delay of {MAX_HELD * h:g} s or more at a step of {h:g} s, with the run "
+                               "longer still): shorten the delay or the playout wait, or run less long")
+
+
 def nearest_steps(duration, h: float, floor=math.floor, minimum=min):
     """The nearest whole number of steps of h [s] in a duration [s], halves up: floor(d/h + ½),
     within STEP_TOLERANCE of a half taken as one, and at most MAX_COUNT. ``floor`` and
@@ -245,6 +262,8 @@ class DelayLine:
                 return smp
         elif payload is not None:
             self._payloads[k] = tuple(payload)
+        if len(buf) > MAX_HELD:
+            check_held(len(buf), h)
         d = delay_steps(model(self.t0 + j * h), h)
         due = due_index(j, d, self.last_index, select)
         if self.last_index >= 0:

@@ -50,8 +50,8 @@ import math
 from dataclasses import dataclass, field, fields
 
 from .delay import (DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, direction_delay, finite,
-                    unsigned_zero)
-from .line import ZERO, WaveChannel, delay_steps, deliver, next_rate, restore_delivery, select, take_in
+                    shown, unsigned_zero)
+from .line import MAX_HELD, ZERO, WaveChannel, check_held, delay_steps, deliver, next_rate, restore_delivery, select, take_in
 from .packets import (AR1Jitter, BernoulliLoss, ExponentialJitter, GilbertElliottLoss,
                       read_delay_trace)
 
@@ -59,31 +59,42 @@ RECEIVERS = ("newest", "playout")
 MISSING = ("hold", "zero")
 JITTERS = ("none", "gaussian", "exponential", "ar1")
 LOSSES = ("none", "bernoulli", "gilbert_elliott")
-GILBERT_ELLIOTT = ("p_good_bad", "p_bad_good", "loss_good", "loss_bad")   # the settings only that model reads
+# the Channel FMU's names of the settings it names otherwise (fmus/parameters.py exposes them)
+PARAMETER_NAMES = {"profile": "delay_profile", "jitter": "jitter_model", "loss": "loss_model"}
+# settings that some values of one choice alone read: (the choice, those values, the values under
+# which one off its default is refused). A loss or jitter setting with none of them would lose or
+# jitter nothing; one that qualifies its model (a correlation time, a playout wait) may stand
+# beside another, as a sweep across the models sets it once for all of them
+READ_BY = {"jitter_std": ("jitter", ("gaussian", "ar1"), ("none",)),
+           "jitter_mean": ("jitter", ("exponential",), ("none",)),
+           "loss_probability": ("loss", ("bernoulli",), ("none", "gilbert_elliott")),
+           **dict.fromkeys(("p_good_bad", "p_bad_good", "loss_good", "loss_bad"),
+                           ("loss", ("gilbert_elliott",), ("none", "bernoulli")))}
 COUNTS = ("sent", "lost", "late", "delivered", "held", "zeroed")
+MAX_JITTER = 1e300   # [s]
 
 
 def _whole(name, value, low):
     if isinstance(value, bool) or not isinstance(value, int) or value < low:
-        raise ValueError(f"{name} = {value!r} is outside its range: a whole number ≥ {low}")
+        raise ValueError(f"{name} = {shown(value)} is outside its range: a whole number ≥ {low}")
     return value
 
 
 def _non_negative(name, value, unit="s"):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (finite(value) and value >= 0.0):
-        raise ValueError(f"{name} = {value!r} is outside its range: finite and ≥ 0 [{unit}]")
+        raise ValueError(f"{name} = {shown(value)} is outside its range: finite and ≥ 0 [{unit}]")
     return float(value)
 
 
 def _probability(name, value):
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= 1.0):
-        raise ValueError(f"{name} = {value!r} is outside its range [0, 1]")
+        raise ValueError(f"{name} = {shown(value)} is outside its range [0, 1]")
     return float(value)
 
 
 def _choice(name, value, choices):
     if value not in choices:
-        raise ValueError(f"{name} = {value!r} is not one of {', '.join(choices)}")
+        raise ValueError(f"{name} = {shown(value)} is not one of {', '.join(choices)}")
     return value
 
 
@@ -212,6 +223,8 @@ class NetworkLine:
         arrival = self.last_arrival = arrival_step(k, d, self.last_arrival, self.in_order, select)
         self.newest_delay = d
         heapq.heappush(self.in_flight, (arrival, k, s, e, before))
+        if len(self.in_flight) + len(self.buffer) > MAX_HELD:
+            check_held(len(self.in_flight) + len(self.buffer), self.h)
         if payload is not None:
             self._payloads[k] = tuple(payload)
         if self.packets is not None:
@@ -430,8 +443,9 @@ class NetworkConfig:
     delay: float = _setting(DEFAULT_DELAY, "s", "constant base delay", 0.0)
     profile: tuple | None = _setting(None, "s", "base delay over send time, (time, delay) rows")
     jitter: str = _setting("none", "", "packet delay jitter added to the base", choices=JITTERS)
-    jitter_std: float = _setting(0.01, "s", "standard deviation of the gaussian and ar1 jitter", 0.0)
-    jitter_mean: float = _setting(0.01, "s", "mean of the exponential jitter", 0.0)
+    # at most 1e300 s: the ar1 recursion's sums of such draws stay within a double
+    jitter_std: float = _setting(0.01, "s", "standard deviation of the gaussian and ar1 jitter", 0.0, MAX_JITTER)
+    jitter_mean: float = _setting(0.01, "s", "mean of the exponential jitter", 0.0, MAX_JITTER)
     correlation_time: float = _setting(0.1, "s", "correlation time of the ar1 jitter (0: independent)", 0.0)
     trace: str | None = _setting(None, "s", "per-packet (send time, delay) rows, empty delay = lost")
     in_order: bool = _setting(False, "", "FIFO link: no packet overtakes an earlier one", 0, 1)
@@ -453,21 +467,22 @@ class NetworkConfig:
         check_delay_back(self.delay_back, self.profile)
         self.delay, self.delay_back = unsigned_zero(self.delay), unsigned_zero(self.delay_back)
         if self.trace is not None and self.delay_back is not None:
-            raise ValueError(f"trace = {self.trace!r} gives every packet's delay; delay_back "
+            raise ValueError(f"trace = {shown(self.trace)} gives every packet's delay; delay_back "
                              f"{self.delay_back!r} would go unused: set it None")
         if self.profile is not None:
             try:
                 ProfileDelay(*zip(*self.profile))
             except (TypeError, ValueError) as err:
-                raise ValueError(f"profile = {self.profile!r} is not a table of (time [s], delay ≥ 0 [s]) rows "
+                raise ValueError(f"profile = {shown(self.profile)} is not a table of (time [s], delay ≥ 0 [s]) rows "
                                  f"with increasing times: {err}") from None
         _choice("jitter", self.jitter, JITTERS)
-        _non_negative("jitter_std", self.jitter_std)
-        _non_negative("jitter_mean", self.jitter_mean)
+        for name in ("jitter_std", "jitter_mean"):
+            if _non_negative(name, getattr(self, name)) > MAX_JITTER:
+                raise ValueError(f"{name} = {getattr(self, name)!r} is outside its range [0, {MAX_JITTER:g}] [s]")
         _non_negative("correlation_time", self.correlation_time)
         if self.trace is not None:
             if self.jitter != "none" or self.profile is not None:
-                raise ValueError(f"trace = {self.trace!r} replaces profile and jitter; set profile None "
+                raise ValueError(f"trace = {shown(self.trace)} replaces profile and jitter; set profile None "
                                  "and jitter 'none'")
             read_delay_trace(self.trace)       # fail now, with the file and line
         if not isinstance(self.in_order, bool):
@@ -475,20 +490,26 @@ class NetworkConfig:
         _choice("loss", self.loss, LOSSES)
         for name in ("loss_probability", "p_good_bad", "p_bad_good", "loss_good", "loss_bad"):
             _probability(name, getattr(self, name))
-        if self.loss != "bernoulli" and self.loss_probability != 0.0:
-            # a probability no model reads: the run would lose nothing, silently
-            raise ValueError(f"loss_probability = {self.loss_probability!r} is read by loss 'bernoulli' only, "
-                             f"and loss is {self.loss!r}: set loss 'bernoulli' (loss_model 1)")
-        if self.loss != "gilbert_elliott":
-            for name in GILBERT_ELLIOTT:
-                if getattr(self, name) != _DEFAULTS[name]:
-                    raise ValueError(f"{name} = {getattr(self, name)!r} is read by loss 'gilbert_elliott' only, "
-                                     f"and loss is {self.loss!r}: set loss 'gilbert_elliott' (loss_model 2)")
         _choice("receiver", self.receiver, RECEIVERS)
         _non_negative("playout_delay", self.playout_delay)
         _choice("missing", self.missing, MISSING)
         if isinstance(self.seed, bool) or not isinstance(self.seed, int):
             raise ValueError(f"seed = {self.seed!r} is outside its range: a whole number")
+        self._check_read()
+
+    def _check_read(self) -> None:
+        """Refuse a loss or jitter setting off its default that nothing would read (READ_BY): a
+        loss probability with another loss model lost nothing, silently, and a sweep of it ran
+        one run many times."""
+        for name, (choice, readers, refused) in READ_BY.items():
+            if getattr(self, choice) in refused and getattr(self, name) != _DEFAULTS[name]:
+                code = f" ({PARAMETER_NAMES.get(choice, choice)} {_CHOICES[choice].index(readers[0])})"
+                raise ValueError(f"{name} = {shown(getattr(self, name))} is read by {choice} "
+                                 f"{' or '.join(map(repr, readers))} only, and {choice} is {getattr(self, choice)!r}: "
+                                 f"set {choice} {readers[0]!r}{code}, or leave {name}")
+        if self.trace is not None and self.delay != DEFAULT_DELAY:
+            raise ValueError(f"trace = {shown(self.trace)} gives every packet's delay; delay = {self.delay!r} "
+                             f"would go unused: leave it {DEFAULT_DELAY:g}")
 
     def delay_model(self, h: float, direction: int):
         """The packet delay model of one direction (0: to the slave, 1: to the master)."""
@@ -527,6 +548,7 @@ class NetworkConfig:
 
 
 _DEFAULTS = {f.name: f.default for f in fields(NetworkConfig)}
+_CHOICES = {f.name: f.metadata["choices"] for f in fields(NetworkConfig) if f.metadata["choices"]}
 
 
 def make_network_line(config: NetworkConfig | None = None, h: float = 1e-3, t0: float = 0.0,

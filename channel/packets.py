@@ -20,7 +20,7 @@ import csv
 import math
 import random
 
-from .delay import ConstantDelay, check_table_rows, is_header, table_problem
+from .delay import ConstantDelay, check_table_rows, is_header, shown, table_problem
 
 
 def random_stream(seed) -> random.Random:
@@ -53,14 +53,14 @@ def _number(value) -> float:
 def _check_probability(name: str, value) -> float:
     v = _number(value)
     if not (0.0 <= v <= 1.0):
-        raise ValueError(f"{name} = {value!r} is outside its range [0, 1]")
+        raise ValueError(f"{name} = {shown(value)} is outside its range [0, 1]")
     return v
 
 
 def _check_non_negative(name: str, value) -> float:
     v = _number(value)
     if not (math.isfinite(v) and v >= 0.0):
-        raise ValueError(f"{name} = {value!r} is outside its range: finite and ≥ 0 [s]")
+        raise ValueError(f"{name} = {shown(value)} is outside its range: finite and ≥ 0 [s]")
     return v
 
 

@@ -21,12 +21,14 @@ from typing import Mapping
 
 try:                                  # bundled in an FMU: the private copy beside this module
     from . import channel, master_slave
+    from .channel.delay import shown
     from .channel.packets import TraceDelay
     from .master_slave.models import Q0
     from .master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, DriftCompensation
 except ImportError:                   # the source tree
     import channel
     import master_slave
+    from channel.delay import shown
     from channel.packets import TraceDelay
     from master_slave.models import Q0
     from master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, DriftCompensation
@@ -64,26 +66,26 @@ class Parameter:
         where = f"{fmu}.{self.name}" if fmu else self.name
         if self.type == "String":
             if not isinstance(value, str):
-                raise ValueError(f"{where} = {value!r} must be a string")
+                raise ValueError(f"{where} = {shown(value)} must be a string")
             if self.name == "delay_profile" and value.strip():
                 try:
                     rows = parse_profile(value)
                     channel.ProfileDelay(*zip(*rows)) if rows else None
                 except (ValueError, TypeError) as e:
-                    raise ValueError(f"{where} = {value!r} is not a delay profile 't0 d0; t1 d1; …' [s]: {e}") from None
+                    raise ValueError(f"{where} = {shown(value)} is not a delay profile 't0 d0; t1 d1; …' [s]: {e}") from None
             if self.name == "trace" and value.strip():
                 try:
                     trace_delay(value)
                 except (ValueError, TypeError) as e:
-                    raise ValueError(f"{where} = {value!r} is not a delay trace 't0 d0; t1 ; …' [s] (sorted "
+                    raise ValueError(f"{where} = {shown(value)} is not a delay trace 't0 d0; t1 ; …' [s] (sorted "
                                      f"send times ≥ 0, delays ≥ 0, empty: lost): {e}") from None
             return value
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise ValueError(f"{where} = {value!r} must be {'an integer' if self.type == 'Integer' else 'a number'}")
+            raise ValueError(f"{where} = {shown(value)} must be {'an integer' if self.type == 'Integer' else 'a number'}")
         if self.type == "Integer":
             if isinstance(value, float):
                 if not value.is_integer():
-                    raise ValueError(f"{where} = {value!r} must be an integer in {self.range_text()}")
+                    raise ValueError(f"{where} = {shown(value)} must be an integer in {self.range_text()}")
                 value = int(value)
             if not INT_MIN <= value <= INT_MAX:
                 raise ValueError(f"{where} = {value} does not fit FMI's 32-bit Integer "
@@ -94,16 +96,16 @@ class Parameter:
             except OverflowError:                   # an int beyond every float
                 value = math.inf
             if not math.isfinite(value):
-                raise ValueError(f"{where} = {value!r} must be finite; valid range {self.range_text()}")
+                raise ValueError(f"{where} = {shown(value)} must be finite; valid range {self.range_text()}")
         low = self.min is not None and (value <= self.min if self.open_min else value < self.min)
         if low or (self.max is not None and value > self.max):
             unit = f" [{self.unit}]" if self.unit else ""
-            raise ValueError(f"{where} = {value!r} is out of range {self.range_text()}{unit}: {self.description}")
+            raise ValueError(f"{where} = {shown(value)} is out of range {self.range_text()}{unit}: {self.description}")
         return value
 
 
 def _num(v) -> str:
-    return str(int(v)) if float(v).is_integer() else repr(float(v))
+    return str(int(v)) if float(v).is_integer() and abs(float(v)) < 1e16 else repr(float(v))
 
 
 def _rows_of(cls, prefix: str, rename: Mapping[str, str] = {}, skip=()) -> list[Parameter]:
@@ -205,7 +207,7 @@ def _channel_rows() -> list[Parameter]:
 # -- the remedies of issue 12 ---------------------------------------------------------------------
 # a choice is an Integer code, its index in the physics' tuple of values (as operator_model)
 SIDE_CHOICES = {"wave_sampling": WAVE_SAMPLINGS, "coupling": COUPLINGS}
-NETWORK_RENAME = {"profile": "delay_profile", "jitter": "jitter_model", "loss": "loss_model"}
+NETWORK_RENAME = channel.network.PARAMETER_NAMES
 NETWORK_SHARED = ("delay", "profile", "seed", "delay_back")     # the delay lines' own parameters, reused
 DRIFT_RENAME = {"enabled": "drift_compensation", "drift_time": "drift_time"}
 _CHOICE_TEXT = {"wave_sampling": "wave a side sends: {} (docs/drift_compensation.md §1)",
@@ -481,10 +483,10 @@ def network_config(values: Mapping):
         kwargs[f.name] = v
     rows = parse_trace(_value("Channel", values, "trace"))
     if rows and kwargs["delay_back"] is not None:
-        raise ValueError(f"Channel.trace = {format_trace(rows)!r} gives every packet's delay, and delay_back "
+        raise ValueError(f"Channel.trace = {shown(format_trace(rows))} gives every packet's delay, and delay_back "
                          f"{kwargs['delay_back']!r} would go unused: set it {SAME_DELAY:g}")
     if rows and (kwargs["jitter"] != "none" or kwargs["profile"] is not None):
-        raise ValueError(f"Channel.trace = {format_trace(rows)!r} replaces delay_profile and jitter_model; "
+        raise ValueError(f"Channel.trace = {shown(format_trace(rows))} replaces delay_profile and jitter_model; "
                          "set delay_profile '' and jitter_model 0")
     return _TextTrace(**kwargs, rows=tuple(rows))
 

@@ -425,11 +425,14 @@ def _remedy_options(args, remedies: dict) -> list[str]:
 
 def _check_channel_options(args) -> None:
     """Options that contradict each other, or that nothing would use."""
+    for option, value in (("--delay-profile", args.delay_profile), ("--trace", args.trace)):
+        if value is not None and not str(value).strip():
+            raise UsageError(f"{option} {value!r} names no file")
     if args.delay is not None and args.delay_profile:
         raise UsageError("--delay and --delay-profile both set the channel's delay; give one")
     if args.delay_back is not None and args.delay_profile:
         raise UsageError("--delay-back and --delay-profile: the profile gives both directions' delay; give one")
-    if args.seed is not None and not (args.jitter or args.loss or args.gilbert_elliott):
+    if args.seed is not None and not (args.jitter or args.loss is not None or args.gilbert_elliott):
         raise UsageError("--seed seeds the jitter and the network's loss; it needs --jitter STD > 0, --loss or "
                          "--gilbert-elliott")
     given = {}

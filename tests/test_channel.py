@@ -6,7 +6,7 @@ import random
 import numpy as np
 import pytest
 
-from channel import ConstantDelay, DelayLine, JitterDelay, ProfileDelay, WaveChannel, delay_steps
+from channel import ChannelConfig, ConstantDelay, DelayLine, JitterDelay, ProfileDelay, WaveChannel, delay_steps
 
 H = 1e-3
 
@@ -136,3 +136,54 @@ def test_a_caught_up_constant_line_is_the_full_rules_bit_for_bit(delay, monkeypa
         assert np.array_equal(a, b, equal_nan=True), k
         sa, sb = fast.get_state(), full.get_state()
         assert repr(sa) == repr(sb), k
+
+
+def _bound_held(monkeypatch, most: int, modules=None):
+    """Lower MAX_HELD to ``most`` in the channel's modules (and an FMU's bundled copies)."""
+    import sys
+    for name in modules or ("channel.line", "channel.network"):
+        monkeypatch.setattr(sys.modules[name], "MAX_HELD", most)
+
+
+@pytest.mark.parametrize("network", [False, True])
+def test_a_line_holding_more_samples_than_it_may_stops_the_run_saying_why(monkeypatch, tmp_path, network):
+    """A constant delay of d steps holds d samples on their way; one as long as the run held
+    every step's sample, about 300 B each, until the machine ran out of memory (a delay of
+    1e9 s over 10⁸ steps). Past MAX_HELD the run stops, naming it, and writes nothing."""
+    import sysdesc
+    from channel import NetworkConfig
+    _bound_held(monkeypatch, 500)
+
+    def run(delay, out=None):
+        if network:
+            return sysdesc.run_python("free_space", stop_time=1.0, out=out,
+                                      network=NetworkConfig(delay=delay, loss="bernoulli", loss_probability=0.1))
+        return sysdesc.run_python("free_space", stop_time=1.0, out=out, channel=ChannelConfig(delay=delay))
+    assert run(0.45).meta["steps"] == 1000        # 450 held at most, under the bound
+    for delay in (0.6, 1e9):
+        with pytest.raises(sysdesc.RunFailure, match="more than 500 samples on their way on one line"):
+            run(delay, out=tmp_path / "r.csv")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_playout_wait_is_held_too(monkeypatch):
+    from channel import NetworkConfig
+    _bound_held(monkeypatch, 500)
+    line = NetworkConfig(delay=0.01, receiver="playout", playout_delay=1e9).line(1e-3)
+    with pytest.raises(ValueError, match="more than 500 samples"):
+        for _ in range(1000):
+            line.advance((1.0, 0.0, 0.0))
+    assert len(line.buffer) + len(line.in_flight) == 501
+
+
+def test_the_channel_fmu_stops_as_the_in_process_engine_does(fmus, monkeypatch):
+    """The FMU runs its own copy of the channel: it stops with the same reason."""
+    import sys
+
+    import sysdesc
+    sysdesc.simulate(sysdesc.teleop_system("free_space", fmus), stop_time=0.002)     # loads the copy
+    copies = [m for m in sys.modules if m.endswith((".channel.line", ".channel.network")) and not m.startswith("channel")]
+    assert copies
+    _bound_held(monkeypatch, 500, copies)
+    with pytest.raises(sysdesc.RunFailure, match="more than 500 samples on their way on one line"):
+        sysdesc.simulate(sysdesc.teleop_system("free_space", fmus, ChannelConfig(delay=1e9)), stop_time=1.0)

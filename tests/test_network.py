@@ -419,18 +419,36 @@ def test_a_loss_probability_no_model_reads_is_refused(loss):
     NetworkConfig(loss="bernoulli", loss_probability=0.2)
 
 
-@pytest.mark.parametrize("loss", ["none", "bernoulli"])
-@pytest.mark.parametrize("setting, value", [("p_good_bad", 0.1), ("p_bad_good", 0.5), ("loss_good", 0.01),
-                                            ("loss_bad", 0.5)])
-def test_a_gilbert_elliott_setting_no_model_reads_is_refused(loss, setting, value):
-    """The Gilbert–Elliott settings are read by that model alone, as loss_probability is by the
-    Bernoulli one: away from the defaults that lose nothing (never bad; a bad state losing
-    all), with another model they would change nothing."""
-    with pytest.raises(ValueError, match=f"^{setting} = {value} is read by loss 'gilbert_elliott' only, "
-                                         f"and loss is '{loss}'"):
-        NetworkConfig(loss=loss, **{setting: value})
-    NetworkConfig(loss=loss, p_good_bad=0.0, p_bad_good=1.0, loss_good=0.0, loss_bad=1.0)
-    NetworkConfig(loss="gilbert_elliott", **{setting: value})
+@pytest.mark.parametrize("setting, value, choice, unread, read", [
+    ("p_good_bad", 0.1, "loss", "none", "gilbert_elliott"), ("p_bad_good", 0.5, "loss", "bernoulli", "gilbert_elliott"),
+    ("loss_good", 0.01, "loss", "none", "gilbert_elliott"), ("loss_bad", 0.5, "loss", "bernoulli", "gilbert_elliott"),
+    ("jitter_std", 0.05, "jitter", "none", "gaussian"), ("jitter_std", 0.05, "jitter", "none", "ar1"),
+    ("jitter_mean", 0.05, "jitter", "none", "exponential"),
+])
+def test_a_setting_its_model_is_not_there_to_read_is_refused(setting, value, choice, unread, read):
+    """Each of these settings is read by one model (docstring of NetworkConfig): with none, or
+    another loss model, it loses or jitters nothing, as loss_probability did with no Bernoulli
+    loss. Its default passes with any model."""
+    with pytest.raises(ValueError, match=f"^{setting} = {value} is read by {choice} .*'{read}'.* only, "
+                                         f"and {choice} is '{unread}'"):
+        NetworkConfig(**{choice: unread, setting: value})
+    NetworkConfig(**{choice: unread})
+    NetworkConfig(**{choice: read, setting: value})
+
+
+def test_a_setting_that_qualifies_its_model_may_stand_beside_another():
+    """A sweep across receivers or jitter models sets the playout wait or the correlation time
+    once for all of them (examples/network_study.toml)."""
+    NetworkConfig(receiver="newest", playout_delay=0.35)
+    NetworkConfig(jitter="gaussian", jitter_std=0.02, correlation_time=0.05)
+    NetworkConfig(jitter="exponential", jitter_std=0.02, jitter_mean=0.03)
+
+
+def test_a_trace_refuses_a_delay_it_replaces(tmp_path):
+    path = trace_file(tmp_path, ["0.0,0.1"])
+    with pytest.raises(ValueError, match=r"delay = 0\.3 would go unused"):
+        NetworkConfig(trace=path, delay=0.3)
+    NetworkConfig(trace=path)
 
 
 def test_bad_model_arguments_raise():

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from channel import ChannelConfig, NetworkConfig
+from channel.delay import shown
 from fmus.parameters import (CHANNEL_COUNTS, NETWORK_ONLY, PARAMETERS, PAYLOAD_SUFFIXES, SAME_DELAY, SIDE_CHOICES,
                              check_parameter, compensation_parameters, delay_back_of, format_profile,
                              model_parameters, network_config, network_parameters, parameter, parse_profile,
@@ -539,11 +540,11 @@ def check_value(key: str, variable: object, value: object, ranges: bool = True) 
         # a number that is no whole number: say which whole numbers are
         valid = "" if kind != "Integer" or not isinstance(value, float) or (low is None and high is None) else \
             f" (valid range [{low if low is not None else '-inf'}, {high if high is not None else 'inf'}])"
-        raise ParameterError(f"{key} is {what}; {value!r} is not one{valid}") from None
+        raise ParameterError(f"{key} is {what}; {shown(value)} is not one{valid}") from None
     low, high = getattr(variable, "min", None), getattr(variable, "max", None)
     if ranges and variable.type in ("Real", "Integer") and ((low is not None and typed < float(low))
                                                  or (high is not None and typed > float(high))):
-        raise ParameterError(f"{key} = {value!r} is outside its range {declared_range(low, high)}")
+        raise ParameterError(f"{key} = {shown(value)} is outside its range {declared_range(low, high)}")
     return typed
 
 

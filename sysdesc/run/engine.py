@@ -18,6 +18,7 @@ import os
 import numpy as np
 
 from channel import ChannelConfig, NetworkConfig
+from channel.line import TooMuchInTransit
 from fmus.parameters import CHANNEL_COUNTS, build_channel, build_side
 from master_slave import Side
 from master_slave.side import NotFinite
@@ -148,7 +149,7 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
         meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm=algorithm, h=run.h)}
         try:
             _loop(run, master, line, slave, algorithm == "gauss-seidel", remedies)
-        except NotFinite as err:        # the run stops there, as a co-simulation would, and says why
+        except (NotFinite, TooMuchInTransit) as err:    # the run stops there, as a co-simulation would, and says why
             raise RunFailure(str(err)) from None
         return run.finish(meta)
 

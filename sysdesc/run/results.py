@@ -20,6 +20,8 @@ from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 
+from channel.delay import cut
+
 from ..errors import InputError
 
 if TYPE_CHECKING:
@@ -207,7 +209,7 @@ def checked_table(path: str | os.PathLike) -> np.ndarray:
     if data.dtype.names is None or data.dtype.names[0] != "time":
         first = repr(data.dtype.names[0]) if data.dtype.names else "none"
         bom = " (a byte-order mark before it)" if data.dtype.names and data.dtype.names[0].startswith("\ufeff") else ""
-        raise InputError(f"{path}: not a result CSV: its first column is {_cut(first)}{bom}, not time")
+        raise InputError(f"{path}: not a result CSV: its first column is {cut(first, 160)}{bom}, not time")
     t = np.atleast_1d(np.asarray(data["time"], dtype=float))
     if not np.all(np.isfinite(t)):
         raise InputError(f"{path}: its time column holds a value that is not a finite number")
@@ -215,11 +217,6 @@ def checked_table(path: str | os.PathLike) -> np.ndarray:
     if back.size:
         raise InputError(f"{path}: time goes backwards at row {back[0] + 2} ({t[back[0]]:g} s, then {t[back[0] + 1]:g} s)")
     return np.atleast_1d(data)
-
-
-def _cut(text: str, most: int = 80) -> str:
-    """``text``, cut short (a first row of another separator is the whole line)."""
-    return text if len(text) <= most else text[:most] + f"… ({len(text)} characters)"
 
 
 def _shape_problem(path) -> str | None:

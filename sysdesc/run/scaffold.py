@@ -16,6 +16,7 @@ from pathlib import Path
 from typing import TYPE_CHECKING
 
 from channel import STEP_TOLERANCE, delay_steps, whole_steps
+from channel.delay import shown
 
 from ..description.ssp import column_problem
 from ..errors import InputError, Interrupted, TeleopError
@@ -36,7 +37,7 @@ def check_positive(name: str, value: object) -> float:
     finite number."""
     v = _number(name, value, "positive")
     if not (v > 0.0 and math.isfinite(v)):
-        raise InputError(f"{name} must be a positive number, not {_shown(value)}")
+        raise InputError(f"{name} must be a positive number, not {shown(value)}")
     return v
 
 
@@ -45,24 +46,18 @@ def check_non_negative(name: str, value: object) -> float:
     infinite."""
     v = _number(name, value, "non-negative")
     if not (v >= 0.0 and math.isfinite(v)):
-        raise InputError(f"{name} must be a non-negative number, not {_shown(value)}")
+        raise InputError(f"{name} must be a non-negative number, not {shown(value)}")
     return v
 
 
 def _number(name: str, value: object, kind: str) -> float:
     # a number, not what float() also takes: True ran as 1 s, and "0.001" as a step
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise InputError(f"{name} must be a {kind} number, not {_shown(value)}")
+        raise InputError(f"{name} must be a {kind} number, not {shown(value)}")
     try:
         return float(value)
     except (TypeError, ValueError, OverflowError):
-        raise InputError(f"{name} must be a {kind} number, not {_shown(value)}") from None
-
-
-def _shown(value: object) -> str:
-    """``repr(value)``, cut short when long (a whole number of 400 digits)."""
-    text = repr(value)
-    return text if len(text) <= 40 else f"{text[:20]}… ({len(text)} characters)"
+        raise InputError(f"{name} must be a {kind} number, not {shown(value)}") from None
 
 
 def number_of_steps(span: float, h: float) -> int:
@@ -416,6 +411,20 @@ def _all_parameters(component) -> dict:
         return dict(component.parameters)
 
 
+def _network_record(network) -> dict:
+    """A NetworkConfig's settings; a trace's rows (of an FMU parameter) summed up as their
+    count, lost rows and send times, without the delays the trace replaces."""
+    from dataclasses import asdict
+    record = {"kind": "network", **asdict(network)}
+    rows = record.pop("rows", ())
+    if rows:
+        for name in ("delay", "delay_back"):
+            record.pop(name, None)
+        record["trace"] = {"rows": len(rows), "lost": sum(d is None for _, d in rows),
+                           "send_times": [rows[0][0], rows[-1][0]]}
+    return record
+
+
 def channel_record(system: System, h: float) -> dict | None:
     """The channel's delay model and its settings (``kind`` constant, profile, jitter or
     network) and the remedies a teleop system runs with, from its parameters — what either
@@ -435,7 +444,7 @@ def channel_record(system: System, h: float) -> dict | None:
         record = config.describe(h)
         sides = {"wave_sampling": "end", "coupling": "wave"}
     else:
-        channel = ({"kind": "network", **asdict(remedies["network"])} if remedies["network"] is not None
+        channel = (_network_record(remedies["network"]) if remedies["network"] is not None
                    else config.describe(h))
         comp = remedies["drift_compensation"]
         record = {**channel, "wave_sampling": remedies["wave_sampling"], "coupling": remedies["coupling"],

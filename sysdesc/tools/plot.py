@@ -37,6 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
+from channel.delay import cut
 from master_slave import Bolt, GripHandle, Wall
 
 from ..description.scenarios import SCENARIOS
@@ -136,9 +137,7 @@ def _check(r: Result) -> None:
     where = sidecar_path(r.path) if r.path else "the result's metadata"
 
     def refuse(field, value, kind):
-        text = json.dumps(value, default=repr)
-        text = text if len(text) <= 40 else f"{text[:20]}… ({len(text)} characters)"
-        raise InputError(f"{where}: {field} must be {kind}, not {text}")
+        raise InputError(f"{where}: {field} must be {kind}, not {cut(json.dumps(value, default=repr))}")
 
     def mapping(field, value):
         if value is not None and not isinstance(value, dict):
@@ -157,7 +156,7 @@ def _check(r: Result) -> None:
     channel = mapping("channel", r.meta.get("channel"))
     if channel.get("kind") is not None and not isinstance(channel["kind"], str):
         refuse("channel.kind", channel["kind"], "a string")
-    if channel.get("kind") in ("constant", "jitter", "network"):
+    if channel.get("kind") in ("constant", "jitter", "network") and not channel.get("trace"):
         if channel.get("delay") is None:
             raise InputError(f"{where}: channel.delay is missing, and channel.kind is {channel['kind']!r}")
         number("channel.delay", channel["delay"])
@@ -238,17 +237,18 @@ def _delay_label(meta: dict) -> str:
         return " — delay profile"
     if kind != "network":
         return ""
-    parts = ["delay profile" if ch.get("profile") else f"delay {_both_ways(ch)}"]
+    parts = ["delays of a trace" if ch.get("trace") else "delay profile" if ch.get("profile")
+             else f"delay {_both_ways(ch)}"]
     jitter = ch.get("jitter")
-    if jitter == "exponential":
+    if ch.get("trace"):
+        pass
+    elif jitter == "exponential":
         parts[0] += f", exponential jitter of mean {_field(ch, 'jitter_mean', 0.0):g} s"
     elif jitter == "ar1":
         parts[0] += (f", AR(1) jitter σ {_field(ch, 'jitter_std', 0.0):g} s, "
                      f"τ {_field(ch, 'correlation_time', 0.0):g} s")
     elif jitter not in (None, "none"):
         parts[0] += f", {jitter} jitter σ {_field(ch, 'jitter_std', 0.0):g} s"
-    if ch.get("trace"):
-        parts = ["delays of a trace"]
     if ch.get("loss") == "bernoulli":
         parts.append(f"{100 * _field(ch, 'loss_probability', 0.0):g} % loss")
     elif ch.get("loss") not in (None, "none"):
