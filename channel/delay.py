@@ -7,6 +7,8 @@ s⁻(t) = s⁺(t − T(t)). The line turns it into whole communication steps.
 from __future__ import annotations
 
 import bisect
+import csv
+import itertools
 import math
 import random
 from dataclasses import dataclass, field
@@ -15,12 +17,25 @@ DEFAULT_DELAY = 0.2   # one-way delay of the paper's experiments [s] (docs/model
 # rows of a delay profile or trace: over three minutes of a 1 kHz log, tens of MB in memory;
 # a larger table would take minutes to check and copy into every result's metadata
 MAX_TABLE_ROWS = 200_000
+MAX_LINE = 4096        # characters of a line of a delay table: a row is two numbers, a comment
 
 
 def check_table_rows(n: int, what: str) -> None:
     """ValueError when a table of ``what`` has more than MAX_TABLE_ROWS rows."""
     if n > MAX_TABLE_ROWS:
         raise ValueError(f"{what} has more than {MAX_TABLE_ROWS} rows, the limit")
+
+
+def bounded_lines(f, most: int = MAX_LINE):
+    """The lines of text file ``f``, each read at most ``most`` characters at a time:
+    csv.Error for a longer one (a line of 10⁸ commas took 9 times its size as cells)."""
+    for n in itertools.count(1):
+        line = f.readline(most + 1)
+        if not line:
+            return
+        if len(line) > most:
+            raise csv.Error(f"line {n} has more than {most} characters; a row is two numbers")
+        yield line
 
 
 def table_problem(path, error: Exception) -> str:

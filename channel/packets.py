@@ -20,7 +20,7 @@ import csv
 import math
 import random
 
-from .delay import ConstantDelay, check_table_rows, is_header, shown, table_problem
+from .delay import ConstantDelay, bounded_lines, check_table_rows, is_header, shown, table_problem
 
 
 def random_stream(seed) -> random.Random:
@@ -222,7 +222,7 @@ def _trace_rows(path):
     times, delays = [], []
     first = True                                        # the first row that is neither blank nor comment
     with open(path, newline="", encoding="utf-8-sig") as f:   # a byte-order mark is no part of a cell
-        for lineno, row in enumerate(csv.reader(f), start=1):
+        for lineno, row in enumerate(csv.reader(bounded_lines(f)), start=1):
             where = f"{path}:{lineno}"
             if not row or not "".join(row).strip() or row[0].lstrip().startswith("#"):
                 continue

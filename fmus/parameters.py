@@ -485,6 +485,9 @@ def network_config(values: Mapping):
     if rows and kwargs["delay_back"] is not None:
         raise ValueError(f"Channel.trace = {shown(format_trace(rows))} gives every packet's delay, and delay_back "
                          f"{kwargs['delay_back']!r} would go unused: set it {SAME_DELAY:g}")
+    if rows and kwargs["delay"] != channel.DEFAULT_DELAY:
+        raise ValueError(f"Channel.trace = {shown(format_trace(rows))} gives every packet's delay, and delay = "
+                         f"{kwargs['delay']!r} would go unused: leave it {channel.DEFAULT_DELAY:g}")
     if rows and (kwargs["jitter"] != "none" or kwargs["profile"] is not None):
         raise ValueError(f"Channel.trace = {shown(format_trace(rows))} replaces delay_profile and jitter_model; "
                          "set delay_profile '' and jitter_model 0")

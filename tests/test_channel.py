@@ -187,3 +187,16 @@ def test_the_channel_fmu_stops_as_the_in_process_engine_does(fmus, monkeypatch):
     _bound_held(monkeypatch, 500, copies)
     with pytest.raises(sysdesc.RunFailure, match="more than 500 samples on their way on one line"):
         sysdesc.simulate(sysdesc.teleop_system("free_space", fmus, ChannelConfig(delay=1e9)), stop_time=1.0)
+
+
+@pytest.mark.parametrize("kwargs, words", [
+    ({"delay": True}, "channel delay must be a non-negative number of seconds, not True"),
+    ({"jitter": False}, "channel jitter must be a non-negative number of seconds, not False"),
+    ({"seed": 1.5}, "channel seed must be a whole number, not 1.5"),
+    ({"seed": "x"}, "channel seed must be a whole number, not 'x'"),
+])
+def test_channel_config_refuses_what_is_no_delay_or_seed(kwargs, words):
+    """True ran as a delay of 1 s, and a seed of 1.5 as 1, recorded as 1; NetworkConfig
+    refused both already."""
+    with pytest.raises(ValueError, match=f"^{words}$"):
+        ChannelConfig(**kwargs)

@@ -216,8 +216,17 @@ def test_network_options_run_what_the_library_runs(capsys, tmp_path):
     (["--trace", "unsorted.csv"], "unsorted.csv:3"),
     (["--trace", "negative.csv"], "negative.csv:1: send time -0.001 must be finite and ≥ 0"),
     (["--loss", "0.1", "--gilbert-elliott", "0.1", "0.2", "0", "1"], "give one"),
-    # a line beyond the csv module's field limit, and bytes that are no UTF-8: exit 1 before
-    (["--trace", "long.csv"], "long.csv: not a CSV table (field larger than field limit"),
+    # a line longer than any row (a line of 10⁸ commas took 9 times its size), and bytes
+    # that are no UTF-8: exit 1 before
+    (["--trace", "long.csv"], "long.csv: not a CSV table (line 1 has more than 4096 characters"),
+    (["--delay-profile", "commas.csv"], "commas.csv: not a CSV table (line 2 has more than 4096 characters"),
+    # an empty name is no file: one ran with no trace, the other failed with a KeyError (exit 1)
+    (["--trace", ""], "--trace '' names no file"),
+    (["--delay-profile", " "], "--delay-profile ' ' names no file"),
+    (["--trace", "trace.csv", "--set", "channel.delay=0.3"], "delay = 0.3 would go unused"),
+    (["--trace", "big.csv", "--set", "channel.delay_back=0.1"], "characters) gives every packet's delay"),
+    (["--jitter", "1e308", "--jitter-model", "ar1"], "jitter_std = 1e+308 is outside its range [0, 1e+300]"),
+    (["--send-period", "1e400"], "10000000000000000000… (401 characters) is not one"),
     (["--trace", "binary.csv"], "binary.csv: not a text file in UTF-8 (byte 0xa5 at 0)"),
     (["--delay-profile", "binary.csv"], "binary.csv: not a text file in UTF-8 (byte 0xa5 at 0)"),
 ])
@@ -225,10 +234,37 @@ def test_bad_network_options(argv, words, capsys, tmp_path):
     (tmp_path / "unsorted.csv").write_text("0,0.1\n0.002,0.1\n0.001,0.1\n")
     (tmp_path / "negative.csv").write_text("-0.001,0.1\n0.002,0.1\n")
     (tmp_path / "long.csv").write_text("0," + "1" * 200_000 + "\n")
+    (tmp_path / "commas.csv").write_text("0,0.1\n" + "," * 10_000 + "\n")
+    (tmp_path / "trace.csv").write_text("0,0.1\n")
+    (tmp_path / "big.csv").write_text("".join(f"{i / 1000},0.1\n" for i in range(10_000)))
     (tmp_path / "binary.csv").write_bytes(bytes([0xa5, 0x10, 0x00]) * 10)
     code, _, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.1", *argv], capsys)
     assert code == 2 and err.count("\n") == 1 and words in err, err
+    assert len(err) < 400, err          # a value shown is cut short: the trace was the whole line
     assert not (tmp_path / "free_space.csv").exists()
+
+
+def test_a_lossless_network_still_takes_a_seed_for_its_jitter(capsys):
+    """--loss 0 is a loss model (Bernoulli with p = 0): --seed with it was refused as needing
+    --loss, which it had."""
+    code, _, err = run(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--loss", "0",
+                        "--seed", "3", "--out", "z.csv"], capsys)
+    assert code == 0, err
+    assert meta_of("z.csv")["parameters"]["channel"]["seed"] == 3
+
+
+def test_a_trace_run_records_the_trace_not_the_delay_it_replaces(capsys, tmp_path):
+    """The sidecar said trace null and the default delay of 0.2 s, which no packet had."""
+    from sysdesc.tools.plot import _delay_label
+    (tmp_path / "t.csv").write_text("0.0,0.1\n0.05,\n0.1,0.12\n0.2,0.15\n")
+    for engine in ("python", "fmu"):
+        code, _, err = run(["run", "obstacle", "--engine", engine, "--stop-time", "0.3", "--trace", str(tmp_path / "t.csv"),
+                            "--send-period", "5", "--out", f"{engine}.csv"], capsys)
+        assert code == 0, err
+        channel = meta_of(f"{engine}.csv")["channel"]
+        assert channel["trace"] == {"rows": 4, "lost": 1, "send_times": [0.0, 0.2]} and "delay" not in channel
+        assert _delay_label(meta_of(f"{engine}.csv")) == " — network: delays of a trace, a packet every 5 steps"
+    assert main(["plot", "fmu.csv", "--out", "t.png"]) == 0
 
 
 def test_set_means_the_same_on_both_engines(capsys):

@@ -571,13 +571,13 @@ def read_delay_profile(path: str | os.PathLike) -> tuple:
     import csv
 
     from channel import ProfileDelay
-    from channel.delay import check_table_rows, is_header, table_problem
+    from channel.delay import bounded_lines, check_table_rows, is_header, table_problem
     p = input_file(path)
     rows = []
     try:
         # utf-8-sig: a byte-order mark (as spreadsheets write) is no part of the first cell
         with open(p, newline="", encoding="utf-8-sig") as f:
-            for line_no, rec in enumerate(csv.reader(f), 1):
+            for line_no, rec in enumerate(csv.reader(bounded_lines(f)), 1):
                 if not rec or all(not c.strip() for c in rec):
                     continue
                 if line_no == 1 and is_header(rec):
