@@ -267,8 +267,9 @@ class Side:
             else:
                 self.y, wave = self._advance(self.y, self.time, self.h / self.substeps, self.substeps,
                                              self.s_in, self.w_in)
-        except (ValueError, OverflowError) as err:
-            # math's sin and cos refuse an infinite angle: the state ran away within the step
+        except (ValueError, OverflowError, ZeroDivisionError) as err:
+            # math's sin and cos refuse an infinite angle: the state ran away within the step;
+            # a determinant of masses near 0 underflows to 0 (numpy, on the batch, gives inf)
             if str(err) not in MATH_ERRORS:
                 raise
             raise not_finite(self.role, self.t0 + (self.steps + 1) * self.h) from None
@@ -456,7 +457,8 @@ class Side:
             self.sampling_loss = float(r["sampling_loss"])
 
 
-MATH_ERRORS = ("math domain error", "math range error")    # what math says of an infinite argument
+# what math says of an infinite argument, and Python of a float divided by 0
+MATH_ERRORS = ("math domain error", "math range error", "float division by zero")
 
 
 class NotFinite(ValueError):

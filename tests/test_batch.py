@@ -138,6 +138,47 @@ def test_a_failing_case_fails_alone(fmus):
         assert largest_difference(out[i], ref) == 0.0
 
 
+def test_masses_whose_determinant_underflows_fail_alike_on_every_engine(fmus):
+    """Masses and inertias of 1e-160 kg (in range) make the mass matrix's determinant 0 in
+    doubles: numpy's inf on the batch was "no longer finite", Python's ZeroDivisionError a
+    bare exception (exit 1) on the scalar engine and in the FMU. All three now say the same."""
+    tiny = {f"slave.arm_{p}{i}": 1e-160 for p in ("m", "I") for i in (1, 2, 3)}
+    out = run_batch("free_space", [tiny, {}], stop_time=0.01)
+    with pytest.raises(sysdesc.RunFailure) as scalar:
+        sysdesc.run_python("free_space", stop_time=0.01, start_values=tiny)
+    with pytest.raises(sysdesc.ComponentFailure) as fmu:
+        sysdesc.simulate(sysdesc.teleop_system("free_space", fmus), stop_time=0.01, start_values=tiny)
+    assert "no longer finite" in str(scalar.value)
+    assert type(out[0]) is sysdesc.RunFailure and str(out[0]) == str(scalar.value) == fmu.value.reason
+    assert largest_difference(out[1], sysdesc.run_python("free_space", stop_time=0.01)) == 0.0
+
+
+def test_a_case_of_minus_zero_is_not_the_side_built_for_zero():
+    """−0.0 and 0.0 compare and hash alike, so the cache of sides handed the −0.0 case the
+    side built for 0.0; the sign reaches atan2 in the handle's wrench (6.7e4 N m apart)."""
+    def case(z):
+        return {**{f"{r}.q0_{i}": z for r in ("master", "slave") for i in (1, 2, 3)},
+                "slave.handle_cx": 4.0, "slave.handle_k_theta": 1e5}
+    plus, minus = (sysdesc.run_python("handle", stop_time=1.0, output_interval=0.01, start_values=case(z))
+                   for z in (0.0, -0.0))
+    assert largest_difference(plus, minus) > 1.0          # the sign matters to the physics
+    out = run_batch("handle", [case(0.0), case(-0.0)], stop_time=1.0, output_interval=0.01)
+    assert largest_difference(out[0], plus) == 0.0 and largest_difference(out[1], minus) == 0.0
+
+
+@pytest.mark.parametrize("parameters", [{"master.coupling": 1, "slave.coupling": 1, "slave.drift_compensation": 1,
+                                         "master.send_payload": 1},
+                                        {"slave.max_internal_step": 1e-12}, {"master.b": 5e-324}])
+def test_a_case_no_engine_runs_is_refused_in_the_scalar_engines_words(parameters):
+    """A sweep's row gives the batch's refusal: it began "a case of handle: ", where the
+    README promises the in-process engine's reason."""
+    with pytest.raises(ParameterError) as batch:
+        case_physics("handle", parameters, 1e-3)
+    with pytest.raises(sysdesc.InputError) as scalar:
+        sysdesc.run_python("handle", stop_time=0.01, start_values=parameters)
+    assert str(batch.value) == str(scalar.value)
+
+
 def test_what_it_cannot_run_it_refuses_by_name(monkeypatch):
     with pytest.raises(ParameterError, match="no parameter 'friction'"):
         case_physics("obstacle", {"master.friction": 1.0}, 1e-3)

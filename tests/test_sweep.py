@@ -360,15 +360,26 @@ def test_a_case_no_engine_runs_fails_its_row_on_the_batch_engine_not_handed_over
     assert row["engine"] == "batch" and str(scalar.value) in row["error"]
 
 
-def test_a_batch_that_would_not_fit_fails_each_row_saying_why():
-    """An hour of packets delayed beyond the run on 300 cases would need hundreds of GiB: each
-    row of that batch holds the reason, and no run starts."""
+def test_a_batch_that_would_not_fit_runs_in_parts_and_only_the_case_too_big_alone_fails(monkeypatch):
+    """One case's delay sized every lane's ring, and the batch's refusal failed all its rows
+    (299 cases of a 0.1 s delay with one of an hour). The batch now runs in halves: with room
+    for 2 lanes of 200 steps of 32 B, the case of a 0.5 s delay over a 0.3 s run (a ring of
+    the run's 301 steps + 1) fails alone, saying why, and the others match run_python."""
+    import sysdesc
+    import sysdesc.run.batch as batch
     from sysdesc.tools.sweep import run_batch_cases
-    common = {"scenario": "free_space", "engine": "batch", "step": 1e-3, "stop_time": 3600.0,
-              "output_interval": 10.0, "parameters": {"channel.network": 1, "channel.delay": 1e5}}
-    rows = run_batch_cases([{**common, "id": str(i), "values": {"i": i}} for i in range(300)])
-    assert len(rows) == 300 and all("GiB: run fewer at once" in r["error"] for r in rows)
-    assert all(r["pos_rmse"] is None for r in rows)
+    monkeypatch.setattr(batch, "MAX_MEMORY_BYTES", 2 * 200 * 32)
+    common = {"scenario": "free_space", "engine": "batch", "step": 1e-3, "stop_time": 0.3, "output_interval": 0.01}
+    delays = [0.05, 0.02, 0.5, 0.01, 0.03]
+    rows = run_batch_cases([{**common, "id": str(i), "values": {"T": T}, "parameters": {"channel.delay": T}}
+                            for i, T in enumerate(delays)])
+    assert [r["T"] for r in rows] == delays
+    assert "would need" in rows[2]["error"] and rows[2]["pos_rmse"] is None
+    for row, T in zip(rows, delays):
+        if T != 0.5:
+            ref = sysdesc.metrics(sysdesc.run_python("free_space", stop_time=0.3, output_interval=0.01,
+                                                     channel=sysdesc.ChannelConfig(delay=T)))
+            assert row["error"] == "" and row["pos_rmse"] == ref["pos_rmse"] and row["energy_created"] == ref["energy_created"]
 
 
 def sweep_table(tmp_path):

@@ -85,9 +85,10 @@ FEATURE_DEFAULTS = {"network": None, "wave_sampling": "end", "drift_compensation
 
 @functools.lru_cache(maxsize=4096)
 def _side_of(role: str, items: tuple, h: float, t0: float) -> Side:
-    """The Side of these parameter values, built once for all the cases that share it (the
-    batch only reads it: constants, initial state, model, substeps)."""
-    return build_side(role, dict(items), h, t0)
+    """The Side of these (name, value, repr of the value) items, built once for all the cases
+    that share it (the batch only reads it: constants, initial state, model, substeps). The
+    repr tells −0.0 from 0.0, which compare and hash alike and reach atan2 apart."""
+    return build_side(role, {name: value for name, value, _ in items}, h, t0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -124,7 +125,8 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
     try:
         system = teleop_system(scenario, start_values=parameters, **features)
         values = {role: effective_parameters(system.component(role)) for role in (MASTER, CHANNEL, SLAVE)}
-        master, slave = (_side_of(role, tuple(sorted(values[role].items())), h, t0) for role in (MASTER, SLAVE))
+        master, slave = (_side_of(role, tuple(sorted((k, v, repr(v)) for k, v in values[role].items())), h, t0)
+                         for role in (MASTER, SLAVE))
         remedies = remedies_of(system)
         network = None
         if remedies is not None and remedies["network"] is not None:
@@ -134,7 +136,7 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
     except (TypeError, ValueError) as e:
         if isinstance(e, ParameterError):
             raise
-        raise ParameterError(f"a case of {scenario.name}: {e}") from None
+        raise ParameterError(str(e)) from None       # run_python's words: a sweep's row gives them
     for side in (master, slave):
         if type(side.model) not in WRENCH_EQUATIONS or side.arm.n != 3:
             raise NotBatchable(f"the batched engine cannot run the {side.role} side's "

@@ -486,15 +486,10 @@ def run_batch_cases(cases: list) -> list:
     """Run cases of one scenario with the same step, stop time and output interval as one
     batch of the batched engine; return their rows (as :func:`run_case` does), each with
     the metrics of its own run. A case that fails fails its own row; a batch that cannot run
-    as a whole (it would not fit in memory) fails each of its rows, saying why."""
-    from ..run.batch import run_batch
-    first = cases[0]
+    as a whole (it would not fit in memory) is run in halves, and so on, so that only the
+    cases that cannot run alone fail their rows, saying why."""
     start = time.perf_counter()
-    try:
-        outcomes = run_batch(first["scenario"], [c["parameters"] for c in cases], step_size=first["step"],
-                             stop_time=first["stop_time"], output_interval=first["output_interval"])
-    except InputError as e:
-        outcomes = [e] * len(cases)
+    outcomes = _batch_outcomes(cases)
     wall = (time.perf_counter() - start) / len(cases)
     rows = []
     for case, outcome in zip(cases, outcomes):
@@ -508,6 +503,21 @@ def run_batch_cases(cases: list) -> list:
         row["wall_time"] = wall     # the batch's, shared out
         rows.append(row)
     return rows
+
+
+def _batch_outcomes(cases: list) -> list:
+    """run_batch's outcomes of ``cases``; a refusal of them together (one case's delay as long
+    as an hour's run sized every lane's ring) splits them in halves, down to the case alone."""
+    from ..run.batch import run_batch
+    first = cases[0]
+    try:
+        return run_batch(first["scenario"], [c["parameters"] for c in cases], step_size=first["step"],
+                         stop_time=first["stop_time"], output_interval=first["output_interval"])
+    except InputError as e:
+        if len(cases) == 1:
+            return [e]
+        half = len(cases) // 2
+        return _batch_outcomes(cases[:half]) + _batch_outcomes(cases[half:])
 
 
 def plan_tasks(cases: list, batch_size: int, workers: int) -> list:
