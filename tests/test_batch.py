@@ -9,6 +9,7 @@ import pytest
 import sysdesc
 from master_slave import models
 from sysdesc import ParameterError
+from sysdesc.errors import NotBatchable
 from sysdesc.run.batch import ARRAY_OPS, case_physics, run_batch
 
 STOP = 1.0
@@ -190,8 +191,11 @@ def test_what_it_cannot_run_it_refuses_by_name(monkeypatch):
         run_batch("obstacle", [{}], stop_time=0.1, loss=0.1)
     # a model that has no equation on arrays (as a model added later would be) is refused by name
     monkeypatch.delitem(models.WRENCH_EQUATIONS, models.Bolt)
-    with pytest.raises(ParameterError, match="cannot run the slave side's Bolt"):
+    with pytest.raises(ParameterError, match="^the batched engine cannot run the slave side's Bolt"):
         run_batch("bolt", [{}], stop_time=0.1)
+    # one of several: the refusal says which, and keeps its kind
+    with pytest.raises(NotBatchable, match="^case 0 of 2: the batched engine cannot run the slave side's Bolt"):
+        run_batch("bolt", [{}, {"channel.delay": 0.1}], stop_time=0.1)
 
 
 # the remedies of issue 12 and the packet network, as the sweep sets them (sysdesc.tools.sweep.BUILT_IN)

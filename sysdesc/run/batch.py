@@ -922,7 +922,7 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     cases = _cases(cases)
     rows = len(range(0, n + 1, every)) + (n % every != 0)
     _check_memory(len(cases), rows, len(cases) * len(COLUMNS))         # before building anything
-    physics = [case_physics(scenario, c, h, **features) for c in cases]
+    physics = [_case_at(i, cases, scenario, h, features) for i in range(len(cases))]
     _check_memory(len(cases), rows, sum(len(_columns(p)) for p in physics))
     groups = {}
     for i, p in enumerate(physics):
@@ -934,6 +934,16 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
         for i, outcome in zip(members, done):
             outcomes[i] = outcome
     return outcomes
+
+
+def _case_at(i: int, cases: list, scenario, h: float, features: dict) -> CasePhysics:
+    """case_physics of case i; a refusal of one of several names the case."""
+    try:
+        return case_physics(scenario, cases[i], h, **features)
+    except ParameterError as e:
+        if len(cases) == 1:
+            raise
+        raise type(e)(f"case {i} of {len(cases)}: {e}") from None
 
 
 def _cases(cases) -> list[dict]:
