@@ -503,10 +503,10 @@ def network_parameters(config) -> dict:
         name = NETWORK_RENAME.get(f.name, f.name)
         if f.metadata.get("choices"):
             v = f.metadata["choices"].index(v)
-        elif f.name == "profile":
-            v = format_profile(v) if v else ""
-        elif f.name == "trace":
-            v = format_trace(zip(*_trace_columns(v))) if v is not None else ""
+        elif f.name in ("profile", "trace"):
+            if not v:
+                continue        # the default, unbound: OMSimulator logs an error for each String bound
+            v = format_profile(v) if f.name == "profile" else format_trace(zip(*_trace_columns(v)))
         elif f.name == "delay_back":
             if v is None:
                 continue        # unset, as channel_parameters leaves it: a Channel of before T2 runs too

@@ -584,7 +584,7 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     if args.scenario not in SCENARIOS:
         raise UsageError(f"unknown scenario {args.scenario!r}; choose one of {', '.join(SCENARIOS)}")
     _check_time("--step", args.step, positive=True)
-    out = _check_out(args.out, None, (".ssp",))
+    out = _check_out(args.out, None, (".ssp",), inputs=(("--delay-profile", args.delay_profile), ("--trace", args.trace)))
     _check_channel_options(args)
     config = _channel_config(args)
     remedies = _remedies(args, config)

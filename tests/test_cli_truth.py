@@ -2,6 +2,7 @@
 found out from itself (issue 11)."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -332,6 +333,28 @@ def test_the_output_never_replaces_an_input(option, name, out, capsys, tmp_path)
                         "--out", out], capsys)
     assert code == 2 and err.count("\n") == 1 and f"would write over {option} {name}" in err
     assert (tmp_path / name).read_text() == "0,0.1\n1,0.1\n"
+
+
+@pytest.mark.parametrize("option", ["--delay-profile", "--trace"])
+def test_an_archive_never_replaces_what_it_reads(option, capsys, tmp_path):
+    """teleop ssp wrote its archive over the profile or trace it was given (exit 0)."""
+    (tmp_path / "in.ssp").write_text("0,0.1\n1,0.1\n")
+    code, _, err = run(["ssp", "free_space", option, "in.ssp", "--out", "in.ssp"], capsys)
+    assert code == 2 and err.count("\n") == 1 and f"would write over {option} in.ssp" in err
+    assert (tmp_path / "in.ssp").read_text() == "0,0.1\n1,0.1\n"
+
+
+def test_an_archive_written_through_a_link_to_its_own_fmu_is_refused(fmus, tmp_path):
+    """A link to the cache's MasterSide.fmu as --out made the cached FMU the archive."""
+    import hashlib
+
+    import sysdesc
+    link = tmp_path / "m.ssp"
+    link.symlink_to(fmus["MasterSide"])
+    before = hashlib.sha256(Path(fmus["MasterSide"]).read_bytes()).hexdigest()
+    with pytest.raises(sysdesc.InputError, match="the FMU of a component it packs"):
+        sysdesc.write_ssp(sysdesc.teleop_system("free_space", fmus), link)
+    assert hashlib.sha256(Path(fmus["MasterSide"]).read_bytes()).hexdigest() == before
 
 
 def test_an_empty_out_is_refused_not_taken_for_the_default(capsys, tmp_path):

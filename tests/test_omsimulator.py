@@ -137,6 +137,16 @@ def test_omsimulator_runs_the_archive_like_the_in_process_engine(omsimulator, tm
 
 @pytest.mark.slow
 @needs_libpython
+def test_omsimulator_runs_a_packet_network_archive_without_an_error(omsimulator, tmp_path):
+    """The archive bound the network's empty delay_profile and trace, Strings that OMSimulator
+    cannot take: it logged two errors for each network archive ("Unknown ParameterBinding-type")
+    although it then ran the defaults those bindings were."""
+    run_and_compare(omsimulator, tmp_path, "free_space", [f"--stepSize={STEP!r}"],
+                    ["--loss", "0.1", "--jitter", "0.02", "--jitter-model", "ar1", "--seed", "3"])
+
+
+@pytest.mark.slow
+@needs_libpython
 def test_omsimulator_runs_a_delay_each_way_like_the_in_process_engine(omsimulator, tmp_path):
     run_and_compare(omsimulator, tmp_path, "obstacle", [f"--stepSize={STEP!r}"],
                     argv=["--delay", "0.05", "--delay-back", "0.15"], run_argv=["--stop-time", "2"],

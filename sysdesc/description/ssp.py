@@ -296,6 +296,9 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
         if key not in seen:
             seen[key] = f"resources/{Path(comp.fmu).name}"
         sources[comp.name] = seen[key]
+    if os.path.realpath(path) in seen:
+        # through a link to a component's FMU: the archive would replace what it packs
+        raise SSPError(f"{path}: not written: it is {os.path.realpath(path)}, the FMU of a component it packs")
     try:
         root = ssd_tree(system, sources, step)
         _check_written(system, root)
