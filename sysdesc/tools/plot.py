@@ -239,10 +239,8 @@ def _delay_label(meta: dict) -> str:
         return ""
     parts = ["delays of a trace" if ch.get("trace") else "delay profile" if ch.get("profile")
              else f"delay {_both_ways(ch)}"]
-    jitter = ch.get("jitter")
-    if ch.get("trace"):
-        pass
-    elif jitter == "exponential":
+    jitter = ch.get("jitter")          # none with a trace, which refuses one
+    if jitter == "exponential":
         parts[0] += f", exponential jitter of mean {_field(ch, 'jitter_mean', 0.0):g} s"
     elif jitter == "ar1":
         parts[0] += (f", AR(1) jitter σ {_field(ch, 'jitter_std', 0.0):g} s, "
