@@ -64,12 +64,11 @@ class TooMuchInTransit(ValueError):
     """A line would hold more than MAX_HELD samples on their way."""
 
 
-def check_held(held: int, h: float) -> None:
-    """Refuse a line ``held`` samples on their way, sent every h [s] or less often, past MAX_HELD."""
-    if held > MAX_HELD:
-        raise TooMuchInTransit(f"the channel would hold more than {MAX_HELD} samples on their way on one line "
-                               f"(a delay of {MAX_HELD * h:g} s or more at a step of {h:g} s, with the run "
-                               "longer still): shorten the delay or the playout wait, or run less long")
+def too_much_in_transit(h: float) -> TooMuchInTransit:
+    """The error of a line past MAX_HELD samples on their way, sent every h [s] or less often."""
+    return TooMuchInTransit(f"the channel would hold more than {MAX_HELD} samples on their way on one line "
+                            f"(a delay of {MAX_HELD * h:g} s or more at a step of {h:g} s, with the run "
+                            "longer still): shorten the delay or the playout wait, or run less long")
 
 
 def nearest_steps(duration, h: float, floor=math.floor, minimum=min):
@@ -263,7 +262,7 @@ class DelayLine:
         elif payload is not None:
             self._payloads[k] = tuple(payload)
         if len(buf) > MAX_HELD:
-            check_held(len(buf), h)
+            raise too_much_in_transit(h)
         d = delay_steps(model(self.t0 + j * h), h)
         due = due_index(j, d, self.last_index, select)
         if self.last_index >= 0:

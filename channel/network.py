@@ -51,7 +51,8 @@ from dataclasses import dataclass, field, fields
 
 from .delay import (DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, direction_delay, finite,
                     shown, unsigned_zero)
-from .line import MAX_HELD, ZERO, WaveChannel, check_held, delay_steps, deliver, next_rate, restore_delivery, select, take_in
+from .line import (MAX_HELD, ZERO, WaveChannel, delay_steps, deliver, next_rate, restore_delivery, select, take_in,
+                   too_much_in_transit)
 from .packets import (AR1Jitter, BernoulliLoss, ExponentialJitter, GilbertElliottLoss,
                       read_delay_trace)
 
@@ -224,7 +225,7 @@ class NetworkLine:
         self.newest_delay = d
         heapq.heappush(self.in_flight, (arrival, k, s, e, before))
         if len(self.in_flight) + len(self.buffer) > MAX_HELD:
-            check_held(len(self.in_flight) + len(self.buffer), self.h)
+            raise too_much_in_transit(self.h)
         if payload is not None:
             self._payloads[k] = tuple(payload)
         if self.packets is not None:

@@ -37,7 +37,7 @@ from pathlib import Path
 
 import numpy as np
 
-from channel.delay import cut
+from channel.delay import cut, finite
 from master_slave import Bolt, GripHandle, Wall
 
 from ..description.scenarios import SCENARIOS
@@ -147,7 +147,7 @@ def _check(r: Result) -> None:
     def number(field, value, positive=False):
         # bool is an int to Python, but true is no coordinate; an int of 400 digits is no float
         if value is not None and (isinstance(value, bool) or not isinstance(value, numbers.Real)
-                                  or not _finite(value) or (positive and not value > 0)):
+                                  or not finite(value) or (positive and not value > 0)):
             refuse(field, value, "a positive number" if positive else "a finite number")
 
     for field in ("scenario", "system", "engine"):
@@ -192,13 +192,6 @@ def _check(r: Result) -> None:
                 if c not in r:
                     raise InputError(f"{r.path or 'the result'} has {side}.energy_stored but no column {c!r}, "
                                      "which the energy balance needs")
-
-
-def _finite(value) -> bool:
-    try:
-        return math.isfinite(value)
-    except OverflowError:                      # an int beyond the largest double
-        return False
 
 
 def _check_origin(r: Result, where, model, refuse) -> None:
