@@ -2,7 +2,7 @@
 
 Each FMU carries a private copy of the physics (``master_slave``, ``channel`` and
 ``fmus/parameters.py``, ``fmus/pythonfmu07.py``, ``fmus/support.py``) as one package named after the digest of the sources,
-``teleop_physics_<digest>``, and its script is told that name. So an FMU runs on its own in
+``teleop_physics_<digest>``, and its script, named after the digest too, is told that name. So an FMU runs on its own in
 another Python host, two builds of different sources can run in one process, and an FMU
 never imports, nor replaces, the ``master_slave`` of an installed copy of the project.
 A build is skipped when the folder already holds the FMUs of the same digest.
@@ -38,10 +38,19 @@ def _physics_dirs() -> list[Path]:
 
 
 def _sources() -> list[tuple[str, Path]]:
-    files = [(f"fmus/{p.name}", p) for p in [HERE / m for m in BUNDLED] + [HERE / s for s in SCRIPTS.values()]]
+    # this file too: how an FMU is packed (its scripts' names, say) is part of what it is
+    files = [(f"fmus/{p.name}", p) for p in [HERE / m for m in BUNDLED] + [HERE / s for s in SCRIPTS.values()]
+             + [Path(__file__).resolve()]]
     for d in _physics_dirs():
         files += [(f"{d.name}/{p.name}", p) for p in sorted(d.glob("*.py"))]
     return files
+
+
+def script_module(script: str, digest: str) -> str:
+    """The file name of ``script`` in the FMUs of sources ``digest``: PythonFMU's binary imports
+    it by that name, and Python keeps the first module of a name, so a name of its own lets
+    two builds run in one process, each on its own bundle."""
+    return f"{Path(script).stem}_{digest[:16]}.py"
 
 
 def _pythonfmu_version() -> str:
@@ -103,7 +112,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
     out.mkdir(parents=True, exist_ok=True)
     digest = source_digest()
     bundle = f"teleop_physics_{digest[:16]}"
-    with _builder_imports(bundle), tempfile.TemporaryDirectory(prefix="teleop_build_") as tmp:
+    with _builder_imports(bundle, digest), tempfile.TemporaryDirectory(prefix="teleop_build_") as tmp:
         from pythonfmu import FmuBuilder
         src = Path(tmp) / "src"
         pkg = src / bundle
@@ -121,9 +130,9 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
             text = (HERE / script).read_text()
             if text.count("\nBUNDLE = None\n") != 1:
                 raise RuntimeError(f"{script} must set BUNDLE = None exactly once")
-            (src / script).write_text(text.replace("\nBUNDLE = None\n", f"\nBUNDLE = {bundle!r}\n"))
-            FmuBuilder.build_FMU(src / script, dest=staged / f"{name}.fmu",
-                                           project_files=[pkg], **OPTIONS)
+            staged_script = src / script_module(script, digest)
+            staged_script.write_text(text.replace("\nBUNDLE = None\n", f"\nBUNDLE = {bundle!r}\n"))
+            FmuBuilder.build_FMU(staged_script, dest=staged / f"{name}.fmu", project_files=[pkg], **OPTIONS)
         for name, path in paths.items():
             _replace_atomically(path, (staged / f"{name}.fmu").read_bytes())
     info = {"digest": digest, "pythonfmu": _pythonfmu_version(), "bundle": bundle,
@@ -135,7 +144,7 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
 
 
 @contextmanager
-def _builder_imports(bundle: str):
+def _builder_imports(bundle: str, digest: str):
     """The imports of PythonFMU's builder, which imports the scripts, and through them the
     bundle and pythonfmu, in this process, and leaves them behind: they are dropped after
     the block, so that an FMU loaded later imports its own copies.
@@ -145,7 +154,7 @@ def _builder_imports(bundle: str):
     by that copy would load nowhere), and the bundle and scripts on it. Those are set aside
     while the block runs, the installed pythonfmu imported instead, and put back after it for
     the FMUs still loaded."""
-    scripts = {Path(s).stem for s in SCRIPTS.values()}
+    scripts = {Path(script_module(s, digest)).stem for s in SCRIPTS.values()}
 
     def built(name):
         return name.split(".")[0] in {bundle, *scripts}

@@ -172,7 +172,9 @@ def _side_rows(role: str) -> list[Parameter]:
     names = ", ".join(f"{k} {getattr(c, 'kind')}" for k, c in codes.items())
     default = 1 if role == "master" else 0     # the master is pushed by the default wrench
     rows.append(Parameter(SELECTOR[role], "Integer", default, "",
-                          f"{'operator' if role == 'master' else 'environment'} model: {names} (docs/model.md §7)",
+                          f"{'operator' if role == 'master' else 'environment'} model: {names} (docs/model.md §7)"
+                          + ("" if role == "master" else "; the handle refuses an end effector that starts at its "
+                             "centre, where the default q0 and handle_cx/cy put it: set either"),
                           min(codes), max(codes)))
     for cls in codes.values():
         if cls is not master_slave.NoContact:

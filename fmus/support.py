@@ -9,6 +9,7 @@ parameters come from ``parameters.py`` beside it, the one declaration of the map
 
 from __future__ import annotations
 
+import json
 import math
 import traceback
 from operator import itemgetter
@@ -73,6 +74,9 @@ def same_step(a: float, b: float, t: float = 0.0) -> bool:
     units in the last place of the time t [s] they are taken at (far from 0 the difference
     of two grid times is off by that much: at 8192 s, 1.8e-12 s, two billionths of 1 ms)."""
     return abs(a - b) <= P.channel.STEP_TOLERANCE * max(abs(a), abs(b)) + 2.0 * math.ulp(abs(t) + abs(a))
+
+
+UNREADABLE = "__unreadable__"      # the key of a state deserialized from bytes that hold none
 
 
 class TeleopSlave(Fmi2Slave):
@@ -339,15 +343,26 @@ class TeleopSlave(Fmi2Slave):
 
     @callback("get")
     def get_integer(self, vrs):
+        self._of_type(vrs, Integer, "getInteger")
         return super().get_integer(vrs)
 
     @callback("get")
     def get_string(self, vrs):
+        self._of_type(vrs, String, "getString")
         return super().get_string(vrs)
 
     @callback("get")
     def get_boolean(self, vrs):
-        return super().get_boolean(vrs)
+        if len(vrs):
+            raise TypeError(f"getBoolean: {self.FMU} has no Boolean variables (valueReference {vrs[0]})")
+        return []
+
+    def _of_type(self, vrs, kind, call: str) -> None:
+        """Refuse, as getReal does, a value reference that is no variable of type ``kind``."""
+        for vr in vrs:
+            if not isinstance(self.vars.get(vr), kind):
+                raise TypeError(f"{call}: valueReference {vr} is not {'an' if kind is Integer else 'a'} "
+                                f"{kind.__name__} variable of {self.FMU}")
 
     # -- model description ------------------------------------------------------------------
     def to_xml(self, model_options=dict()):
@@ -429,6 +444,17 @@ class TeleopSlave(Fmi2Slave):
         state["__fmu__"] = [self.FMU, P.__name__]      # the module names the build (its digest)
         return state
 
+    @staticmethod
+    def _fmu_state_from_bytes(data) -> dict:
+        """The state that fmi2DeSerializeFMUstate's bytes hold. It never raises: PythonFMU calls
+        it on the class, where an exception escapes with no slave to keep alive and the host
+        crashes later; bytes that hold no state give one that setFMUstate refuses, naming why."""
+        try:
+            state = json.loads(bytes(data).decode("utf-8"))
+        except Exception as e:            # any: nothing may escape here (above)
+            return {UNREADABLE: f"{type(e).__name__}: {e}"[:200]}
+        return state if isinstance(state, dict) else {UNREADABLE: f"a JSON {type(state).__name__}, not an object"}
+
     def _set_fmu_state(self, state):
         """Restore a state of this FMU (FMI 2.0 §4.2.4): allowed after a doStep that failed
         (fmi2Discard, stepFailed), which it undoes; a state of another FMU or build is
@@ -437,6 +463,9 @@ class TeleopSlave(Fmi2Slave):
             return self._refused_after_failure("state", "_set_fmu_state")
         try:
             state = dict(state)           # the importer may restore the same state again
+            if UNREADABLE in state:
+                raise ValueError(f"setFMUstate: the state was deserialized from bytes that hold no state "
+                                 f"of an FMU ({state[UNREADABLE]})")
             fmu, build = state.pop("__fmu__", (None, None))
             if [fmu, build] != [self.FMU, P.__name__]:
                 raise ValueError(f"setFMUstate: the state is one of {fmu or 'another FMU'} ({build}), not of this "
@@ -632,16 +661,16 @@ class SideComponent(TeleopSlave):
         self.outputs_of("observed", lambda: self.side.observe(), (
             ("ee_x", "m", "end-effector x"), ("ee_y", "m", "end-effector y"),
             ("ee_theta", "rad", "end-effector orientation, not wrapped"),
-            (f"{w}_fx", "N", f"{who} wrench on the end effector, Fx"),
-            (f"{w}_fy", "N", f"{who} wrench on the end effector, Fy"),
-            (f"{w}_m", "N.m", f"{who} wrench on the end effector, moment"),
+            (f"{w}_fx", "N", f"{who} wrench on the end effector, Fx (its model's plus ext_fx)"),
+            (f"{w}_fy", "N", f"{who} wrench on the end effector, Fy (its model's plus ext_fy)"),
+            (f"{w}_m", "N.m", f"{who} wrench on the end effector, moment (its model's plus ext_m)"),
             ("energy_stored", "J", "kinetic energy of arm and M_c plus potentials of k_c and k_v"
              + ("" if master else ", and the drift compensation's tank when it is on")),
             ("energy_dissipated", "J", "energy dissipated in b_c and b_v since the start; with averaged wave "
              "sampling also what the port produced and the channel was not sent (docs/drift_compensation.md §1)"),
             ("energy_port", "J", "energy delivered into the channel, integral of f·v_n; with averaged wave "
              "sampling the sampled sum of h(½|s̄|² − ½|s⁻|²) (docs/drift_compensation.md §1)"),
-            ("work_" + w, "J", f"work done on the arm by the {who}")))
+            ("work_" + w, "J", f"work done on the arm by the {who}: its model's wrench plus ext_*")))
         self.outputs_of("state", lambda: self.side.y[:15], (
             [(f"q{i + 1}", "rad", f"joint {i + 1} angle") for i in range(3)]
             + [(f"qd{i + 1}", "rad/s", f"joint {i + 1} rate") for i in range(3)]

@@ -398,6 +398,19 @@ def test_non_finite_inputs_are_refused(make, fmu, name, value):
     assert all(math.isfinite(x) for x in out)
 
 
+@pytest.mark.parametrize("call,kind,other", [("getReal", "Real", "operator_model"),
+                                             ("getInteger", "Integer", "ee_x"), ("getString", "String", "ee_x")])
+def test_getting_what_is_no_variable_of_the_type_is_refused_saying_so(make, call, kind, other):
+    """FMI 2.0 §2.1.7: a value reference must be one of a variable of the called type. Both an
+    unknown one and one of another type get the same one line, not a KeyError's traceback."""
+    for vr in (99999, None):
+        inst = make("MasterSide")
+        vr = inst.vr[other] if vr is None else vr
+        _refused(getattr(inst.fmu, call), [vr])
+        article = "an" if kind == "Integer" else "a"
+        assert inst.errors[0] == f"{call}: valueReference {vr} is not {article} {kind} variable of MasterSide"
+
+
 def test_setting_an_output_is_refused(make):
     inst = make("MasterSide")
     _refused(inst.fmu.setReal, [inst.vr["ee_x"]], [1.0])
@@ -409,7 +422,8 @@ def test_many_failures_leave_the_fmu_class_alive(fmus):
     callback; the FMU's own failures must leave its reference count as it was."""
     import gc
     Instance(fmus["SlaveSide"]).free()            # the FMU's module is loaded
-    cls = sys.modules["teleop_slave_side"].SlaveSide
+    from fmus.build import SCRIPTS, script_module, source_digest
+    cls = sys.modules[Path(script_module(SCRIPTS["SlaveSide"], source_digest())).stem].SlaveSide
     gc.collect()
     before = sys.getrefcount(cls)
     inst = Instance(fmus["SlaveSide"])
@@ -529,3 +543,100 @@ def test_a_short_internal_step_is_checked_at_the_step_that_needs_it(make):
     other.init(max_internal_step=1e-10)
     _refused(other.fmu.doStep, 0.0, 1e-3)
     assert "substeps" in other.errors[0]
+
+
+BAD_STATES = """
+import gc, sys
+from ctypes import byref
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave, defaultCallbacks, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE
+from fmpy.logging import addLoggerProxy
+errors = []
+cb = fmi2CallbackFunctions()
+cb.logger = fmi2CallbackLoggerTYPE(lambda env, name, status, cat, msg: errors.append(msg.decode()) if status >= 3 else None)
+cb.allocateMemory, cb.freeMemory = defaultCallbacks.allocateMemory, defaultCallbacks.freeMemory
+addLoggerProxy(byref(cb))
+for path in sys.argv[1:]:
+    md, unzip = read_model_description(path), extract(path)
+    for i, blob in enumerate([b'{"not json', b'\\xff\\xfe', b'[1, 2]', b'[' * 100000, b'{}'] * 2):
+        f = FMU2Slave(guid=md.guid, unzipDirectory=unzip, modelIdentifier=md.coSimulation.modelIdentifier,
+                      instanceName=f"bad{i}")
+        f.instantiate(callbacks=cb, loggingOn=True)
+        f.setupExperiment(startTime=0.0)
+        f.enterInitializationMode()
+        f.exitInitializationMode()
+        f.doStep(0.0, 1e-3)
+        state = f.deSerializeFMUstate(blob)
+        before = len(errors)
+        try:
+            f.setFMUstate(state)
+            print("restored", path, blob[:20])
+        except Exception as e:
+            print("refused:", errors[before].splitlines()[0])
+        f.freeFMUstate(state)
+        f.terminate()
+        f.freeInstance()
+        gc.collect()
+print("done")
+"""
+
+
+@pytest.mark.slow
+def test_bytes_that_hold_no_state_are_refused_without_crashing_the_host(fmus):
+    """fmi2DeSerializeFMUstate of bytes that are no JSON object: PythonFMU 0.7 lets the
+    exception of its class-level decoder escape, drops references it does not own, and the
+    host failed to instantiate or segfaulted a few cycles later. Each is now refused at
+    setFMUstate, with its reason, and the process ends normally."""
+    proc = subprocess.run([sys.executable, "-c", BAD_STATES, *(str(fmus[n]) for n in ("MasterSide", "Channel"))],
+                          cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    lines = proc.stdout.splitlines()
+    assert lines[-1] == "done" and len(lines) == 21, proc.stdout[-2000:]
+    # '{}' holds no __fmu__: refused as a state of another FMU; the others as no state at all
+    assert sum("hold no state of an FMU" in line for line in lines) == 16, proc.stdout
+    assert sum("the state is one of another FMU" in line for line in lines) == 4, proc.stdout
+    assert not any(line.startswith("restored") for line in lines)
+
+
+TWO_BUILDS = """
+import json, shutil, sys
+from pathlib import Path
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+import channel, master_slave
+import fmus.build as B
+first, tmp = Path(sys.argv[1]), Path(sys.argv[2])
+for pkg in (master_slave, channel):          # the same physics with one comment more: other sources
+    shutil.copytree(Path(pkg.__file__).parent, tmp / "src" / pkg.__name__)
+with open(tmp / "src" / "channel" / "config.py", "a") as f:
+    f.write("# another build\\n")
+B._physics_dirs = lambda: [tmp / "src" / "master_slave", tmp / "src" / "channel"]
+B.build_fmus(tmp / "second")
+for folder in (first, tmp / "second", first):
+    path = folder / "MasterSide.fmu"
+    md = read_model_description(path)
+    f = FMU2Slave(guid=md.guid, unzipDirectory=extract(path), modelIdentifier="MasterSide", instanceName="m")
+    f.instantiate()
+    f.setupExperiment(startTime=0.0)
+    f.enterInitializationMode()
+    f.exitInitializationMode()
+    ran = json.loads(bytes(f.serializeFMUstate(f.getFMUstate())))["__fmu__"][1].split(".")[0]
+    print(json.dumps([json.loads((folder / "build-info.json").read_text())["bundle"], ran]))
+    f.terminate()
+    f.freeInstance()
+"""
+
+
+@pytest.mark.slow
+def test_two_builds_of_different_sources_run_side_by_side(fmus, tmp_path):
+    """Two builds in one process each run their own physics: their scripts had one module
+    name, which Python imports once, so the second build's script was the first's, and ran
+    the first's bundle under the second's model description."""
+    first = Path(fmus["MasterSide"]).parent
+    proc = subprocess.run([sys.executable, "-c", TWO_BUILDS, str(first), str(tmp_path)], cwd=ROOT,
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    import json
+    rows = [json.loads(line) for line in proc.stdout.splitlines()]
+    assert len(rows) == 3 and rows[0][0] != rows[1][0]
+    assert all(bundle == ran for bundle, ran in rows), rows
