@@ -322,6 +322,9 @@ def _channel_start_values(config: ChannelConfig, args) -> dict:
 
 
 def _scenario_or_ssp(text):
+    if not text.strip():                  # Path('') is '.', a folder
+        raise UsageError(f"{text!r} names no scenario or file; choose one of {', '.join(SCENARIOS)}, "
+                         "or give an .ssp file")
     if text in SCENARIOS:
         return SCENARIOS[text], None
     p = Path(text)
@@ -339,7 +342,7 @@ def _summary(result, out: Path, label: str) -> str:
     since = f" (from {m['start_time']:g} s)" if m.get("start_time") else ""
     return (f"{label}: {m['steps'] * m['step']:g} s simulated{since} in {m['wall_time']:.2f} s"
             + (f" ({rtf:.1f}x real time)" if rtf else "")
-            + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({m['rows']} rows) and "
+            + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({m['rows']} row{'s' * (m['rows'] != 1)}) and "
             f"{_sidecar_shown(out)}")
 
 
@@ -520,6 +523,9 @@ def cmd_run(args: argparse.Namespace) -> int:
                    start_values=start_values, algorithm=args.algorithm,
                    max_steps=MAX_STEPS if args.max_steps is None else args.max_steps)
     remedies = _remedies(args, config)
+    if args.fmu_dir is not None and (args.engine == "python" or ssp_path is not None):
+        raise UsageError("--fmu-dir: " + ("the in-process engine runs no FMUs" if args.engine == "python"
+                                          else f"{args.target} carries its own FMUs"))
     if args.engine == "python":
         if ssp_path is not None:
             raise UsageError("--engine python runs the built-in scenarios; an .ssp file needs --engine fmu")
@@ -726,6 +732,10 @@ def _first_line(e: BaseException) -> str:
 def _report(text: str) -> None:
     """A line on stdout. Writing it can fail (a full disk, a closed pipe) after the work is
     done and its files are in place: say so on stderr, and let the run count as done."""
+    if sys.stdout is None:                # started with stdout closed: Python has none
+        _say("teleop: warning: could not write to stdout (it is closed)")
+        sys.stdout = open(os.devnull, "w")    # said once: the lines after it go nowhere
+        return
     try:
         print(text)
         sys.stdout.flush()

@@ -125,9 +125,18 @@ def _folder_lock(folders):
 STALE_AFTER = 60.0                      # s
 
 
+TEMPORARY_NAME_BYTES = 200             # of a target's name in its temporary files' (NAME_MAX 255)
+
+
+def _temporary_stem(target: Path) -> str:
+    """``target``'s name as its temporary files carry it, ``.NAME.XXXXXXXX.tmp``: cut to
+    TEMPORARY_NAME_BYTES, so that a file name the system takes has temporary files it takes."""
+    return os.fsdecode(os.fsencode(target.name)[:TEMPORARY_NAME_BYTES])
+
+
 def _temporary_pattern(target: Path):
     """The names mkstemp gives the temporary files of ``target`` (as atomic_files makes them)."""
-    return re.compile(rf"\.{re.escape(target.name)}\.[A-Za-z0-9_]{{8}}\.tmp")
+    return re.compile(rf"\.{re.escape(_temporary_stem(target))}\.[A-Za-z0-9_]{{8}}\.tmp")
 
 
 def remove_stale(target: Path) -> list[Path]:
@@ -197,7 +206,7 @@ def atomic_files(*paths: str | os.PathLike, clean: bool = True, durable: bool = 
             if clean:
                 remove_stale(t)
             try:
-                fd, tmp = tempfile.mkstemp(prefix=f".{t.name}.", suffix=".tmp", dir=folder_of(t))
+                fd, tmp = tempfile.mkstemp(prefix=f".{_temporary_stem(t)}.", suffix=".tmp", dir=folder_of(t))
             except OSError as e:                # named by the output, not the temporary file
                 raise InputError(f"{str(path)!r} cannot be written ({e.strerror or e})") from None
             held.append(fd)

@@ -65,6 +65,31 @@ def test_the_delays_of_a_coarser_record_say_over_how_many_rows_they_are(tmp_path
     assert stats == {"0.001": 1000, "0.25": 4}
 
 
+@pytest.mark.parametrize("varying", [["--delay-profile", "flat.csv"], ["--delay", "0.05", "--loss", "1e-9"]])
+def test_a_varying_delay_under_gauss_seidel_records_the_end_to_end_delay(tmp_path, monkeypatch, capsys, varying):
+    """A profile that stays at 0.05 s, and a network that loses nothing, deliver every wave as
+    a constant delay of 0.05 s does: their end-to-end delays are the constant delay's, which
+    Gauss–Seidel makes two steps shorter to the slave. They were recorded as the channel
+    counts them (0.05 s), and the metrics' delay_used too."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "flat.csv").write_text("0,0.05\n1,0.05\n")
+    out = {}
+    for name, extra in (("constant", ["--delay", "0.05"]), ("varying", varying)):
+        code, _, err = run(["run", "obstacle", "--engine", "python", "--algorithm", "gauss-seidel", "--step", "0.005",
+                            "--stop-time", "0.3", *extra, "--out", f"{name}.csv"], capsys)
+        assert code == 0, err
+        out[name] = meta_of(f"{name}.csv")["end_to_end_delay"]
+    constant, seen = out["constant"], out["varying"]
+    assert constant["to_slave_seconds"] == pytest.approx(0.04) and constant["to_master_seconds"] == pytest.approx(0.05)
+    # after the first wave (before it the profile's delay is the channel's own count)
+    for way in ("slave", "master"):
+        assert seen[f"to_{way}_seconds"]["max"] == pytest.approx(constant[f"to_{way}_seconds"], abs=1e-15)
+    import sysdesc
+    r = sysdesc.read_result("varying.csv")
+    assert sysdesc.metrics(r)["delay_used"] == pytest.approx(0.04, abs=1e-15)
+    assert "; Gauss–Seidel: 0.01 s less to the slave end to end (engine" in sysdesc.plot_result(r)._suptitle.get_text()
+
+
 CONFLICTS = [
     (["run", "free_space", "--delay", "0.1", "--delay-profile", "p.csv"], "give one"),
     (["run", "free_space", "--seed", "3"], "needs --jitter"),
@@ -84,6 +109,9 @@ CONFLICTS = [
     (["run", "free_space", "--delay-profile", "three.csv"], "expected two numbers"),
     (["plot", "a.csv", "--out", "fig.xyz"], "must end in .png"),
     (["run", "free_space", "--fmu-dir", "nowhere"], "does not exist"),
+    (["run", ""], "'' names no scenario or file"),          # was "'.' is a folder"
+    # an --fmu-dir nothing reads was passed over in silence
+    (["run", "free_space", "--engine", "python", "--fmu-dir", "."], "--fmu-dir: the in-process engine runs no FMUs"),
     (["run", "free_space", "--step", "1e-9", "--stop-time", "1"], "more than the limit"),
     (["compare", "a.csv", "a.csv", "--tolerance", "nothing=1"], "not a column"),
     # an archive that `teleop run` would refuse is not written

@@ -50,6 +50,23 @@ def test_a_csv_that_is_no_table_says_why_not_which_exception(tmp_path, capsys, t
         assert code == 2 and words in one_error_line(err) and "Error" not in err.replace("teleop: error:", "")
 
 
+def test_a_csv_of_more_columns_than_a_result_has_is_refused_before_it_is_read(tmp_path, capsys):
+    """Each column costs a field and a comparison of its own whatever the rows: a 25 MB file of
+    three rows and 2·10⁶ columns took over 1.8 GB and minutes, against "about five times its
+    size in memory". 10 000 columns are read; one more is refused at its header."""
+    from sysdesc.tools.compare import read_table
+    for n, refused in ((10_000, False), (10_001, True), (200_000, True)):
+        path = tmp_path / f"w{n}.csv"
+        names = ["time"] + [f"c{i}" for i in range(n - 1)]
+        path.write_text(",".join(names) + "\n" + "".join(f"{t}," + ",".join(["1"] * (n - 1)) + "\n" for t in range(3)))
+        if not refused:
+            assert len(read_table(path).dtype.names) == n
+            continue
+        for command in (["compare", path, path], ["plot", path]):
+            code, _, err = run(command, capsys)
+            assert code == 2 and "more than 10000 columns in its header" in one_error_line(err)
+
+
 # -- compare: the band ------------------------------------------------------------------------
 
 # A peak 10 ms wide at t = 50 s in a 100 s reference. fmpy's band has 1000 points over the

@@ -209,6 +209,19 @@ def test_temporaries_a_writer_holds_or_just_made_are_kept(tmp_path, monkeypatch,
     assert temporaries(tmp_path) == sorted([young, other])
 
 
+def test_an_out_of_the_longest_name_the_system_takes_is_written(tmp_path, monkeypatch, capsys):
+    """A file name is at most 255 bytes (NAME_MAX): its temporary files, ".NAME.XXXXXXXX.tmp",
+    14 bytes longer, were not, and `--out` of 241 to 250 bytes was refused "File name too
+    long". Their names carry the first 200 bytes of it; a stale one is still removed."""
+    monkeypatch.chdir(tmp_path)
+    name = "é" * 125 + ".csv"                     # 254 bytes, its sidecar 255
+    stale = "." + (name.encode()[:200]).decode() + ".old00000.tmp"
+    (tmp_path / stale).write_text("x")
+    backdate(tmp_path, [stale])
+    assert main(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--out", name]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([name, name[:-4] + ".json"])
+
+
 def test_out_refuses_what_is_not_a_regular_file(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
     fifo = tmp_path / "pipe.csv"
@@ -533,6 +546,11 @@ def test_closed_stderr_and_a_full_stdout(tmp_path):
         proc = subprocess.run(base + ["--out", "b.csv"], cwd=tmp_path, stdout=full, stderr=subprocess.PIPE, text=True)
     assert proc.returncode == 0 and (tmp_path / "b.csv").is_file() and (tmp_path / "b.json").is_file()
     assert "could not write to stdout" in proc.stderr and "Traceback" not in proc.stderr
+    # started with stdout closed: said once, in words, not as "'NoneType' object has no attribute"
+    proc = subprocess.run([sys.executable, "-m", "sysdesc.cli", "scenarios"], cwd=tmp_path, stderr=subprocess.PIPE,
+                          text=True, preexec_fn=lambda: os.close(1))
+    assert proc.returncode == 0
+    assert proc.stderr == "teleop: warning: could not write to stdout (it is closed)\n"
 
 
 def _resume_over(tmp_path, capsys, out: str, damage) -> tuple:

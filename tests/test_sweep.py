@@ -73,12 +73,38 @@ step = [0.001, 0.002]
     ('scenario = "bolt"\nmode = "list"\n[grid]\ndelay = [0.1, 0.2, 0.1]\n"master.b" = [1, 2, 1]\n', "run 3 ("),
     # every negative delay_back is T₂ = delay (the Channel FMU's "unset"): one run under two names
     ('scenario = "bolt"\n[grid]\ndelay_back = [-1.0, 0.3, -0.5]\n', "run 3 (delay_back = -0.5) is run 1 again"),
+    # a number for targets was "'int' object is not iterable" (exit 1), a table's keys taken for them
+    ('scenario = "bolt"\n[parameters]\nT = 5\n[grid]\nT = [0.1]\n', "parameters.T must name COMPONENT.PARAMETER"),
+    ('scenario = "bolt"\n[parameters]\nT = {"channel.delay" = 1}\n[grid]\nT = [0.1]\n', "(a string, or a list"),
+    # step as a name for parameters was run as the step, and recorded as setting them
+    ('scenario = "bolt"\n[parameters]\nstep = ["master.b", "slave.b"]\n[grid]\nstep = [0.001]\n',
+     "parameters.step: step is the communication step"),
     ('scenario = "bolt"\n[grid]\n"channel.delay_back" = [-2, -1]\n', "a negative delay_back is the delay itself"),
 ])
 def test_bad_specs(tmp_path, text, words):
     with pytest.raises(SpecError) as e:
         load_spec(spec(tmp_path, text))
     assert words in str(e.value)
+
+
+def test_a_specification_is_a_regular_file_of_bounded_size(tmp_path):
+    """/dev/zero as a specification grew to 2.6 GB in 3 s, then a MemoryError (exit 1)."""
+    with pytest.raises(SpecError, match="'/dev/zero' is not a regular file"):
+        load_spec("/dev/zero")
+    with pytest.raises(SpecError, match="is a folder"):
+        load_spec(tmp_path)
+    big = tmp_path / "big.toml"
+    big.write_text('scenario = "bolt"\n[grid]\ndelay = [' + "0.1, " * (4 * 2**20) + "0.2]\n")
+    assert big.stat().st_size > 16 * 2**20
+    with pytest.raises(SpecError, match="more than 16 MiB"):
+        load_spec(big)
+
+
+def test_the_count_of_too_many_runs_is_the_count(tmp_path):
+    """50 001 × 2 runs were '1e+05 runs, more than the 100000'."""
+    text = 'scenario = "bolt"\n[grid]\ndelay = {start = 0.1, stop = 1, num = 50001}\n"master.b" = [1, 2]\n'
+    with pytest.raises(SpecError, match="100002 runs, more than the 100000"):
+        load_spec(spec(tmp_path, text))
 
 
 def synthetic(T=0.1, offset=0.0, ch_energy=None, nan=False, T2=None):
@@ -526,7 +552,8 @@ def test_a_swept_delay_back_of_zero_is_labelled_with_the_delay_it_had(tmp_path):
 
 @pytest.mark.parametrize("kw,words", [({"workers": 0}, "workers must be a positive whole number, not 0"),
                                       ({"workers": 1.5}, "not 1.5"), ({"workers": True}, "not True"),
-                                      ({"out": None}, "out must be a path, not NoneType")])
+                                      ({"out": None}, "out must be a path, not NoneType"),
+                                      ({"scheduler": ""}, "--scheduler '' names no scheduler")])
 def test_run_sweep_refuses_what_would_run_nothing_or_read_elsewhere(tmp_path, kw, words):
     """workers = 0 submitted no task and reported every run done, with no table."""
     args = {"out": tmp_path / "o.csv", "workers": 2, **kw}

@@ -152,3 +152,55 @@ def test_a_table_of_the_earlier_energy_created_is_not_resumed(tmp_path, no_runs)
         out, index=False)
     with pytest.raises(SpecError, match="its rows were written before energy_created counted the energy dissipated"):
         run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
+
+
+def _row(id_, **kw):
+    return {"id": id_, "error": "", "engine": "python", "scenario": "free_space", **kw}
+
+
+def test_a_csv_table_resumed_keeps_its_ids_as_text_and_its_true_false_columns(tmp_path):
+    """Read back with inferred types, a table whose ids all looked like numbers ('6712e7098')
+    lost them (a resume then refused the table as another sweep's), and a true/false column
+    blank so far (its one run failed) became floats, the resumed rows' True 1.0."""
+    import json
+    out = tmp_path / "t.csv"
+    pd.DataFrame([_row("67121164e7098249", passive=None, bounded=None, error="failed")]).to_csv(out, index=False)
+    parts = sweep.parts_folder(out)
+    parts.mkdir()
+    (parts / "0123456789abcdef.json").write_text(json.dumps(_row("0123456789abcdef", passive=True, bounded=False)))
+    table = sweep.load_results(out)
+    assert table["id"].tolist() == ["67121164e7098249", "0123456789abcdef"]
+    assert table["passive"].tolist() == [None, True] and table["bounded"].tolist() == [None, False]
+    # and so written again: as a table of the same rows written at once would be
+    table.to_csv(tmp_path / "again.csv", index=False)
+    pd.DataFrame([_row("67121164e7098249", passive=None, bounded=None, error="failed"),
+                  _row("0123456789abcdef", passive=True, bounded=False)]).to_csv(tmp_path / "once.csv", index=False)
+    assert (tmp_path / "again.csv").read_text() == (tmp_path / "once.csv").read_text()
+
+
+def test_what_is_no_row_file_in_the_parts_folder_is_passed_over(tmp_path):
+    """A FIFO named like a row hung the sweep for ever (its read waits for a writer); a folder
+    so named stopped it with 'Is a directory' (exit 1); a file of only an id was taken for a
+    run that had succeeded."""
+    import json
+    import os
+    import signal
+    out = tmp_path / "t.parquet"
+    parts = sweep.parts_folder(out)
+    parts.mkdir()
+    os.mkfifo(parts / "aaaaaaaaaaaaaaaa.json")
+    (parts / "bbbbbbbbbbbbbbbb.json").mkdir()
+    (parts / "cccccccccccccccc.json").write_text(json.dumps({"id": "cccccccccccccccc"}))
+    (parts / "dddddddddddddddd.json").write_text(json.dumps(_row("dddddddddddddddd", passive=True)))
+    def hung(signum, frame):
+        raise TimeoutError("reading the parts folder hung")
+    previous = signal.signal(signal.SIGALRM, hung)
+    signal.alarm(20)                      # a hang fails the test instead of the run
+    try:
+        bad = []
+        table = sweep.load_results(out, bad)
+    finally:
+        signal.alarm(0)
+        signal.signal(signal.SIGALRM, previous)
+    assert table["id"].tolist() == ["dddddddddddddddd"]
+    assert [p.name for p in bad] == ["cccccccccccccccc.json"]

@@ -181,6 +181,7 @@ def table_result(table: np.ndarray, path: str | os.PathLike) -> Result:
 
 
 MAX_TABLE_BYTES = 1 << 30         # a result CSV read whole: about 5 GiB of memory
+MAX_COLUMNS = 10_000              # of a result CSV: this project's have 23 to 40, an archive's one an output
 
 
 def checked_table(path: str | os.PathLike) -> np.ndarray:
@@ -202,6 +203,12 @@ def checked_table(path: str | os.PathLike) -> np.ndarray:
         # read whole, a CSV takes about five times its size in memory
         raise InputError(f"{path}: {size / 2**30:.1f} GiB; results are read whole, up to "
                          f"{MAX_TABLE_BYTES >> 30} GiB (millions of rows): record less often (--output-interval)")
+    columns = _header_columns(path)
+    if columns > MAX_COLUMNS:
+        # each costs a field of the array and a comparison or line of its own: 2·10⁶ columns
+        # of three rows (25 MB) took over 1.8 GB and minutes
+        raise InputError(f"{path}: more than {MAX_COLUMNS} columns in its header; a result has at most "
+                         f"{MAX_COLUMNS}")
     try:
         data = read_csv(str(path))
     except Exception as e:
@@ -217,6 +224,13 @@ def checked_table(path: str | os.PathLike) -> np.ndarray:
     if back.size:
         raise InputError(f"{path}: time goes backwards at row {back[0] + 2} ({t[back[0]]:g} s, then {t[back[0] + 1]:g} s)")
     return np.atleast_1d(data)
+
+
+def _header_columns(path) -> int:
+    """The columns of a CSV's header, as many as its first MiB holds."""
+    with open(path, "rb") as f:
+        head = f.readline(2**20)
+    return head.count(b",") + 1
 
 
 def _shape_problem(path) -> str | None:

@@ -163,13 +163,32 @@ def observed(meta: dict, names, last, summary: dict) -> dict:
         # over the recorded rows only: a coarser output interval sees fewer of the delays, and
         # the record says over how many rows its figures are
         rows = meta.get("rows")
+        shift = exchange_seconds(meta)
         meta["end_to_end_delay"] = {"varying": True, "over_rows": rows - 1 if isinstance(rows, int) else None, **{
-            "to_" + name.rsplit("_", 1)[1] + "_seconds": stats for name, stats in summary.items()}}
+            f"to_{way}_seconds": stats if not shift.get(way) else {k: v + shift[way] for k, v in stats.items()}
+            for way, stats in ((name.rsplit("_", 1)[1], stats) for name, stats in summary.items())}}
     packets = {name.split(".", 1)[1]: float(value) for name, value in zip(names, last if last is not None else ())
                if name.startswith("channel.") and name.split("_to_")[0][8:] in PACKET_COUNTS}
     if packets:
         meta["packets"] = packets
     return meta
+
+
+def exchange_seconds(meta: dict) -> dict:
+    """way ("slave", "master") -> what the connections add to the channel's delay column on
+    the way there [s]: their own delays and exchange latencies (under Gauss–Seidel a step
+    less on each connection run after its source), as :func:`end_to_end_delay` counts them.
+    Empty for metadata that does not say (a sidecar of another make)."""
+    h = meta.get("step")
+    try:
+        steps = {(c["from"].split(".")[0], c["to"].split(".")[0]): int(c["total_steps"])
+                 for c in meta.get("connections") or ()}
+        if not isinstance(h, float) or not math.isfinite(h):
+            return {}
+        return {"slave": (steps[("master", "channel")] + steps[("channel", "slave")]) * h,
+                "master": (steps[("slave", "channel")] + steps[("channel", "master")]) * h}
+    except (KeyError, TypeError, AttributeError, ValueError, OverflowError):
+        return {}
 
 
 def summary_of(names, data) -> dict:

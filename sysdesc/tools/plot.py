@@ -45,6 +45,7 @@ from ..description.system import effective_parameters, teleop_system
 from ..errors import InputError
 from ..files import as_path, atomic_files
 from ..run.results import Result, register_plotter, sidecar_path, table_result
+from ..run.scaffold import exchange_seconds
 from .compare import read_table
 
 SIDES = (("master", "-"), ("slave", "--"))
@@ -225,9 +226,9 @@ def _delay_label(meta: dict) -> str:
         return (f" — delay {used:g} s{asked} to the slave, {used_back:g} s{asked_back} to the master"
                 f"{_end_to_end_label(meta, used, used_back)}")
     if kind == "jitter":
-        return f" — delay {_both_ways(ch)}, jitter σ {_field(ch, 'jitter', 0.0):g} s"
+        return f" — delay {_both_ways(ch)}, jitter σ {_field(ch, 'jitter', 0.0):g} s{_exchange_label(meta)}"
     if kind == "profile":
-        return " — delay profile"
+        return f" — delay profile{_exchange_label(meta)}"
     if kind != "network":
         return ""
     parts = ["delays of a trace" if ch.get("trace") else "delay profile" if ch.get("profile")
@@ -252,7 +253,17 @@ def _delay_label(meta: dict) -> str:
         parts.append(f"a missing sample {'zeroed' if ch['missing'] == 'zero' else ch['missing']}")
     if ch.get("receiver") == "playout":
         parts.append(f"playout buffer {_field(ch, 'playout_delay', 0.0):g} s")
-    return " — network: " + ", ".join(parts)
+    return " — network: " + ", ".join(parts) + _exchange_label(meta)
+
+
+def _exchange_label(meta: dict) -> str:
+    """What the exchange takes off a varying delay end to end (Gauss–Seidel), when it does."""
+    shift = exchange_seconds(meta)
+    ways = [f"{-v:g} s less to the {way}" for way, v in shift.items() if v < 0]
+    if not ways:
+        return ""
+    algorithm = str(meta.get("algorithm", "")).replace("-", "–").title()
+    return f"; {algorithm}: {' and '.join(ways)} end to end"
 
 
 def _both_ways(ch: dict) -> str:
@@ -476,10 +487,12 @@ def _radius_error(a, r):
 
 
 def _delay(a, r):
-    # from the first step: at t0 no wave has been delivered, and the delay reads 0
+    # from the first step: at t0 no wave has been delivered, and the delay reads 0; the
+    # columns are the channel's count, to which the exchange adds its latencies end to end
+    shift = exchange_seconds(r.meta)
     _columns(a, r, "end-to-end delay of the wave delivered", "delay [s]",
-             [(f"to the {d}", style, r[f"channel.delay_to_{d}"]) for d, style in (("master", "-"), ("slave", "--"))
-              if f"channel.delay_to_{d}" in r], start=1)
+             [(f"to the {d}", style, r[f"channel.delay_to_{d}"] + shift.get(d, 0.0))
+              for d, style in (("master", "-"), ("slave", "--")) if f"channel.delay_to_{d}" in r], start=1)
 
 
 def _tank(a, r):

@@ -54,7 +54,7 @@ from ..description.scenarios import SCENARIOS
 from ..description.system import (COLUMNS, DEFAULT_STEP_SIZE, check_parameter_name, check_start_value,
                                   teleop_system)
 from ..errors import InputError, NotBatchable, ParameterError, SpecError
-from ..files import atomic_files, strict_json, writable_target
+from ..files import atomic_files, input_file, strict_json, writable_target
 
 ENGINES = ("fmu", "python", "batch")
 DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one Dask task)
@@ -78,6 +78,7 @@ IMPLIED = {"send_period": {"channel.network": 1},
            "receiver": {"channel.network": 1},
            "playout": {"channel.network": 1, "channel.receiver": 1}}                # playout
 MAX_RUNS = 100_000                  # runs in one sweep, and values in one range
+MAX_SPEC_BYTES = 16 * 2**20         # a specification's size: 10⁵ values take some 2 MB
 METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_theta", "peak_force",
            "channel_energy_min", "energy_created", "energy_dissipated", "passive", "bounded", "delay_used",
            "delay_back_used",
@@ -85,6 +86,8 @@ METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_th
 # what a run over the packet network and with drift compensation adds to its metrics
 NETWORK_COUNTS = ("lost", "late", "held")
 RESERVED = {"id", "error", "engine", "scenario", *METRICS}
+TEXT_COLUMNS = ("id", "error", "engine", "scenario")
+TRUTH_METRICS = ("passive", "bounded")         # True, False, or empty for a failed run
 SPEC_KEYS = {"scenario", "engine", "mode", "parameters", "set", "grid", "stop_time", "output_interval", "batch_size"}
 
 
@@ -135,8 +138,14 @@ def _is_number(x) -> bool:
 def _read_toml(path) -> dict:
     where = str(path)
     try:
+        input_file(path)
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            data = f.read(MAX_SPEC_BYTES + 1)
+        if len(data) > MAX_SPEC_BYTES:
+            raise SpecError(f"{where}: more than {MAX_SPEC_BYTES // 2**20} MiB, too long to be a specification")
+        return tomllib.loads(data.decode("utf-8"))
+    except InputError as e:
+        raise SpecError(str(e)) from None
     except FileNotFoundError:
         raise SpecError(f"no such file {where!r}") from None
     except (OSError, UnicodeDecodeError) as e:
@@ -161,9 +170,14 @@ def _aliases(spec, where) -> dict:
     if not isinstance(own, dict):
         raise SpecError(f"{where}: parameters must be a table ([parameters] with a name = targets line each)")
     for name, targets in own.items():
+        if name == "step":
+            raise SpecError(f"{where}: parameters.step: step is the communication step, not a name for parameters; "
+                            "choose another name")
         targets = [targets] if isinstance(targets, str) else targets
-        if not targets or not all(isinstance(t, str) and "." in t for t in targets):
-            raise SpecError(f"{where}: parameters.{name} must name COMPONENT.PARAMETER targets")
+        if (not isinstance(targets, list) or not targets
+                or not all(isinstance(t, str) and "." in t for t in targets)):
+            raise SpecError(f"{where}: parameters.{name} must name COMPONENT.PARAMETER targets "
+                            "(a string, or a list of them)")
         aliases[name] = list(targets)
     return aliases
 
@@ -214,7 +228,8 @@ def _check_targets(axes: dict, aliases: dict, fixed: dict, where) -> None:
 def _combinations(axes: dict, mode: str, where, aliases: dict) -> list:
     count = math.prod(len(v) for v in axes.values()) if mode == "grid" else max(len(v) for v in axes.values())
     if count > MAX_RUNS:
-        raise SpecError(f"{where}: {count:.3g} runs, more than the {MAX_RUNS} a sweep may hold; split it")
+        shown = f"{count}" if count < 10**15 else f"{count:.3g}"
+        raise SpecError(f"{where}: {shown} runs, more than the {MAX_RUNS} a sweep may hold; split it")
     if mode == "list":
         if len({len(v) for v in axes.values()}) != 1:
             raise SpecError(f"{where}: mode 'list' needs the same number of values for every name")
@@ -385,7 +400,8 @@ def _check_steps(spec: dict) -> None:
 def metrics(r) -> dict:
     """The metrics teleoperation papers report, from a result with the columns of docs/model.md §11.
 
-    With T the end-to-end delay the run had to the slave (T₁, the median of channel.delay_to_slave):
+    With T the end-to-end delay the run had to the slave (T₁, the median of channel.delay_to_slave,
+    less the steps a Gauss–Seidel exchange takes off):
     pos_rmse / pos_max: |p_slave(t) − p_master(t − T)| in the plane [m], RMS and maximum over
     t ≥ T; theta_rmse: the same for the orientation [rad]; force_rmse: RMS of
     |F_env(t) + F_op(t − T)| [N], the environment's force against the operator's, delayed;
@@ -401,6 +417,7 @@ def metrics(r) -> dict:
     """
     from ..run.engine import energy_created, energy_in_transit
     from ..run.results import Result
+    from ..run.scaffold import exchange_seconds
     if not isinstance(r, Result):
         raise InputError(f"metrics needs a Result (run_python, simulate, read_result), not {type(r).__name__}")
     missing = [c for c in COLUMNS if c not in r.names]
@@ -408,7 +425,10 @@ def metrics(r) -> dict:
         raise InputError(f"metrics needs a teleoperator's result; this one has no {missing[0]!r} "
                          f"(docs/model.md §11)")
     t = r["time"]
-    T, T2 = (_delay_used(r[f"channel.delay_to_{way}"]) for way in ("slave", "master"))
+    # the channel's count, and what the exchange adds end to end (a step less a connection
+    # under Gauss–Seidel; nothing under Jacobi)
+    shift = exchange_seconds(r.meta)
+    T, T2 = (max(0.0, _delay_used(r[f"channel.delay_to_{way}"]) + shift.get(way, 0.0)) for way in ("slave", "master"))
     late = t >= t[0] + T
     if not late.any():
         late = np.ones_like(t, dtype=bool)
@@ -582,6 +602,8 @@ def _read_parts(parts: Path) -> tuple[list, list]:
     empty, not a row): those runs are done again."""
     rows, bad = [], []
     for p in sorted(parts.glob("*.json")):
+        if not p.is_file():               # a folder, or a FIFO whose read would wait for ever: no row
+            continue
         try:
             row = json.loads(p.read_text())
             if not isinstance(row, dict) or row.get("id") != p.stem or not _row_fields_fit(row):
@@ -595,9 +617,12 @@ def _read_parts(parts: Path) -> tuple[list, list]:
 def _row_fields_fit(row: dict) -> bool:
     """Whether a row's fields are of the kinds a run writes (the text fields text, the
     metrics numbers, true/false or empty, the rest numbers): an edited row that is not
-    would stop the table from being written, every time."""
+    would stop the table from being written, every time. A row without its id, error and
+    engine is none a run wrote (one of only an id passed for a run with no error)."""
+    if not {"id", "error", "engine"} <= row.keys():
+        return False
     for key, value in row.items():
-        if key in ("id", "error", "engine", "scenario"):
+        if key in TEXT_COLUMNS:
             if not isinstance(value, str):
                 return False
         elif value is not None and not (isinstance(value, (int, float)) and -2**63 <= value < 2**63 or
@@ -654,8 +679,17 @@ def _read_table(out: Path, advice: str):
     file without the column 'id' is no sweep's, even with no rows: it is not replaced)."""
     import pandas as pd
     try:
-        table = pd.read_parquet(out) if out.suffix != ".csv" else pd.read_csv(out, keep_default_na=False,
-                                                                              na_values=[""])
+        if out.suffix != ".csv":
+            table = pd.read_parquet(out)
+        else:
+            # the text and true/false columns as written: inferred, ids of digits and an 'e' were
+            # numbers, and true/false columns blank so far (a failed run) floats, 1.0 after a resume
+            table = pd.read_csv(out, keep_default_na=False, na_values=[""],
+                                dtype={c: str for c in (*TEXT_COLUMNS, *TRUTH_METRICS)})
+            for c in TRUTH_METRICS:
+                if c in table:
+                    table[c] = table[c].map({"True": True, "False": False}).astype(object)
+                    table[c] = table[c].where(table[c].notna(), None)
     except Exception as e:
         raise SpecError(f"{out}: not a table of results ({type(e).__name__}){advice}") from None
     if "id" not in table:
@@ -742,6 +776,8 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
         raise SpecError(f"workers must be a positive whole number, not {workers!r}")
     workers = int(workers)
+    if scheduler is not None and not (isinstance(scheduler, str) and scheduler.strip()):
+        raise SpecError(f"--scheduler {scheduler!r} names no scheduler (leave it out for a LocalCluster)")
     if not isinstance(out, (str, os.PathLike)):
         raise SpecError(f"out must be a path, not {type(out).__name__}")
     spec = load_spec(spec_path)
@@ -767,7 +803,8 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
                 _run_on_dask(tasks, len(todo), parts, scheduler, workers, progress)
             table = _finish_table(spec, out)
             for p in parts.glob("*.json"):
-                p.unlink()
+                if not p.is_dir():        # read as no row (_read_parts), and no row's to remove
+                    p.unlink()
     finally:
         # the finished runs stay for the next attempt to resume from; an empty folder goes
         if not any(parts.iterdir()):
