@@ -210,7 +210,8 @@ def _add_run(run):
                      help="the FMUs to run, as `teleop build --out DIR` writes them (default: the cache, "
                           "built on first use)")
     run.add_argument("--max-steps", type=_whole, default=None, metavar="N",
-                     help=f"refuse a run of more communication steps than N (default {MAX_STEPS:.0e})")
+                     help=f"refuse a run of more communication steps than N, or of more RK4 substeps on a side "
+                          f"(default {MAX_STEPS:.0e})")
 
 
 def _add_sweep(sub):

@@ -83,28 +83,45 @@ def test_physics_and_fmus_never_import_sysdesc():
             assert not any(t.startswith("sysdesc") for t in imports(module, path)), module
 
 
-def test_no_import_cycle():
-    graph = {m: {t for t in imports(m, p) if t != "sysdesc"} for m, p in ALL.items()}
+def cycle(graph: dict) -> list | None:
+    """An import cycle of ``graph`` (module -> the modules it imports), as a trail, or None."""
     state = {}
 
     def visit(m, trail):
         if state.get(m) == "done":
-            return
-        assert state.get(m) != "open", "import cycle: " + " -> ".join(trail + [m])
+            return None
+        if state.get(m) == "open":
+            return trail + [m]
         state[m] = "open"
-        for t in graph[m]:
-            visit(t, trail + [m])
+        for t in sorted(graph.get(m, ())):
+            found = visit(t, trail + [m])
+            if found:
+                return found
         state[m] = "done"
+        return None
 
-    for m in graph:
-        visit(m, [])
+    for m in sorted(graph):
+        found = visit(m, [])
+        if found:
+            return found
+    return None
+
+
+def test_no_import_cycle():
+    graph = {m: {t for t in imports(m, p) if t != "sysdesc"} for m, p in ALL.items()}
+    found = cycle(graph)
+    assert found is None, "import cycle: " + " -> ".join(found)
 
 
 def test_a_cycle_is_found_when_there_is_one(tmp_path):
-    """The reader of imports sees a relative import of a sibling (the check can fail)."""
+    """The check can fail: the reader of imports sees a relative import of a sibling, and the
+    search finds a cycle three modules long, and none in the same graph without its last edge."""
     p = tmp_path / "mod.py"
     p.write_text("from .engine import run_python\nfrom ..errors import InputError\n")
     assert imports("sysdesc.run.mod", p) >= {"sysdesc.run.engine", "sysdesc.errors"}
+    graph = {"a": {"b"}, "b": {"c"}, "c": {"a"}, "d": {"a"}}
+    assert cycle(graph) == ["a", "b", "c", "a"]
+    assert cycle({**graph, "c": set()}) is None
 
 
 def long_functions():

@@ -144,6 +144,7 @@ def test_fmpy_and_libcosim_run_an_archive_with_a_delay_each_way(fmus, tmp_path):
     ref = sysdesc.run_python("obstacle", stop_time=1.0, start_values=ASYM)
     got = simulate_ssp(path, stop_time=1.0, step_size=H, parameter_set=read_ssv(path, resource="resources/parameters.ssv"))
     m = min(len(got), len(ref["time"]) - 1)
+    assert m == len(ref["time"]) - 1          # every step compared: fmpy gave a row for each
     for column in COLUMNS[1:]:
         np.testing.assert_allclose(got[column][:m], ref[column][1:m + 1], rtol=0, atol=1e-9, err_msg=column)
     pytest.importorskip("libcosimpy")

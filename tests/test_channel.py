@@ -86,11 +86,11 @@ def test_profile_interpolates_and_holds():
     p = ProfileDelay((1.0, 2.0), (0.1, 0.3))
     assert p(0.0) == 0.1 and p(1.5) == pytest.approx(0.2) and p(9.0) == 0.3
     assert p.max_rate() == pytest.approx(0.2)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="times of a delay profile must increase strictly"):
         ProfileDelay((0.0, 0.0), (0.1, 0.2))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="delays of a delay profile must be non-negative"):
         ProfileDelay((0.0, 1.0), (0.1, -0.2))
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="delay must be finite and non-negative, not nan"):
         ConstantDelay(float("nan"))
 
 

@@ -64,13 +64,12 @@ def test_no_traceback_from_the_console(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
-def test_failed_run_leaves_nothing(tmp_path, monkeypatch, capsys):
+def test_failed_run_leaves_nothing(tmp_path, monkeypatch, capsys, fmus):
     """A run that fails after it started (here: a result that cannot be renamed into place)
     exits 1 and leaves neither the result nor a temporary file behind."""
     import sysdesc.files as results
-    from fmus.build import build_fmus, fmu_dir
-
-    build_fmus(fmu_dir())                   # the FMUs are there: the failure is the result's
+    # the session's FMUs, built before: the failure is the result's (and HOME's cache untouched)
+    monkeypatch.setenv("TELEOP_FMU_CACHE", str(fmus["MasterSide"].parent))
 
     def broken(src, dst):
         raise OSError("disk full")

@@ -162,7 +162,7 @@ def test_model_description_ranges_match_the_dataclass_metadata(fmus):
                 low = float(real.get(key))
                 assert low > meta[key] and math.nextafter(low, -math.inf) == meta[key], (fmu, name)
                 P.parameter(fmu, name).check(low)
-                with pytest.raises(ValueError):
+                with pytest.raises(ValueError, match=f"{name} = .* is out of range"):
                     P.parameter(fmu, name).check(meta[key])
             else:
                 assert float(real.get(key)) == meta[key], (fmu, name, key)
@@ -376,12 +376,14 @@ def test_time_is_checked_against_the_steps_taken(make):
 
 @pytest.mark.parametrize("h", [1e6, 1e4])
 def test_a_huge_first_step_is_refused_at_once(make, h):
+    """Refused before any substep (10⁹ of them would run for hours): the state is the start's."""
     inst = make("MasterSide")
-    inst.init()
-    t = time.perf_counter()
+    inst.init(operator_model=1)
+    state = [inst.vr[n] for n in ("q1", "q2", "q3", "qd1", "mass_x")]
+    before = inst.fmu.getReal(state)
     _refused(inst.fmu.doStep, 0.0, h)
-    assert time.perf_counter() - t < 1.0
     assert "substeps" in inst.errors[0]
+    assert inst.fmu.getReal(state) == before
 
 
 @pytest.mark.parametrize("fmu,name", [("Channel", "s_in_master_x"), ("Channel", "s_in_slave_theta"),
@@ -466,11 +468,13 @@ for i in range(3):
 
 
 @pytest.mark.slow
-def test_failed_runs_then_good_runs_in_one_process_do_not_crash():
+def test_failed_runs_then_good_runs_in_one_process_do_not_crash(fmus):
     """Issue 10 (1): failing runs in one process used to end in a segfault (exit 139)."""
+    import os
+    env = {**os.environ, "TELEOP_FMU_CACHE": str(fmus["MasterSide"].parent)}      # not HOME's cache
     for _ in range(3):
         proc = subprocess.run([sys.executable, "-c", FAILING_THEN_GOOD], cwd=ROOT, capture_output=True, text=True,
-                              timeout=120)
+                              timeout=120, env=env)
         assert proc.returncode == 0, proc.stderr[-2000:]
         assert proc.stderr.count("failed in exitInitializationMode: ") == 6, proc.stderr[-2000:]
         assert proc.stderr.count("needs 0 < tank_gate < tank_max, not 2.0 and 1.0") == 6     # the FMU's own reason

@@ -42,6 +42,8 @@ def test_model_structure_declares_no_feedthrough(fmus, name):
     text = zipfile.ZipFile(fmus[name]).read("modelDescription.xml").decode()
     assert text.count('dependencies=""') == len(outputs)
     assert md.coSimulation.canGetAndSetFMUstate and md.coSimulation.canSerializeFMUstate
+    # the step is fixed by the first doStep (README: FMUs), and the flag says so
+    assert md.coSimulation.canHandleVariableCommunicationStepSize is False
     units = {u.name for u in md.unitDefinitions}
     assert all(v.unit in units for v in md.modelVariables if v.unit)
 

@@ -9,6 +9,7 @@ errors for the sample sizes used.
 import json
 import math
 import random
+import re
 
 import pytest
 
@@ -452,13 +453,18 @@ def test_a_trace_refuses_a_delay_it_replaces(tmp_path):
 
 
 def test_bad_model_arguments_raise():
-    for make in (lambda: BernoulliLoss(1.2), lambda: GilbertElliottLoss(0.1, 0.1, -0.2, 0.5),
-                 lambda: GilbertElliottLoss(1.5), lambda: AR1Jitter(ConstantDelay(0.1), -0.01),
-                 lambda: AR1Jitter(ConstantDelay(0.1), 0.01, 0.1, 0.0), lambda: ExponentialJitter(None, -1.0),
-                 lambda: NetworkLine(h=0.0), lambda: NetworkLine(receiver="fifo"),
-                 lambda: NetworkLine(send_period=0), lambda: NetworkLine(missing=None),
-                 lambda: make_network_line(NetworkConfig(), H, direction=2)):
-        with pytest.raises(ValueError):
+    for make, words in ((lambda: BernoulliLoss(1.2), "loss_probability = 1.2"),
+                        (lambda: GilbertElliottLoss(0.1, 0.1, -0.2, 0.5), "loss_good = -0.2"),
+                        (lambda: GilbertElliottLoss(1.5), "p_good_bad = 1.5"),
+                        (lambda: AR1Jitter(ConstantDelay(0.1), -0.01), "jitter_std = -0.01"),
+                        (lambda: AR1Jitter(ConstantDelay(0.1), 0.01, 0.1, 0.0), "period = 0.0"),
+                        (lambda: ExponentialJitter(None, -1.0), "jitter_mean = -1.0"),
+                        (lambda: NetworkLine(h=0.0), "step h = 0.0"),
+                        (lambda: NetworkLine(receiver="fifo"), "receiver = 'fifo' is not one of"),
+                        (lambda: NetworkLine(send_period=0), "send_period = 0"),
+                        (lambda: NetworkLine(missing=None), "missing = None is not one of"),
+                        (lambda: make_network_line(NetworkConfig(), H, direction=2), "direction = 2")):
+        with pytest.raises(ValueError, match=re.escape(words)):
             make()
 
 

@@ -98,6 +98,31 @@ def test_ctrl_c_on_a_sweep_is_one_line_and_it_resumes(tmp_path):
     assert done.returncode == 0 and f"{40 - kept} ran" in done.stdout, done.stderr
 
 
+@pytest.mark.slow
+def test_a_sigterm_to_a_sweeps_process_group_leaves_no_temporary_folder(tmp_path, fmus):
+    """systemd, a CI's cancel and `kill -- -PGID` signal every process of the group: the
+    workers died to SIGTERM's default action inside their runs, and each run in flight left
+    its folder (some 3 MB on the FMU engine) in the temporary folder for good. The runs'
+    folders are in the cluster's scratch space now, which the sweep removes with it."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    (tmp_path / "s.toml").write_text('scenario = "obstacle"\nengine = "fmu"\nstop_time = 2.0\n'
+                                     '[grid]\ndelay = {start = 0.0, stop = 0.5, num = 20}\n')
+    env = {**os.environ, "TMPDIR": str(tmp), "TELEOP_FMU_CACHE": str(fmus["MasterSide"].parent)}
+    proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "sweep", "s.toml", "--workers", "2", "--out",
+                             "r.parquet"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True, start_new_session=True)
+    parts = tmp_path / "r.parquet.parts"
+    start = time.monotonic()
+    while not list(parts.glob("*.json")) and proc.poll() is None and time.monotonic() - start < 120:
+        time.sleep(0.1)
+    os.killpg(proc.pid, signal.SIGTERM)
+    out, err = proc.communicate(timeout=120)
+    assert proc.returncode == 143, err
+    assert 0 < len(list(parts.glob("*.json"))) < 20
+    assert list(tmp.iterdir()) == []
+
+
 # interrupting `teleop` while it imports numpy and fmpy: what the import of the library
 # raises when a Ctrl-C arrives in it (deterministic, unlike a signal's timing)
 INTERRUPTED_IMPORT = """

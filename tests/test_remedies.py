@@ -205,9 +205,10 @@ def test_a_draining_tank_never_goes_negative_and_its_balance_is_the_integrators(
 
 def test_the_compensation_settings_are_checked():
     for bad in (dict(alpha=1.5), dict(gain=-1.0), dict(tank0=2.0), dict(tank_gate=0.0), dict(drift_time=math.nan)):
-        with pytest.raises(ValueError):
+        name = next(iter(bad))
+        with pytest.raises(ValueError, match=f"^drift compensation .*{name}"):
             DriftCompensation(enabled=True, **bad)
-    with pytest.raises(ValueError):
+    with pytest.raises(ValueError, match="it needs coupling 'wave'"):
         Side("slave", compensation=True, coupling="power")
 
 

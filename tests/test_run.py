@@ -115,3 +115,35 @@ def test_a_system_built_in_python_gets_the_archives_rule_for_columns(fmus, name,
         sysdesc.simulate(system, stop_time=0.01)
     with pytest.raises(sysdesc.InputError, match="'master.ee_x' appears twice"):
         RunScaffold(["time", "master.ee_x", "master.ee_x"], step_size=1e-3, stop_time=0.01)
+
+
+def test_the_limit_on_steps_bounds_the_substeps_too(fmus):
+    """10 steps of 1 ms with RK4 substeps of at most 10 µs are 10 × 100 = 1000 substeps a
+    side: each step is allowed (10⁶ substeps), so max_internal_step = 1e-9 ran 10 steps in
+    3 minutes and 6 s in hours. With the limit at 999 every engine refuses the run before it
+    starts, with the same line; at 1000 each runs it."""
+    start = {"master.max_internal_step": 1e-5}
+    runs = {
+        "python": lambda limit: sysdesc.run_python("free_space", stop_time=0.01, start_values=start,
+                                                   max_steps=limit),
+        "fmu": lambda limit: sysdesc.simulate(sysdesc.teleop_system("free_space", fmus), stop_time=0.01,
+                                              start_values=start, max_steps=limit),
+        "batch": lambda limit: sysdesc.run_batch("free_space", [start], stop_time=0.01, max_steps=limit)[0],
+    }
+    for name, run in runs.items():
+        with pytest.raises(sysdesc.InputError) as e:
+            run(999)
+        assert str(e.value) == ("10 steps of 100 RK4 substeps each: 1e+03 substeps, more than the limit of 999 "
+                                "(raise it with max_steps, or --max-steps; or raise max_internal_step)"), name
+        assert run(1000).meta["steps"] == 10, name
+
+
+def test_rows_kept_in_memory_are_bounded_before_the_run():
+    """2 GiB of rows at most without out=: free_space's 24 columns (time and docs/model.md
+    §11's 23) of 8 bytes are 192 bytes a row, so 12 000 s at 1 ms (12 000 002 rows as the
+    scaffold counts them, 2.15 GiB) is refused before its first step, and so are two batched
+    cases of 6000 s (6 000 001 rows each, 2.15 GiB together) though each alone would fit."""
+    with pytest.raises(sysdesc.InputError, match=r"^1\.2e\+07 rows of 24 columns would take 2\.1 GiB of memory"):
+        sysdesc.run_python("free_space", stop_time=12000.0)
+    with pytest.raises(sysdesc.InputError, match="^2 cases of 6000001 rows would not fit in memory"):
+        sysdesc.run_batch("free_space", [{}, {}], stop_time=6000.0)

@@ -48,6 +48,7 @@ def test_fmpy_simulate_ssp_agrees(archives, name):
                        parameter_set=read_ssv(ssp, resource="resources/parameters.ssv"))
     ref = run_python(name)
     m = min(len(got), len(ref["time"]) - 1)
+    assert m == len(ref["time"]) - 1          # every step compared: fmpy gave a row for each
     for column in COLUMNS[1:]:
         np.testing.assert_allclose(got[column][:m], ref[column][1:m + 1], rtol=0, atol=1e-9, err_msg=column)
 

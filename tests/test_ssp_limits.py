@@ -158,12 +158,19 @@ def test_sixteen_components_run_and_seventeen_are_refused(obstacle_ssp, tmp_path
     assert f"{bad}: SystemStructure.ssd: 17 components; a system may have at most 16" in err, err
 
 
-def test_ten_thousand_components_are_refused_at_once(obstacle_ssp, tmp_path, capsys, scratch):
-    import time
+def test_ten_thousand_components_are_refused_at_once(obstacle_ssp, tmp_path, capsys, scratch, monkeypatch):
+    """Refused as the ssd is read, before any FMU is unpacked or loaded."""
+    import sysdesc.description.ssp as ssp
     p = rewrite(obstacle_ssp, tmp_path / "many.ssp", edit=extra_components(10_000))
-    t = time.perf_counter()
+    real = ssp.zipfile.ZipFile.extract
+
+    def extract(self, member, *args, **kwargs):
+        name = getattr(member, "filename", member)
+        assert not name.endswith(".fmu"), f"{name} was unpacked"
+        return real(self, member, *args, **kwargs)
+    monkeypatch.setattr(ssp.zipfile.ZipFile, "extract", extract)
     err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
-    assert "10003 components" in err and time.perf_counter() - t < 10, err
+    assert "10003 components" in err, err
 
 
 def many_connections(n):
@@ -315,15 +322,9 @@ def test_a_profile_at_the_row_bound_round_trips(fmus, tmp_path):
     """The channel's longest delay profile (the row bound of another check) fits in what
     the reader parses."""
     from sysdesc import ChannelConfig, teleop_system
-    try:
-        from channel.delay import MAX_TABLE_ROWS as rows
-    except ImportError:
-        rows = 200_000
+    rows = 200_000                        # the README's bound on a profile's rows
     profile = tuple(((i + 1) * 1.2345678901234567e-05, 0.12345678901234567 + i * 1e-17) for i in range(rows))
-    try:
-        system = teleop_system("obstacle", fmus, ChannelConfig(profile=profile))
-    except (ValueError, sysdesc.InputError):
-        pytest.skip("the channel refuses this many rows")
+    system = teleop_system("obstacle", fmus, ChannelConfig(profile=profile))
     p = write_ssp(system, tmp_path / "p.ssp")
     with Package(p) as pkg:
         assert pkg.system.component("channel").parameters["delay_profile"]

@@ -143,6 +143,21 @@ def test_metrics_on_known_answers():
     assert not metrics(synthetic(nan=True))["bounded"]
 
 
+def test_the_delay_used_is_the_median_of_the_delays_delivered():
+    """Under a varying delay T is the median of the delays the waves arrived with, rows of 0
+    (before the first arrived) left out: 0.1 s on 120 rows and 0.4 s on 60 is 0.1 s (their
+    mean, 0.2 s, is not a delay any wave had); back to the master, 0.3 s on 100 rows and
+    0.05 s on 101 is 0.05 s."""
+    r = synthetic(T=0.1)
+    delays = np.zeros(len(r["time"]))
+    delays[1:121], delays[121:181] = 0.1, 0.4
+    r.data[:, r.names.index("channel.delay_to_slave")] = delays
+    back = np.where(np.arange(len(delays)) < 100, 0.3, 0.05)
+    r.data[:, r.names.index("channel.delay_to_master")] = back
+    m = metrics(r)
+    assert m["delay_used"] == 0.1 and m["delay_back_used"] == 0.05
+
+
 def test_energy_dissipated_without_its_source_is_energy_created():
     """The metric left out the dissipated energy: 2 J dissipated with nothing stored, in
     transit or worked read as 0 J created and passive. Created: 0 + 0 + 2 − 0 = 2 J, beyond

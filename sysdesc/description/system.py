@@ -471,16 +471,22 @@ def check_parameter_name(system: System, key: str):
     return comp_name, param, v, model
 
 
-def check_step(system: System, h: float) -> None:
+def check_step(system: System, h: float) -> list[tuple[int, int]]:
     """Refuse before a run a communication step h [s] that a side of this project cannot take
     (more RK4 substeps than ``master_slave.side.substeps_of`` allows): its FMU refuses it only
     at the first doStep, as a failed run.
+
+    Returns
+    -------
+    list of (int, int)
+        Each side's step multiple and RK4 substeps a step of its own.
 
     Raises
     ------
     InputError
         The substeps' reason, as the in-process engine gives it.
     """
+    out = []
     for comp in system.components:
         try:
             model = _parameters_of(comp)[1]
@@ -491,9 +497,10 @@ def check_step(system: System, h: float) -> None:
             if not (isinstance(largest, float) and largest > 0.0):
                 continue                  # not a step at all: the parameter's own check says so
             try:
-                substeps_of(h * comp.step_multiple, largest)
+                out.append((comp.step_multiple, substeps_of(h * comp.step_multiple, largest)))
             except ValueError as e:
                 raise InputError(str(e)) from None
+    return out
 
 
 def check_start_value(system: System, key: str, value: object) -> tuple[str, str, object]:

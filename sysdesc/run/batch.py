@@ -58,7 +58,7 @@ from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, S
                                   effective_parameters, feature_columns, remedies_of, teleop_system)
 from ..errors import InputError, NotBatchable, ParameterError, RunFailure
 from .results import Result
-from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, observed,
+from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, check_substeps, observed,
                        recording_stride, run_record, steps_within, summary_of, versions)
 
 ENGINE = "batch"
@@ -923,6 +923,9 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     rows = len(range(0, n + 1, every)) + (n % every != 0)
     _check_memory(len(cases), rows, len(cases) * len(COLUMNS))         # before building anything
     physics = [_case_at(i, cases, scenario, h, features) for i in range(len(cases))]
+    for i, p in enumerate(physics):
+        for side in (p.master, p.slave):
+            _named(i, len(cases), check_substeps, n, side.substeps, max_steps)
     _check_memory(len(cases), rows, sum(len(_columns(p)) for p in physics))
     groups = {}
     for i, p in enumerate(physics):
@@ -938,12 +941,17 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
 
 def _case_at(i: int, cases: list, scenario, h: float, features: dict) -> CasePhysics:
     """case_physics of case i; a refusal of one of several names the case."""
+    return _named(i, len(cases), case_physics, scenario, cases[i], h, **features)
+
+
+def _named(i: int, count: int, fn, *args, **kwargs):
+    """``fn(*args, **kwargs)``; its refusal, for case i of ``count`` > 1, naming the case."""
     try:
-        return case_physics(scenario, cases[i], h, **features)
-    except ParameterError as e:
-        if len(cases) == 1:
+        return fn(*args, **kwargs)
+    except InputError as e:
+        if count == 1:
             raise
-        raise type(e)(f"case {i} of {len(cases)}: {e}") from None
+        raise type(e)(f"case {i} of {count}: {e}") from None
 
 
 def _cases(cases) -> list[dict]:

@@ -28,7 +28,7 @@ from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, S
                                   effective_parameters, feature_columns, remedies_of, teleop_system)
 from ..errors import InputError, RunFailure
 from .results import Result
-from .scaffold import MAX_STEPS, RunScaffold, run_record
+from .scaffold import MAX_STEPS, RunScaffold, check_substeps, run_record
 
 ENGINE = "python"
 ALGORITHMS = ("jacobi", "gauss-seidel")
@@ -146,6 +146,8 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
             master, line, slave = build_physics(system, run.h)
         except ValueError as err:        # what the physics refuses of this step (its substeps)
             raise InputError(str(err)) from None
+        for side in (master, slave):
+            check_substeps(run.n, side.substeps, run.max_steps)
         meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm=algorithm, h=run.h)}
         try:
             _loop(run, master, line, slave, algorithm == "gauss-seidel", remedies)

@@ -41,7 +41,7 @@ from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, 
 from ..files import strict_json
 from .results import Result
 from .engine import ALGORITHMS
-from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, run_record
+from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_substeps, run_record
 
 ENGINE = "fmu"
 MAX_DELAY_STEPS = 10 ** 7   # values the transport delays hold, all connections together (~0.3 GB)
@@ -524,7 +524,8 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         with DeferredSignals() as signals, RunScaffold(
                 names, step_size=step_size, start_time=system.start_time, stop_time=stop,
                 output_interval=output_interval, progress=progress, out=out, max_steps=max_steps) as run:
-            check_step(system, run.h)
+            for multiple, substeps in check_step(system, run.h):
+                check_substeps(-(-run.n // multiple), substeps, run.max_steps)
             instances, digests = _load(system, work, extract_cache, logs)
             links, columns, exchanged = _wire(system, instances, run.h, run.n)
             _initialize(instances, run.t0, exchanged, logs)

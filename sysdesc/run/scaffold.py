@@ -85,6 +85,22 @@ def steps_within(t0: float, stop: float, h: float, max_steps) -> int:
     return n
 
 
+def check_substeps(steps: int, substeps: int, max_steps: int) -> None:
+    """Refuse a side's ``steps`` communication steps of ``substeps`` RK4 substeps each when
+    together they are more than ``max_steps``: the limit on a run's steps bounds its work
+    too (10⁶ substeps a step, each allowed, ran 10 steps in 3 minutes: hours at 6 s).
+
+    Raises
+    ------
+    InputError
+        Naming the count and the limit.
+    """
+    if steps * substeps > max_steps:
+        raise InputError(f"{steps} steps of {substeps} RK4 substeps each: {steps * substeps:.3g} substeps, more "
+                         f"than the limit of {max_steps:.3g} (raise it with max_steps, or --max-steps; or raise "
+                         "max_internal_step)")
+
+
 def recording_stride(output_interval: float | None, h: float) -> int:
     """Steps between recorded rows: ``output_interval`` [s] in whole steps of h [s] (every
     step when None).
@@ -347,6 +363,7 @@ class RunScaffold:
         if stop < self.t0:
             raise InputError(f"stop time {stop:g} s is before the start time {self.t0:g} s")
         self.n = steps_within(self.t0, stop, self.h, max_steps)
+        self.max_steps = max_steps
         far = max(abs(self.t0), abs(stop))
         if math.ulp(far) > TIME_RESOLUTION * self.h:
             # t_k = t0 + k·h must tell the steps apart: a double holds 1e16 s only to 2 s

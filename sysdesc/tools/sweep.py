@@ -991,8 +991,13 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
         by_future = {}
         done = as_completed()
 
+        # on a LocalCluster of the sweep's own, the runs' temporary folders in its scratch
+        # space: a SIGTERM to the process group ends the workers before they remove theirs
+        scratch = getattr(cluster, "teleop_scratch", None)
+
         def submit(task):
-            fut = client.submit(task[0], task[1], pure=False)
+            fut = (client.submit(task[0], task[1], pure=False) if scratch is None
+                   else client.submit(_with_temporary_folder, scratch, *task, pure=False))
             by_future[fut] = task
             done.add(fut)
 
@@ -1020,10 +1025,20 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
         raise
     finally:
         bar.close()
-        client.close()
-        if cluster is not None:
-            cluster.close()
-            shutil.rmtree(cluster.teleop_scratch, ignore_errors=True)
+        # a second Ctrl-C while the cluster closes left its scratch space, and Dask's exit
+        # handler printed its traceback: the sweep is ending already, so it waits for the close
+        import threading
+        with _signals_held(threading.current_thread() is threading.main_thread()):
+            client.close()
+            if cluster is not None:
+                cluster.close()
+                shutil.rmtree(cluster.teleop_scratch, ignore_errors=True)
+
+
+def _with_temporary_folder(folder: str, fn, arg):
+    """``fn(arg)`` in a worker, its temporary files (``tempfile``'s) made in ``folder``."""
+    tempfile.tempdir = folder
+    return fn(arg)
 
 
 def _cases_of(task) -> list:
