@@ -37,7 +37,8 @@ def maps(table, metric: str, out: Path) -> Path:
               title=f"{RECEIVERS[r]}, {COMPENSATION[c]}")
         for i in range(grid.shape[0]):
             for j in range(grid.shape[1]):
-                a.text(j, i, f"{grid.values[i, j]:.2g}", ha="center", va="center", fontsize=8,
+                # three digits: at two, force_rmse's 4.512–4.550 N read 4.5 and 4.6
+                a.text(j, i, f"{grid.values[i, j]:.3g}", ha="center", va="center", fontsize=8,
                        color="white" if (im.norm(grid.values[i, j]) < 0.6) else "black")
     fig.colorbar(im, ax=axes, label=f"{metric} [{UNITS.get(metric, '')}]")
     fig.suptitle(f"{DESCRIPTIONS.get(metric, metric)} — free_space, 10 s, averaged wave sampling")
@@ -53,9 +54,16 @@ def main():
     ap.add_argument("folder")
     ap.add_argument("--prefix", default="network_study")
     args = ap.parse_args()
-    table = sysdesc.tools.sweep.load_results(args.results)
-    if "drift" not in table:
-        ap.error(f"{args.results}: no sweep results with a drift column here (run examples/network_study.py first)")
+    if not Path(args.results).is_file():
+        ap.error(f"no such file {args.results!r} (run `teleop sweep examples/network_study.toml --out FILE` first)")
+    try:
+        table = sysdesc.tools.sweep.load_results(args.results, advice="")
+    except sysdesc.TeleopError as e:
+        ap.error(str(e))
+    missing = [c for c in ("drift", "jitter", "loss", "receiver", "compensation") if c not in table]
+    if missing:
+        ap.error(f"{args.results}: not the network study's table (no column {missing[0]!r}; "
+                 "it is `teleop sweep examples/network_study.toml`'s)")
     for metric in ("drift", "pos_rmse", "force_rmse"):
         print("wrote", maps(table, metric, Path(args.folder) / f"{args.prefix}_{metric}.png"))
 

@@ -20,14 +20,14 @@ from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 from libcosimpy.CosimObserver import CosimObserver
 
-from sysdesc import Package
+from sysdesc import Package, TeleopError
 
 
 def samples(observer, index, vr, n):
     """Steps 0 … n of one variable. libcosimpy drops a sample whenever the ones asked for
     include step 0 (it counts the step number 0 as an empty slot), so step 0 is read alone."""
     _, first, head = observer.time_series_real_samples(index, vr, from_step=0, sample_count=2)
-    _, steps, rest = observer.time_series_real_samples(index, vr, from_step=1, sample_count=n) if n else ([], [], [])
+    _, steps, rest = observer.time_series_real_samples(index, vr, from_step=1, sample_count=n)
     steps, values = [first[0]] + list(steps), [head[0]] + list(rest)
     if steps != list(range(n + 1)):
         raise RuntimeError(f"libcosim returned steps {steps[0]} … {steps[-1]}, not 0 … {n}")
@@ -40,9 +40,11 @@ def run(archive, step=None, stop_time=None):
     array with ``time`` and the archive's result columns."""
     with Package(archive) as pkg:                  # the columns, step and stop teleop run uses
         columns, start = dict(pkg.system.outputs), pkg.system.start_time
-        h = step or pkg.step or 1e-3
+        h = step if step is not None else pkg.step or 1e-3
         stop = pkg.system.stop_time if stop_time is None else stop_time
-    n = max(0, math.ceil((stop - start) / h - 1e-9))
+    n = math.ceil((stop - start) / h - 1e-9)
+    if n < 1:                         # libcosim keeps no sample before its first step
+        raise TeleopError(f"--stop-time {stop:g} s: libcosim needs at least one step after the start, {start:g} s")
     log_output_level(CosimLogLevel.WARNING)
     # libcosim counts time in nanoseconds, and needs the step given
     execution = CosimExecution.from_ssp_file(ssp_path=str(archive), step_size=round(h * 1e9))
@@ -73,8 +75,15 @@ def main(argv=None):
     parser.add_argument("--step", type=float, help="communication step [s] (default: the archive's)")
     parser.add_argument("--stop-time", type=float, help="[s] (default: the archive's)")
     args = parser.parse_args(argv)
+    if args.step is not None and not (math.isfinite(args.step) and args.step > 0):
+        parser.error(f"--step must be a positive number of seconds, not {args.step!r}")
+    if args.stop_time is not None and not math.isfinite(args.stop_time):
+        parser.error(f"--stop-time must be a finite number of seconds, not {args.stop_time!r}")
     out = args.out or Path(f"{args.archive.stem}_libcosim.csv")
-    result = run(args.archive, args.step, args.stop_time)
+    try:
+        result = run(args.archive, args.step, args.stop_time)
+    except TeleopError as e:
+        parser.error(str(e))
     write_csv(str(out), result)
     print(f"{args.archive}: {result['time'][-1]:g} s in libcosim; wrote {out} ({len(result)} rows)")
     return 0

@@ -444,6 +444,28 @@ def test_sweep_plot_refuses_a_run_result_and_the_same_axis_twice(tmp_path, capsy
     assert "a heat map needs two different parameters" in capsys.readouterr().err
 
 
+def test_heat_map_ticks_tell_values_apart_titles_fit_and_network_names_have_units(tmp_path):
+    """Ticks of log-spaced values were printed to six digits ('59.9484'), values that differ
+    in the fifth digit would share a label at three; a network study's [set] made a title line
+    that ran off both edges; jitter_std and the other built-in network names had no unit."""
+    import json
+    import pandas as pd
+    from sysdesc.tools.sweep import _tick_labels, heat_map
+    assert _tick_labels([1.0, 35.93813663804626, 59.94842503189409], "b", pd.DataFrame()) == ["1", "35.9", "59.9"]
+    assert _tick_labels([1.0, 1.0001, 1.0002], "b", pd.DataFrame()) == ["1", "1.0001", "1.0002"]
+    rows = [{"id": f"{i:016x}", "jitter_std": j, "playout": p, "pos_rmse": 0.1 * i, "error": "",
+             "engine": "python", "scenario": "obstacle"}
+            for i, (j, p) in enumerate((j, p) for j in (0.0, 0.01) for p in (0.1, 0.2))]
+    path = tmp_path / "t.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+    (tmp_path / "t.csv.json").write_text(json.dumps({"stop_time": 10.0, "set": {
+        f"channel.setting_{k}": k for k in range(12)}}))
+    ax = heat_map(path, "jitter_std", "playout", "pos_rmse").axes[0]
+    assert (ax.get_xlabel(), ax.get_ylabel()) == ("jitter_std [s]", "playout [s]")
+    lines = ax.get_title().split("\n")
+    assert max(map(len, lines)) <= 80 and "10 s runs" in ax.get_title() and "channel.setting_11 = 11" in ax.get_title()
+
+
 def test_heat_map_title_annotations_booleans_and_zero_delay(tmp_path):
     import matplotlib.colors as mcolors
     from sysdesc.tools.sweep import DESCRIPTIONS, heat_map

@@ -1053,6 +1053,7 @@ def _worker_failed(case: dict, error) -> dict:
 
 # -- the picture --------------------------------------------------------------------------------
 
+TITLE_CHARACTERS = 80              # a heat map title's line, at its figure's width
 UNITS = {"T": "s", "delay": "s", "channel.delay": "s", "delay_back": "s", "channel.delay_back": "s", "step": "s",
          "jitter": "s", "channel.jitter": "s",
          "b": "N s/m", "master.b": "N s/m", "slave.b": "N s/m", "wall_k": "N/m", "slave.wall_k": "N/m",
@@ -1062,7 +1063,10 @@ UNITS = {"T": "s", "delay": "s", "channel.delay": "s", "delay_back": "s", "chann
          "delay_used": "s", "delay_back_used": "s", "wall_time": "s",
          "passive": "1 = passive", "bounded": "1 = bounded",
          "lost": "packets", "late": "packets", "held": "steps", "tank_min": "J", "channel.jitter_std": "s",
-         "loss": "1", "channel.loss_probability": "1"}
+         "loss": "1", "channel.loss_probability": "1",
+         # the other built-in names of the network and what they set
+         "jitter_std": "s", "correlation_time": "s", "channel.correlation_time": "s", "playout": "s",
+         "channel.playout_delay": "s", "send_period": "steps", "channel.send_period": "steps"}
 
 
 DESCRIPTIONS = {
@@ -1076,7 +1080,7 @@ DESCRIPTIONS = {
     "channel_energy_min": "least energy in transit in the channel",
     "energy_created": "energy created: max of stored + in transit + dissipated − work done",
     "energy_dissipated": "energy dissipated in both sides' dampers by the end",
-    "passive": "passive: no energy in transit below zero, none created (to 1 % of the work)",
+    "passive": "passive: no energy in transit below zero, none created (to 1 % of 1 J + the work)",
     "bounded": "bounded: finite, stored energy within 1000 × (1 J + work)",
     "delay_used": "the delay the run had to the slave",
     "delay_back_used": "the delay the run had back to the master",
@@ -1096,13 +1100,15 @@ def _label(name):
 
 
 def _tick_labels(values, name, data):
-    """Tick labels of a heat map axis; a delay of 0 is labelled with the delay it really
-    had (at least one step, the delay_used or delay_back_used of those runs), and a negative
-    delay_back as the delay itself."""
+    """Tick labels of a heat map axis, each value to the fewest digits (3 or more) that tell
+    them apart; a delay of 0 is labelled with the delay it really had (at least one step,
+    the delay_used or delay_back_used of those runs), and a negative delay_back as the
+    delay itself."""
     labels = []
     metric = DELAY_NAMES.get(name)
+    digits = next((p for p in range(3, 18) if len({f"{float(v):.{p}g}" for v in values}) == len(values)), 17)
     for v in values:
-        text = f"{v:g}"
+        text = f"{float(v):.{digits}g}"
         if metric == "delay_back_used" and v < 0:
             text = f"{v:g} (= delay)"               # the Channel's "unset": T2 = T1
         elif metric is not None and v == 0 and metric in data:
@@ -1193,12 +1199,15 @@ def heat_map(results, x, y, metric):
         im = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
         fig.colorbar(im, ax=ax, label=_label(metric))
     ax.set_xticks(range(len(grid.columns)), _tick_labels(grid.columns, x, data))
+    if sum(len(t.get_text()) for t in ax.get_xticklabels()) > 60:    # they would run into each other
+        ax.tick_params(axis="x", labelrotation=30)
+        plt.setp(ax.get_xticklabels(), ha="right", rotation_mode="anchor")
     ax.set_yticks(range(len(grid.index)), _tick_labels(grid.index, y, data))
     ax.set(xlabel=_label(x), ylabel=_label(y))
     for i, j in zip(*np.nonzero(np.isfinite(values.astype(float)))):
         ax.text(j, i, texts[i, j], ha="center", va="center", fontsize=8,
                 color=_text_colour(im.cmap(im.norm(shade[i, j]))))
-    ax.set_title(_map_title(results, data, x, y, metric))
+    ax.set_title(_map_title(results, data, x, y, metric), fontsize=9)
     return fig
 
 
@@ -1251,9 +1260,13 @@ def _map_title(results, data, x, y, metric) -> str:
     # the cells average over every other parameter the sweep varies: say which
     others = [str(c) for c in data.columns if c not in (x, y) and c not in RESERVED
               and data[c].nunique(dropna=False) > 1]
-    mean = f", the mean over {', '.join(others)}" if others else ""
+    boolean = metric in ("passive", "bounded")
+    mean = f", {'the runs' if boolean else 'the mean'} over {', '.join(others)}" if others else ""
     # a table written before rows named their scenario has no such column
     scenarios = sorted(set(data["scenario"].dropna().astype(str))) if "scenario" in data else []
     task = f"{', '.join(scenarios)}: " if scenarios else ""
     fixed = _shared_settings(results)
-    return f"{task}{DESCRIPTIONS.get(metric, metric)}\nover {x} and {y}{mean}" + (f"\n{fixed}" if fixed else "")
+    import textwrap
+    # wrapped to the figure's width: a network study's [set] ran off both edges on one line
+    lines = [f"{task}{DESCRIPTIONS.get(metric, metric)}", f"over {x} and {y}{mean}"] + ([fixed] if fixed else [])
+    return "\n".join(textwrap.fill(line, TITLE_CHARACTERS) for line in lines)
