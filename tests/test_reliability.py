@@ -72,24 +72,30 @@ def test_a_signal_stops_the_fmu_engine_cleanly(tmp_path, sig, target, fmus):
     assert list(tmp.iterdir()) == []                # no extracted archive, no co-simulation folder
 
 
+def signalled_sweep(folder, engine: str, stop: float, runs: int, sig, env=None):
+    """An obstacle sweep of ``runs`` delays in its own process group, ``sig`` sent to the
+    group once a run has finished; the process and its stderr."""
+    (folder / "s.toml").write_text(f'scenario = "obstacle"\nengine = "{engine}"\nstop_time = {stop}\n'
+                                   f'[grid]\ndelay = {{start = 0.0, stop = 0.5, num = {runs}}}\n')
+    proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "sweep", "s.toml", "--workers", "2", "--out",
+                             "r.parquet"], cwd=folder, env={**os.environ, **(env or {})}, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    parts = folder / "r.parquet.parts"
+    start = time.monotonic()
+    while not list(parts.glob("*.json")) and proc.poll() is None and time.monotonic() - start < 120:
+        time.sleep(0.1)
+    os.killpg(proc.pid, sig)
+    return proc, proc.communicate(timeout=120)[1]
+
+
 @pytest.mark.slow
 def test_ctrl_c_on_a_sweep_is_one_line_and_it_resumes(tmp_path):
     """A terminal's Ctrl-C reaches the whole process group, the Dask workers too: each
     printed its KeyboardInterrupt, and the scheduler its cancelled tasks (dozens of lines).
     Now the sweep alone takes it, says how many runs it keeps and that they resume, and
     "interrupted": two lines, not dozens."""
-    (tmp_path / "s.toml").write_text('scenario = "obstacle"\nengine = "python"\nstop_time = 1.0\n'
-                                     '[grid]\ndelay = {start = 0.0, stop = 0.5, num = 40}\n')
-    proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "sweep", "s.toml", "--workers", "2", "--out",
-                             "r.parquet"], cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
-    parts = tmp_path / "r.parquet.parts"
-    start = time.monotonic()
-    while not list(parts.glob("*.json")) and proc.poll() is None and time.monotonic() - start < 120:
-        time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGINT)
-    out, err = proc.communicate(timeout=120)
-    kept = len(list(parts.glob("*.json")))
+    proc, err = signalled_sweep(tmp_path, "python", 1.0, 40, signal.SIGINT)
+    kept = len(list((tmp_path / "r.parquet.parts").glob("*.json")))
     assert 0 < kept < 40
     assert proc.returncode == 130 and err == (f"teleop: {kept} finished runs kept in r.parquet.parts; the same "
                                               "command resumes\nteleop: interrupted\n"), err
@@ -106,20 +112,10 @@ def test_a_sigterm_to_a_sweeps_process_group_leaves_no_temporary_folder(tmp_path
     folders are in the cluster's scratch space now, which the sweep removes with it."""
     tmp = tmp_path / "tmp"
     tmp.mkdir()
-    (tmp_path / "s.toml").write_text('scenario = "obstacle"\nengine = "fmu"\nstop_time = 2.0\n'
-                                     '[grid]\ndelay = {start = 0.0, stop = 0.5, num = 20}\n')
-    env = {**os.environ, "TMPDIR": str(tmp), "TELEOP_FMU_CACHE": str(fmus["MasterSide"].parent)}
-    proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "sweep", "s.toml", "--workers", "2", "--out",
-                             "r.parquet"], cwd=tmp_path, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, start_new_session=True)
-    parts = tmp_path / "r.parquet.parts"
-    start = time.monotonic()
-    while not list(parts.glob("*.json")) and proc.poll() is None and time.monotonic() - start < 120:
-        time.sleep(0.1)
-    os.killpg(proc.pid, signal.SIGTERM)
-    out, err = proc.communicate(timeout=120)
+    env = {"TMPDIR": str(tmp), "TELEOP_FMU_CACHE": str(fmus["MasterSide"].parent)}
+    proc, err = signalled_sweep(tmp_path, "fmu", 2.0, 20, signal.SIGTERM, env)
     assert proc.returncode == 143, err
-    assert 0 < len(list(parts.glob("*.json"))) < 20
+    assert 0 < len(list((tmp_path / "r.parquet.parts").glob("*.json"))) < 20
     assert list(tmp.iterdir()) == []
 
 
