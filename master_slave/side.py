@@ -480,7 +480,8 @@ def substeps_of(h: float, max_internal_step: float) -> int:
     """
     ratio = h / max_internal_step
     if not ratio <= MAX_SUBSTEPS:
-        raise ValueError(f"a step of {h:g} s needs {ratio:.3g} RK4 substeps of at most {max_internal_step:g} s; "
+        # seven digits: a count just past the limit (1 000 500) read as the limit itself at three
+        raise ValueError(f"a step of {h:g} s needs {ratio:.7g} RK4 substeps of at most {max_internal_step:g} s; "
                          f"the limit is {MAX_SUBSTEPS:g}")
     return max(1, math.ceil(ratio - STEP_TOLERANCE))
 

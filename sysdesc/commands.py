@@ -644,6 +644,8 @@ def _tolerances(texts) -> dict | None:
         if not (tol >= 0 and math.isfinite(tol)):
             raise UsageError(f"--tolerance must be a non-negative number, not {value}")
         key = column.strip() if eq else None
+        if key == "":
+            raise UsageError(f"--tolerance {text!r}: names no column before '='")
         if key in out:
             raise UsageError(f"--tolerance {'for ' + key if key else 'for every column'} is given twice; give it once")
         out[key] = tol

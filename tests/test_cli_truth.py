@@ -114,8 +114,12 @@ CONFLICTS = [
     (["run", "free_space", "--engine", "python", "--fmu-dir", "."], "--fmu-dir: the in-process engine runs no FMUs"),
     (["run", "free_space", "--step", "1e-9", "--stop-time", "1"], "more than the limit"),
     (["compare", "a.csv", "a.csv", "--tolerance", "nothing=1"], "not a column"),
+    (["compare", "a.csv", "a.csv", "--tolerance", "=1"], "--tolerance '=1': names no column before '='"),
+    (["compare", "a.csv", "a.csv", "--columns", "time"], "column 'time' is the axis every column is compared over"),
     # an archive that `teleop run` would refuse is not written
     (["ssp", "obstacle", "--out", "o.ssp", "--step", "1e308"], "needs inf RK4 substeps"),
+    # at three digits the count just past the limit read as the limit: "needs 1e+06 … the limit is 1e+06"
+    (["run", "free_space", "--step", "1000.5"], "a step of 1000.5 s needs 1000500 RK4 substeps of at most 0.001 s"),
     (["ssp", "obstacle", "--out", "o.ssp", "--set", "master.max_internal_step=1e-300"], "needs 1e+297 RK4 substeps"),
     (["build", "--out", ""], "--out '' names no folder"),
     (["run", "free_space", "--max-steps", "0"], "must be a positive whole number, not 0"),

@@ -141,6 +141,8 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     missing = () if columns else tuple(n for n in ref.dtype.names[1:] if n not in have)
     if columns:
         both = set(shared)
+        if "time" in columns:
+            raise CompareError("column 'time' is the axis every column is compared over, not a column to compare")
         absent = [c for c in columns if c not in both]
         if absent:
             raise CompareError(f"column {absent[0]!r} is not in both {result_path} and {reference_path}")
