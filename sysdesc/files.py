@@ -131,7 +131,8 @@ TEMPORARY_NAME_BYTES = 200             # of a target's name in its temporary fil
 def _temporary_stem(target: Path) -> str:
     """``target``'s name as its temporary files carry it, ``.NAME.XXXXXXXX.tmp``: cut to
     TEMPORARY_NAME_BYTES, so that a file name the system takes has temporary files it takes."""
-    return os.fsdecode(os.fsencode(target.name)[:TEMPORARY_NAME_BYTES])
+    # cut on a character: a UTF-8 name cut inside one made a name no tool shows right
+    return os.fsencode(target.name)[:TEMPORARY_NAME_BYTES].decode("utf-8", "ignore")
 
 
 def _temporary_pattern(target: Path):

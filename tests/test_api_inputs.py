@@ -2,6 +2,7 @@
 command line gives, not an AttributeError from deep inside."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -87,6 +88,19 @@ def test_compare_refuses_a_tolerance_the_command_line_refuses(tolerance, tmp_pat
     assert sysdesc.compare(path, path, tolerance=0.0).passed
 
 
+def test_numpy_integers_are_whole_numbers_and_a_figure_is_a_png(tmp_path):
+    """max_steps=np.int64(1000) was "not a positive whole number"; plot_result(r, "r.csv")
+    wrote PNG bytes over the result it drew."""
+    import numpy as np
+    r = sysdesc.run_python("free_space", stop_time=0.01, max_steps=np.int64(1000), out=tmp_path / "r.csv")
+    assert r.meta["steps"] == 10
+    before = (tmp_path / "r.csv").read_bytes()
+    for out in ("r.csv", "r.json", "r.pdf"):
+        with pytest.raises(sysdesc.InputError, match="a figure is written as PNG, and its name must end in .png"):
+            sysdesc.plot_result(tmp_path / "r.csv", tmp_path / out)
+    assert (tmp_path / "r.csv").read_bytes() == before and not (tmp_path / "r.pdf").exists()
+
+
 def test_a_streamed_result_does_not_read_a_later_runs_rows(tmp_path):
     """Two runs to one out=: the first Result read the second's rows under its own metadata."""
     out = tmp_path / "r.csv"
@@ -95,6 +109,10 @@ def test_a_streamed_result_does_not_read_a_later_runs_rows(tmp_path):
     assert second.data.shape[0] == second.meta["rows"] == 201
     with pytest.raises(sysdesc.InputError, match="no longer the file this run wrote"):
         first.data
+    # and so through a column, and what reads columns: it was "KeyError: no column 'time'"
+    for read in (lambda: first["time"], lambda: sysdesc.metrics(first)):
+        with pytest.raises(sysdesc.InputError, match="no longer the file this run wrote"):
+            read()
     again = sysdesc.run_python("free_space", stop_time=0.5, out=tmp_path / "s.csv")
     assert again.data.shape[0] == again.meta["rows"] == 501
 
@@ -109,3 +127,28 @@ def test_numpy_numbers_in_meta_are_written_and_what_json_cannot_hold_is_refused_
     with pytest.raises(sysdesc.InputError, match="meta cannot be written to the result's JSON"):
         sysdesc.simulate(system, stop_time=0.01, out=tmp_path / "n.csv", meta={"f": object()})
     assert not (tmp_path / "n.csv").exists()
+
+
+def test_a_run_refuses_to_write_its_result_over_a_components_fmu(fmus, tmp_path):
+    """simulate(out=the Channel's FMU) replaced the FMU with the CSV, and every later run
+    failed on 'not a readable FMU'; write_ssp already refused packing over its own FMU."""
+    import shutil
+    copies = {name: Path(shutil.copy(path, tmp_path / Path(path).name)) for name, path in fmus.items()}
+    system = sysdesc.teleop_system("free_space", copies)
+    before = copies["Channel"].read_bytes()
+    (tmp_path / "link.csv").symlink_to(copies["Channel"])
+    for out in (copies["Channel"], tmp_path / "link.csv"):
+        with pytest.raises(sysdesc.InputError, match="is the FMU of component 'channel'"):
+            sysdesc.simulate(system, stop_time=0.01, out=out)
+    assert copies["Channel"].read_bytes() == before
+    assert sysdesc.simulate(system, stop_time=0.01).meta["steps"] == 10
+
+
+def test_start_values_refused_bind_none_of_them(fmus):
+    """A refused start value left those before it bound: the system ran on with a delay of
+    0.3 s that no call had accepted."""
+    system = sysdesc.teleop_system("free_space", fmus)
+    before = dict(system.component("channel").parameters)
+    with pytest.raises(sysdesc.ParameterError, match="master.kc_t"):
+        sysdesc.simulate(system, stop_time=0.01, start_values={"channel.delay": 0.3, "master.kc_t": "soft"})
+    assert system.component("channel").parameters == before

@@ -118,6 +118,10 @@ CONFLICTS = [
     (["compare", "a.csv", "a.csv", "--columns", "time"], "column 'time' is the axis every column is compared over"),
     # an archive that `teleop run` would refuse is not written
     (["ssp", "obstacle", "--out", "o.ssp", "--step", "1e308"], "needs inf RK4 substeps"),
+    # each step allowed, but `teleop run o.ssp` would refuse the 6 s of them
+    (["ssp", "obstacle", "--out", "o.ssp", "--set", "master.max_internal_step=1e-8"],
+     "master: 6000 steps of 100000 RK4 substeps each: 6e+08 substeps, more than the limit of 1e+08"),
+    (["ssp", "obstacle", "--out", "o.ssp", "--step", "1e-9"], "6e+09 steps of 1e-09 s to reach 6 s"),
     # at three digits the count just past the limit read as the limit: "needs 1e+06 … the limit is 1e+06"
     (["run", "free_space", "--step", "1000.5"], "a step of 1000.5 s needs 1000500 RK4 substeps of at most 0.001 s"),
     (["ssp", "obstacle", "--out", "o.ssp", "--set", "master.max_internal_step=1e-300"], "needs 1e+297 RK4 substeps"),

@@ -55,7 +55,8 @@ def test_a_csv_of_more_columns_than_a_result_has_is_refused_before_it_is_read(tm
     three rows and 2·10⁶ columns took over 1.8 GB and minutes, against "about five times its
     size in memory". 10 000 columns are read; one more is refused at its header."""
     from sysdesc.tools.compare import read_table
-    for n, refused in ((10_000, False), (10_001, True), (200_000, True)):
+    for n, refused in ((10_000, None), (10_001, "more than 10000 columns in its header"),
+                       (200_000, "its header is longer than 1 MiB")):
         path = tmp_path / f"w{n}.csv"
         names = ["time"] + [f"c{i}" for i in range(n - 1)]
         path.write_text(",".join(names) + "\n" + "".join(f"{t}," + ",".join(["1"] * (n - 1)) + "\n" for t in range(3)))
@@ -64,7 +65,12 @@ def test_a_csv_of_more_columns_than_a_result_has_is_refused_before_it_is_read(tm
             continue
         for command in (["compare", path, path], ["plot", path]):
             code, _, err = run(command, capsys)
-            assert code == 2 and "more than 10000 columns in its header" in one_error_line(err)
+            assert code == 2 and refused in one_error_line(err)
+    # fewer commas than columns in its first MiB: 9000 names of 120 bytes
+    path = tmp_path / "long.csv"
+    path.write_text(",".join(["time"] + [f"{'c' * 116}{i:04d}" for i in range(9000)]) + "\n0," + "1," * 8999 + "1\n")
+    code, _, err = run(["compare", path, path], capsys)
+    assert code == 2 and "its header is longer than 1 MiB" in one_error_line(err)
 
 
 # -- compare: the band ------------------------------------------------------------------------

@@ -453,6 +453,7 @@ def test_heat_map_ticks_tell_values_apart_titles_fit_and_network_names_have_unit
     from sysdesc.tools.sweep import _tick_labels, heat_map
     assert _tick_labels([1.0, 35.93813663804626, 59.94842503189409], "b", pd.DataFrame()) == ["1", "35.9", "59.9"]
     assert _tick_labels([1.0, 1.0001, 1.0002], "b", pd.DataFrame()) == ["1", "1.0001", "1.0002"]
+    assert _tick_labels([5000.0, 1e4, 2e4], "wall_k", pd.DataFrame()) == ["5000", "10000", "20000"]   # not 5e+03
     rows = [{"id": f"{i:016x}", "jitter_std": j, "playout": p, "pos_rmse": 0.1 * i, "error": "",
              "engine": "python", "scenario": "obstacle"}
             for i, (j, p) in enumerate((j, p) for j in (0.0, 0.01) for p in (0.1, 0.2))]

@@ -165,6 +165,10 @@ def test_a_csv_table_resumed_keeps_its_ids_as_text_and_its_true_false_columns(tm
     import json
     out = tmp_path / "t.csv"
     pd.DataFrame([_row("67121164e7098249", passive=None, bounded=None, error="failed")]).to_csv(out, index=False)
+    # a table a resume wrote before this read: its true/false as 1.0/0.0, kept, not blanked
+    old = tmp_path / "old.csv"
+    pd.DataFrame([_row("0000000000000001", passive=1.0, bounded=0.0)]).to_csv(old, index=False)
+    assert sweep.load_results(old)[["passive", "bounded"]].values.tolist() == [[True, False]]
     parts = sweep.parts_folder(out)
     parts.mkdir()
     (parts / "0123456789abcdef.json").write_text(json.dumps(_row("0123456789abcdef", passive=True, bounded=False)))

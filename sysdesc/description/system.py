@@ -85,12 +85,13 @@ class System:
 
     def with_start_values(self, start_values: dict | None) -> "System":
         """This system with ``start_values`` ({"component.parameter": value}) bound, each
-        checked against the component's parameters (see :func:`check_start_value`)."""
+        checked against the component's parameters (see :func:`check_start_value`): all are
+        checked before any is bound, so a refused one leaves the system as it was."""
         if start_values is not None and not isinstance(start_values, Mapping):
             raise ParameterError("start values are a mapping of COMPONENT.PARAMETER to value, "
                                  f"not a {type(start_values).__name__}")
-        for key, value in (start_values or {}).items():
-            comp_name, param, typed = check_start_value(self, key, value)
+        checked = [check_start_value(self, key, value) for key, value in (start_values or {}).items()]
+        for comp_name, param, typed in checked:
             self.component(comp_name).parameters[param] = typed
         return self
 
@@ -471,15 +472,15 @@ def check_parameter_name(system: System, key: str):
     return comp_name, param, v, model
 
 
-def check_step(system: System, h: float) -> list[tuple[int, int]]:
+def check_step(system: System, h: float) -> list[tuple[str, int, int]]:
     """Refuse before a run a communication step h [s] that a side of this project cannot take
     (more RK4 substeps than ``master_slave.side.substeps_of`` allows): its FMU refuses it only
     at the first doStep, as a failed run.
 
     Returns
     -------
-    list of (int, int)
-        Each side's step multiple and RK4 substeps a step of its own.
+    list of (str, int, int)
+        Each side's component name, step multiple and RK4 substeps a step of its own.
 
     Raises
     ------
@@ -497,7 +498,7 @@ def check_step(system: System, h: float) -> list[tuple[int, int]]:
             if not (isinstance(largest, float) and largest > 0.0):
                 continue                  # not a step at all: the parameter's own check says so
             try:
-                out.append((comp.step_multiple, substeps_of(h * comp.step_multiple, largest)))
+                out.append((comp.name, comp.step_multiple, substeps_of(h * comp.step_multiple, largest)))
             except ValueError as e:
                 raise InputError(str(e)) from None
     return out

@@ -924,8 +924,8 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     _check_memory(len(cases), rows, len(cases) * len(COLUMNS))         # before building anything
     physics = [_case_at(i, cases, scenario, h, features) for i in range(len(cases))]
     for i, p in enumerate(physics):
-        for side in (p.master, p.slave):
-            _named(i, len(cases), check_substeps, n, side.substeps, max_steps)
+        for name, side in (("master", p.master), ("slave", p.slave)):
+            _named(i, len(cases), check_substeps, name, n, side.substeps, max_steps)
     _check_memory(len(cases), rows, sum(len(_columns(p)) for p in physics))
     groups = {}
     for i, p in enumerate(physics):

@@ -146,8 +146,8 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
             master, line, slave = build_physics(system, run.h)
         except ValueError as err:        # what the physics refuses of this step (its substeps)
             raise InputError(str(err)) from None
-        for side in (master, slave):
-            check_substeps(run.n, side.substeps, run.max_steps)
+        for name, side in (("master", master), ("slave", slave)):
+            check_substeps(name, run.n, side.substeps, run.max_steps)
         meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm=algorithm, h=run.h)}
         try:
             _loop(run, master, line, slave, algorithm == "gauss-seidel", remedies)

@@ -39,7 +39,7 @@ from channel import whole_steps
 from ..description.system import DEFAULT_STEP_SIZE, System, check_step, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
 from ..files import strict_json
-from .results import Result
+from .results import Result, sidecar_path
 from .engine import ALGORITHMS
 from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_substeps, run_record
 
@@ -460,6 +460,18 @@ def _row_runs(columns) -> list:
     return [tuple(r) for r in runs]
 
 
+def _check_out_is_no_fmu(system: System, out) -> None:
+    """Refuse an ``out`` whose CSV or JSON is (through a link, say) the FMU of a component:
+    the result replaced the FMU it was run from, and every later run failed on it."""
+    if out is None or not isinstance(out, (str, os.PathLike)):
+        return                            # no file, or one the scaffold refuses by its type
+    fmus = {os.path.realpath(c.fmu): c.name for c in system.components if c.fmu is not None}
+    for path in (out, sidecar_path(Path(out))):
+        name = fmus.get(os.path.realpath(path))
+        if name is not None:
+            raise InputError(f"out={str(out)!r}: not written: {path} is the FMU of component {name!r}")
+
+
 def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: float | None = None, *,
              start_values: dict | None = None, algorithm: str = "jacobi", output_interval: float | None = None,
              progress: bool = False, out=None, meta: dict | None = None, workdir=None,
@@ -512,6 +524,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
     if workdir is not None and not os.path.isdir(workdir):
         raise InputError(f"workdir {workdir!r} is not a folder")
     _check_meta(meta)
+    _check_out_is_no_fmu(system, out)
     # the system's own settings are checked together whether or not start values change them:
     # an archive's bindings can ask for what the physics refuses, or would ignore
     complete_remedies(system.with_start_values(start_values))
@@ -524,8 +537,8 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         with DeferredSignals() as signals, RunScaffold(
                 names, step_size=step_size, start_time=system.start_time, stop_time=stop,
                 output_interval=output_interval, progress=progress, out=out, max_steps=max_steps) as run:
-            for multiple, substeps in check_step(system, run.h):
-                check_substeps(-(-run.n // multiple), substeps, run.max_steps)
+            for name, multiple, substeps in check_step(system, run.h):
+                check_substeps(name, -(-run.n // multiple), substeps, run.max_steps)
             instances, digests = _load(system, work, extract_cache, logs)
             links, columns, exchanged = _wire(system, instances, run.h, run.n)
             _initialize(instances, run.t0, exchanged, logs)

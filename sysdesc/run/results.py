@@ -95,10 +95,13 @@ class Result:
         return self._data
 
     def __getitem__(self, name: str) -> np.ndarray:
+        # the lookup alone: reading .data may refuse (a streamed file written again since),
+        # an InputError, which is a ValueError too and is no missing column
         try:
-            return self.data[:, self.names.index(name)]
+            i = self.names.index(name)
         except ValueError:
             raise KeyError(f"the result has no column {name!r}") from None
+        return self.data[:, i]
 
     def __contains__(self, name: str) -> bool:
         return name in self.names
@@ -181,7 +184,8 @@ def table_result(table: np.ndarray, path: str | os.PathLike) -> Result:
 
 
 MAX_TABLE_BYTES = 1 << 30         # a result CSV read whole: about 5 GiB of memory
-MAX_COLUMNS = 10_000              # of a result CSV: this project's have 23 to 40, an archive's one an output
+MAX_COLUMNS = 10_000              # of a result CSV: this project's have 24 to 33, an archive's one an output
+MAX_HEADER_BYTES = 1 << 20        # of a result CSV's header line
 
 
 def checked_table(path: str | os.PathLike) -> np.ndarray:
@@ -204,6 +208,9 @@ def checked_table(path: str | os.PathLike) -> np.ndarray:
         raise InputError(f"{path}: {size / 2**30:.1f} GiB; results are read whole, up to "
                          f"{MAX_TABLE_BYTES >> 30} GiB (millions of rows): record less often (--output-interval)")
     columns = _header_columns(path)
+    if columns is None:
+        raise InputError(f"{path}: its header is longer than {MAX_HEADER_BYTES >> 20} MiB; a result's "
+                         f"{MAX_COLUMNS} columns at most take less")
     if columns > MAX_COLUMNS:
         # each costs a field of the array and a comparison or line of its own: 2·10⁶ columns
         # of three rows (25 MB) took over 1.8 GB and minutes
@@ -227,9 +234,12 @@ def checked_table(path: str | os.PathLike) -> np.ndarray:
 
 
 def _header_columns(path) -> int:
-    """The columns of a CSV's header, as many as its first MiB holds."""
+    """The columns of a CSV's header, or None for a header longer than MAX_HEADER_BYTES
+    (20 000 columns of long names count fewer commas in its first MiB than they are)."""
     with open(path, "rb") as f:
-        head = f.readline(2**20)
+        head = f.readline(MAX_HEADER_BYTES + 1)
+    if len(head) > MAX_HEADER_BYTES:
+        return None
     return head.count(b",") + 1
 
 

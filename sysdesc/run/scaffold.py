@@ -74,7 +74,7 @@ def number_of_steps(span: float, h: float) -> int:
 def steps_within(t0: float, stop: float, h: float, max_steps) -> int:
     """The communication steps of h [s] from t0 to ``stop`` [s] (:func:`number_of_steps`);
     InputError for a limit ``max_steps`` that is no positive whole number, or a count above it."""
-    if isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1:
+    if isinstance(max_steps, bool) or not isinstance(max_steps, numbers.Integral) or max_steps < 1:
         raise InputError(f"the limit on steps (max_steps, --max-steps) must be a positive whole number, "
                          f"not {max_steps!r}")
     n = number_of_steps(stop - t0, h)
@@ -85,7 +85,7 @@ def steps_within(t0: float, stop: float, h: float, max_steps) -> int:
     return n
 
 
-def check_substeps(steps: int, substeps: int, max_steps: int) -> None:
+def check_substeps(side: str, steps: int, substeps: int, max_steps: int) -> None:
     """Refuse a side's ``steps`` communication steps of ``substeps`` RK4 substeps each when
     together they are more than ``max_steps``: the limit on a run's steps bounds its work
     too (10⁶ substeps a step, each allowed, ran 10 steps in 3 minutes: hours at 6 s).
@@ -93,10 +93,10 @@ def check_substeps(steps: int, substeps: int, max_steps: int) -> None:
     Raises
     ------
     InputError
-        Naming the count and the limit.
+        Naming the side (``side``, its component's name), the count and the limit.
     """
     if steps * substeps > max_steps:
-        raise InputError(f"{steps} steps of {substeps} RK4 substeps each: {steps * substeps:.3g} substeps, more "
+        raise InputError(f"{side}: {steps} steps of {substeps} RK4 substeps each: {steps * substeps:.3g} substeps, more "
                          f"than the limit of {max_steps:.3g} (raise it with max_steps, or --max-steps; or raise "
                          "max_internal_step)")
 
@@ -363,7 +363,7 @@ class RunScaffold:
         if stop < self.t0:
             raise InputError(f"stop time {stop:g} s is before the start time {self.t0:g} s")
         self.n = steps_within(self.t0, stop, self.h, max_steps)
-        self.max_steps = max_steps
+        self.max_steps = int(max_steps)
         far = max(abs(self.t0), abs(stop))
         if math.ulp(far) > TIME_RESOLUTION * self.h:
             # t_k = t0 + k·h must tell the steps apart: a double holds 1e16 s only to 2 s

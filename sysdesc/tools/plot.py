@@ -567,9 +567,14 @@ def quiet_drawing():
 
 
 def save_figure(fig: object, out_path: str | os.PathLike) -> Path:
-    """Write a matplotlib figure as PNG, atomically, and close it."""
+    """Write a matplotlib figure as PNG, atomically, and close it; InputError for a path
+    that does not end in ``.png`` (PNG bytes under another name, over a result CSV or a
+    sweep's table the figure was drawn from, say)."""
     import matplotlib.pyplot as plt
     out = as_path(out_path, "a figure's path")
+    if out.suffix.lower() != ".png":
+        plt.close(fig)
+        raise InputError(f"{cut(str(out))}: a figure is written as PNG, and its name must end in .png")
     try:
         with atomic_files(out) as (tmp,), quiet_drawing():
             fig.savefig(tmp, dpi=DPI, format="png")

@@ -88,6 +88,7 @@ NETWORK_COUNTS = ("lost", "late", "held")
 RESERVED = {"id", "error", "engine", "scenario", *METRICS}
 TEXT_COLUMNS = ("id", "error", "engine", "scenario")
 TRUTH_METRICS = ("passive", "bounded")         # True, False, or empty for a failed run
+TRUTH_TEXTS = {"True": True, "False": False, "1.0": True, "0.0": False, "1": True, "0": False}
 SPEC_KEYS = {"scenario", "engine", "mode", "parameters", "set", "grid", "stop_time", "output_interval", "batch_size"}
 
 
@@ -401,7 +402,8 @@ def metrics(r) -> dict:
     """The metrics teleoperation papers report, from a result with the columns of docs/model.md §11.
 
     With T the end-to-end delay the run had to the slave (T₁, the median of channel.delay_to_slave,
-    less the steps a Gauss–Seidel exchange takes off):
+    plus what the connections add: an archive's transport delays, and under Gauss–Seidel a step
+    less on each connection run after its source):
     pos_rmse / pos_max: |p_slave(t) − p_master(t − T)| in the plane [m], RMS and maximum over
     t ≥ T; theta_rmse: the same for the orientation [rad]; force_rmse: RMS of
     |F_env(t) + F_op(t − T)| [N], the environment's force against the operator's, delayed;
@@ -425,8 +427,8 @@ def metrics(r) -> dict:
         raise InputError(f"metrics needs a teleoperator's result; this one has no {missing[0]!r} "
                          f"(docs/model.md §11)")
     t = r["time"]
-    # the channel's count, and what the exchange adds end to end (a step less a connection
-    # under Gauss–Seidel; nothing under Jacobi)
+    # the channel's count, and what the connections add end to end: their transport delays,
+    # and a step less each under Gauss–Seidel (nothing for the teleoperator under Jacobi)
     shift = exchange_seconds(r.meta)
     T, T2 = (max(0.0, _delay_used(r[f"channel.delay_to_{way}"]) + shift.get(way, 0.0)) for way in ("slave", "master"))
     late = t >= t[0] + T
@@ -688,7 +690,8 @@ def _read_table(out: Path, advice: str):
                                 dtype={c: str for c in (*TEXT_COLUMNS, *TRUTH_METRICS)})
             for c in TRUTH_METRICS:
                 if c in table:
-                    table[c] = table[c].map({"True": True, "False": False}).astype(object)
+                    # and 1.0/0.0, as a resume before this read wrote them
+                    table[c] = table[c].map(TRUTH_TEXTS).astype(object)
                     table[c] = table[c].where(table[c].notna(), None)
     except Exception as e:
         raise SpecError(f"{out}: not a table of results ({type(e).__name__}){advice}") from None
@@ -1106,9 +1109,14 @@ def _tick_labels(values, name, data):
     delay itself."""
     labels = []
     metric = DELAY_NAMES.get(name)
-    digits = next((p for p in range(3, 18) if len({f"{float(v):.{p}g}" for v in values}) == len(values)), 17)
+    def shown(v, p):        # p digits, and at least the whole part's (5000, not 5e+03)
+        whole = len(str(int(abs(v)))) if 1.0 <= abs(v) < 1e15 else 0
+        return f"{v:.{max(p, whole)}g}"
+
+    values = [float(v) for v in values]
+    digits = next((p for p in range(3, 18) if len({shown(v, p) for v in values}) == len(values)), 17)
     for v in values:
-        text = f"{float(v):.{digits}g}"
+        text = shown(v, digits)
         if metric == "delay_back_used" and v < 0:
             text = f"{v:g} (= delay)"               # the Channel's "unset": T2 = T1
         elif metric is not None and v == 0 and metric in data:
