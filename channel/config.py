@@ -6,7 +6,8 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from .delay import DEFAULT_DELAY, check_delay_back, direction_delay, finite, make_delay_model, shown, unsigned_zero
+from .delay import (DEFAULT_DELAY, check_delay_back, checked_seed, direction_delay, finite, make_delay_model, shown,
+                    unsigned_zero)
 from .line import DelayLine, WaveChannel, delay_steps
 
 
@@ -48,14 +49,17 @@ class ChannelConfig:
     def __post_init__(self):
         _non_negative("delay", self.delay)
         _non_negative("jitter", self.jitter)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"channel seed must be a whole number, not {shown(self.seed)}")
+        object.__setattr__(self, "seed", checked_seed(self.seed, "channel seed"))
         check_delay_back(self.delay_back, self.profile)
         # −0 s is 0 s: recorded, and titled, as such
         object.__setattr__(self, "delay", unsigned_zero(self.delay))
         object.__setattr__(self, "delay_back", unsigned_zero(self.delay_back))
         if self.profile is not None:
-            object.__setattr__(self, "profile", tuple((float(t), float(d)) for t, d in self.profile))
+            try:
+                rows = tuple((float(t), float(d)) for t, d in self.profile)
+            except (TypeError, ValueError, OverflowError):
+                raise ValueError(f"channel profile must be (time, delay) pairs [s], not {shown(self.profile)}") from None
+            object.__setattr__(self, "profile", rows)
             make_delay_model(profile=self.profile)       # checks the rows
 
     @property

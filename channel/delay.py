@@ -169,6 +169,18 @@ def cut(text: str, most: int = 40) -> str:
     return text if len(text) <= most else f"{text[:most // 2]}… ({len(text)} characters)"
 
 
+MAX_SEED = 2**31 - 1        # the seeds every engine takes: the Channel FMU's, an FMI Integer (a C int)
+
+
+def checked_seed(value, what: str = "seed") -> int:
+    """``value`` as a seed, a whole number from 0 to MAX_SEED (numpy's integers too);
+    ValueError otherwise: the in-process engine ran seeds the FMU refused (−1, 2⁷⁰)."""
+    import numbers
+    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value <= MAX_SEED:
+        raise ValueError(f"{what} = {shown(value)} is outside its range: a whole number from 0 to {MAX_SEED}")
+    return int(value)
+
+
 def shown(value, most: int = 40) -> str:
     """``repr(value)`` for a message, cut short as :func:`cut` does."""
     return cut(repr(value), most)

@@ -49,8 +49,8 @@ import heapq
 import math
 from dataclasses import dataclass, field, fields
 
-from .delay import (DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, direction_delay, finite,
-                    shown, unsigned_zero)
+from .delay import (DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, checked_seed,
+                    direction_delay, finite, shown, unsigned_zero)
 from .line import (MAX_HELD, ZERO, WaveChannel, delay_steps, deliver, next_rate, restore_delivery, select, take_in,
                    too_much_in_transit)
 from .packets import (AR1Jitter, BernoulliLoss, ExponentialJitter, GilbertElliottLoss,
@@ -494,8 +494,7 @@ class NetworkConfig:
         _choice("receiver", self.receiver, RECEIVERS)
         _non_negative("playout_delay", self.playout_delay)
         _choice("missing", self.missing, MISSING)
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
-            raise ValueError(f"seed = {self.seed!r} is outside its range: a whole number")
+        object.__setattr__(self, "seed", checked_seed(self.seed))
         self._check_read()
 
     def _check_read(self) -> None:

@@ -203,7 +203,7 @@ def _channel_rows() -> list[Parameter]:
             Parameter("jitter", "Real", 0.0, "s", "standard deviation of Gaussian delay jitter drawn each step, "
                       "on the delay lines (refused with network 1, whose jitter is jitter_model's)", 0.0),
             Parameter("seed", "Integer", 0, "", "seed of the random generators: the jitter, and the network's "
-                      "delay and loss", 0, INT_MAX)]
+                      "delay and loss", 0, channel.delay.MAX_SEED)]
 
 
 # -- the remedies of issue 12 ---------------------------------------------------------------------

@@ -192,11 +192,32 @@ def test_the_channel_fmu_stops_as_the_in_process_engine_does(fmus, monkeypatch):
 @pytest.mark.parametrize("kwargs, words", [
     ({"delay": True}, "channel delay must be a non-negative number of seconds, not True"),
     ({"jitter": False}, "channel jitter must be a non-negative number of seconds, not False"),
-    ({"seed": 1.5}, "channel seed must be a whole number, not 1.5"),
-    ({"seed": "x"}, "channel seed must be a whole number, not 'x'"),
+    ({"seed": 1.5}, "channel seed = 1.5 is outside its range: a whole number from 0 to 2147483647"),
+    ({"seed": "x"}, "channel seed = 'x' is outside its range: a whole number from 0 to 2147483647"),
+    # the FMU's Integer range: the in-process engine ran these, the FMU engine refused them
+    ({"seed": -1}, "channel seed = -1 is outside its range: a whole number from 0 to 2147483647"),
+    ({"seed": 2**31}, "channel seed = 2147483648 is outside its range: a whole number from 0 to 2147483647"),
+    ({"profile": 3}, "channel profile must be (time, delay) pairs [s], not 3"),
+    ({"profile": [(0.0,)]}, "channel profile must be (time, delay) pairs [s], not [(0.0,)]"),
 ])
 def test_channel_config_refuses_what_is_no_delay_or_seed(kwargs, words):
     """True ran as a delay of 1 s, and a seed of 1.5 as 1, recorded as 1; NetworkConfig
-    refused both already."""
-    with pytest.raises(ValueError, match=f"^{words}$"):
+    refused both already. A profile of no pairs raised TypeError or 'not enough values to
+    unpack'."""
+    import re
+    with pytest.raises(ValueError, match=f"^{re.escape(words)}$"):
         ChannelConfig(**kwargs)
+
+
+def test_a_seed_is_what_the_fmu_takes_on_every_engine(fmus):
+    """The FMU declares its seed 0 … 2³¹ − 1 (an FMI Integer); the configs take the same,
+    numpy's integers too, and refuse the rest as the FMU does."""
+    import numpy as np
+    from fmpy import read_model_description
+    from channel.network import NetworkConfig
+    seed = next(v for v in read_model_description(fmus["Channel"]).modelVariables if v.name == "seed")
+    assert (int(seed.min), int(seed.max)) == (0, 2**31 - 1)
+    assert ChannelConfig(seed=np.int64(2**31 - 1)).seed == 2**31 - 1 and NetworkConfig(seed=np.int32(0)).seed == 0
+    for bad in (-1, 2**31):
+        with pytest.raises(ValueError, match="outside its range"):
+            NetworkConfig(seed=bad)
