@@ -473,7 +473,8 @@ def test_a_real_bound_to_an_integer_is_refused(archive, tmp_path, capsys):
 
 @pytest.mark.parametrize("argv,words", [
     (["--set", "master.operator_model=4294967298"], "32-bit Integer"),
-    (["--jitter", "0.01", "--seed", "2147483648"], "32-bit Integer"),
+    (["--jitter", "0.01", "--seed", "2147483648"], "channel seed = 2147483648 is outside its range: a whole number "
+                                                   "from 0 to 2147483647"),
     (["--set", "master.kc_t=nan"], "finite Real"),
     (["--step", "1e-9", "--stop-time", "1"], "1e+09 steps"),
 ])
