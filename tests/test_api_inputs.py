@@ -2,6 +2,7 @@
 command line gives, not an AttributeError from deep inside."""
 
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -152,3 +153,29 @@ def test_start_values_refused_bind_none_of_them(fmus):
     with pytest.raises(sysdesc.ParameterError, match="master.kc_t"):
         sysdesc.simulate(system, stop_time=0.01, start_values={"channel.delay": 0.3, "master.kc_t": "soft"})
     assert system.component("channel").parameters == before
+
+
+def test_write_result_writes_only_what_read_result_reads_back(tmp_path):
+    """It wrote files read_result then refused (ragged, time second or backwards, a name
+    twice or with a comma, rows the sidecar miscounts), and raised TypeError or
+    AttributeError for data or metadata of the wrong kind. Each is one InputError now, and
+    no file is written; a good result still round-trips."""
+    import numpy as np
+    from sysdesc import Result
+    t = np.array([[0.0, 1.0], [0.1, 2.0]])
+    bad = [
+        (None, "needs a Result"),
+        (Result(("x", "time"), t[:, ::-1].copy()), "first column is time, not 'x'"),
+        (Result(("time", "a", "a"), np.column_stack([t, t[:, 1]])), "result column 'a' appears twice"),
+        (Result(("time", "a,b"), t), "result column 'a,b'"),
+        (Result(("time", "a", "b"), t), "rows of 3 numbers"),
+        (Result(("time", "a"), t[::-1].copy()), "never go backwards"),
+        (Result(("time", "a"), t, {"rows": 99}), "says 99 rows and its data hold 2"),
+        (Result(("time", "a"), t, {"when": object()}), "metadata must be JSON"),
+    ]
+    for i, (result, words) in enumerate(bad):
+        with pytest.raises(sysdesc.InputError, match=re.escape(words)):
+            sysdesc.write_result(tmp_path / f"r{i}.csv", result)
+    assert list(tmp_path.iterdir()) == []
+    path = sysdesc.write_result(tmp_path / "good.csv", Result(("time", "a"), t, {"rows": 2}))
+    assert sysdesc.read_result(path).data.tolist() == t.tolist()

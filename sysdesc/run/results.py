@@ -26,7 +26,7 @@ from ..errors import InputError
 
 if TYPE_CHECKING:
     import pandas as pd
-from ..files import atomic_files, input_file, strict_json
+from ..files import as_path, atomic_files, input_file, strict_json
 
 BLOCK_ROWS = 4096          # rows a streamed run keeps in memory before writing them
 
@@ -414,6 +414,34 @@ class Recorder:
         return np.concatenate(self.kept) if self.kept else np.empty((0, self.width))
 
 
+def _check_writable(result) -> None:
+    """InputError for a result :func:`write_result` would write and :func:`read_result` refuse."""
+    from ..description.ssp import column_problem
+    if not isinstance(result, Result):
+        raise InputError(f"write_result needs a Result (run_python, simulate, read_result), not {type(result).__name__}")
+    names = result.names
+    if not names or names[0] != "time":
+        raise InputError(f"a result's first column is time, not {cut(repr(names[0]) if names else 'none')}")
+    for i, name in enumerate(names[1:], start=1):
+        problem = column_problem(name) if isinstance(name, str) else "is not a string"
+        if problem or name in names[:i]:
+            raise InputError(f"result column {cut(repr(name))} {problem or 'appears twice'}")
+    data = result.data
+    if data.ndim != 2 or data.shape[1] != len(names) or not len(data) or data.dtype.kind not in "fiu":
+        raise InputError(f"a result's data are rows of {len(names)} numbers, one a column, not an array of "
+                         f"shape {data.shape} and type {data.dtype}")
+    t = data[:, 0].astype(float)
+    if not np.all(np.isfinite(t)) or np.any(np.diff(t) < 0):
+        raise InputError("a result's time must be finite and never go backwards")
+    rows = result.meta.get("rows")
+    if rows is not None and rows != len(data):
+        raise InputError(f"the result's metadata says {cut(repr(rows))} rows and its data hold {len(data)}")
+    try:
+        json.dumps(strict_json(result.meta), allow_nan=False)
+    except (TypeError, ValueError, RecursionError) as e:
+        raise InputError(f"a result's metadata must be JSON ({cut(str(e))})") from None
+
+
 def write_result(path: str | os.PathLike, result: Result) -> Path:
     """Write ``result`` to ``path`` (CSV) and its metadata beside it (JSON), atomically.
 
@@ -427,8 +455,17 @@ def write_result(path: str | os.PathLike, result: Result) -> Path:
     -------
     pathlib.Path
         ``path``.
+
+    Raises
+    ------
+    InputError
+        For what :func:`read_result` would refuse to read back: no Result, names that are not
+        ``time`` first and then unique result columns, data that are not one finite, never
+        decreasing time and one column a name, or metadata that is not JSON or counts other
+        rows; nothing is written then.
     """
-    sink = ResultFile(path, result.names)
+    _check_writable(result)
+    sink = ResultFile(as_path(path, "path"), result.names)
     try:
         sink.write(result.data)
     except BaseException:
