@@ -10,6 +10,7 @@ import bisect
 import csv
 import itertools
 import math
+import numbers
 import random
 from dataclasses import dataclass, field
 
@@ -175,7 +176,6 @@ MAX_SEED = 2**31 - 1        # the seeds every engine takes: the Channel FMU's, a
 def checked_seed(value, what: str = "seed") -> int:
     """``value`` as a seed, a whole number from 0 to MAX_SEED (numpy's integers too);
     ValueError otherwise: the in-process engine ran seeds the FMU refused (−1, 2⁷⁰)."""
-    import numbers
     if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value <= MAX_SEED:
         raise ValueError(f"{what} = {shown(value)} is outside its range: a whole number from 0 to {MAX_SEED}")
     return int(value)

@@ -597,14 +597,11 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     remedies = _remedies(args, config)
     system = teleop_system(args.scenario, _fmus(args)[0], None if "network" in remedies else config,
                            {**_channel_start_values(config, args), **_start_values(args.set)}, **remedies)
-    from .description.system import check_step
-    from .run.scaffold import check_substeps, steps_within
+    from .run.scaffold import check_work, steps_within
     h = args.step or DEFAULT_STEP
     try:
         # an archive `teleop run` would refuse is not written: its steps, and each side's substeps
-        n = steps_within(system.start_time, system.stop_time, h, MAX_STEPS)
-        for name, multiple, substeps in check_step(system, h):
-            check_substeps(name, -(-n // multiple), substeps, MAX_STEPS)
+        check_work(system, h, steps_within(system.start_time, system.stop_time, h, MAX_STEPS), MAX_STEPS)
     except errors.InputError as e:
         raise UsageError(str(e)) from None
     write_ssp(system, out, step=args.step or DEFAULT_STEP)

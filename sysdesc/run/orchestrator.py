@@ -36,12 +36,12 @@ from fmpy.fmi2 import FMU2Slave, fmi2Discard, fmi2Real, fmi2ValueReference, fmi2
 
 from channel import whole_steps
 
-from ..description.system import DEFAULT_STEP_SIZE, System, check_step, check_value, complete_remedies
+from ..description.system import DEFAULT_STEP_SIZE, System, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
 from ..files import strict_json
 from .results import Result, sidecar_path
 from .engine import ALGORITHMS
-from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_substeps, run_record
+from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_work, run_record
 
 ENGINE = "fmu"
 MAX_DELAY_STEPS = 10 ** 7   # values the transport delays hold, all connections together (~0.3 GB)
@@ -537,8 +537,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         with DeferredSignals() as signals, RunScaffold(
                 names, step_size=step_size, start_time=system.start_time, stop_time=stop,
                 output_interval=output_interval, progress=progress, out=out, max_steps=max_steps) as run:
-            for name, multiple, substeps in check_step(system, run.h):
-                check_substeps(name, -(-run.n // multiple), substeps, run.max_steps)
+            check_work(system, run.h, run.n, run.max_steps)
             instances, digests = _load(system, work, extract_cache, logs)
             links, columns, exchanged = _wire(system, instances, run.h, run.n)
             _initialize(instances, run.t0, exchanged, logs)

@@ -22,6 +22,7 @@ import numpy as np
 
 from channel.delay import cut
 
+from ..description.ssp import column_problem
 from ..errors import InputError
 
 if TYPE_CHECKING:
@@ -414,18 +415,26 @@ class Recorder:
         return np.concatenate(self.kept) if self.kept else np.empty((0, self.width))
 
 
+def check_columns(names) -> None:
+    """InputError for result columns after ``time`` that a CSV cannot carry (see
+    :func:`~sysdesc.description.ssp.column_problem`) or that appear twice."""
+    seen = set()
+    for name in names[1:]:
+        problem = (column_problem(name) if isinstance(name, str) else "is not a string") or (
+            "appears twice" if name in seen else None)
+        if problem:
+            raise InputError(f"result column {name!r} {problem}")
+        seen.add(name)
+
+
 def _check_writable(result) -> None:
     """InputError for a result :func:`write_result` would write and :func:`read_result` refuse."""
-    from ..description.ssp import column_problem
     if not isinstance(result, Result):
         raise InputError(f"write_result needs a Result (run_python, simulate, read_result), not {type(result).__name__}")
     names = result.names
     if not names or names[0] != "time":
         raise InputError(f"a result's first column is time, not {cut(repr(names[0]) if names else 'none')}")
-    for i, name in enumerate(names[1:], start=1):
-        problem = column_problem(name) if isinstance(name, str) else "is not a string"
-        if problem or name in names[:i]:
-            raise InputError(f"result column {cut(repr(name))} {problem or 'appears twice'}")
+    check_columns(names)
     data = result.data
     if data.ndim != 2 or data.shape[1] != len(names) or not len(data) or data.dtype.kind not in "fiu":
         raise InputError(f"a result's data are rows of {len(names)} numbers, one a column, not an array of "

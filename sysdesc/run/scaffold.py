@@ -18,10 +18,10 @@ from typing import TYPE_CHECKING
 from channel import STEP_TOLERANCE, delay_steps, whole_steps
 from channel.delay import shown
 
-from ..description.ssp import column_problem
+from ..description.system import check_step
 from ..errors import InputError, Interrupted, TeleopError
 from ..files import as_path
-from .results import Recorder, Result, ResultFile
+from .results import Recorder, Result, ResultFile, check_columns
 
 if TYPE_CHECKING:
     from ..description.system import System
@@ -99,6 +99,14 @@ def check_substeps(side: str, steps: int, substeps: int, max_steps: int) -> None
         raise InputError(f"{side}: {steps} steps of {substeps} RK4 substeps each: {steps * substeps:.3g} substeps, more "
                          f"than the limit of {max_steps:.3g} (raise it with max_steps, or --max-steps; or raise "
                          "max_internal_step)")
+
+
+def check_work(system: System, h: float, steps: int, max_steps: int) -> None:
+    """Refuse ``steps`` communication steps of h [s] of a system's sides that take RK4
+    substeps (:func:`~sysdesc.description.system.check_step`) more than ``max_steps`` in all,
+    each side at its own step multiple (:func:`check_substeps`)."""
+    for name, multiple, substeps in check_step(system, h):
+        check_substeps(name, -(-steps // multiple), substeps, max_steps)
 
 
 def recording_stride(output_interval: float | None, h: float) -> int:
@@ -372,13 +380,7 @@ class RunScaffold:
                              "tell the steps apart; start and stop nearer 0 s")
         self.every = recording_stride(output_interval, self.h)
         self.names = tuple(names)
-        # an archive's columns are checked as it is read; a System built in Python is checked here
-        seen = set()
-        for name in self.names[1:]:
-            problem = column_problem(name) or ("appears twice" if name in seen else None)
-            if problem:
-                raise InputError(f"result column {name!r} {problem}")
-            seen.add(name)
+        check_columns(self.names)   # an archive's are checked as it is read; a System built in Python's here
         rows = self.n // self.every + 2
         if out is None and rows * len(self.names) * 8 > MAX_MEMORY_BYTES:
             raise InputError(f"{rows:.3g} rows of {len(self.names)} columns would take "

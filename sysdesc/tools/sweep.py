@@ -41,6 +41,7 @@ import numbers
 import os
 import shutil
 import tempfile
+import textwrap
 import time
 import tomllib
 from contextlib import contextmanager
@@ -1268,13 +1269,12 @@ def _map_title(results, data, x, y, metric) -> str:
     # the cells average over every other parameter the sweep varies: say which
     others = [str(c) for c in data.columns if c not in (x, y) and c not in RESERVED
               and data[c].nunique(dropna=False) > 1]
-    boolean = metric in ("passive", "bounded")
+    boolean = metric in TRUTH_METRICS
     mean = f", {'the runs' if boolean else 'the mean'} over {', '.join(others)}" if others else ""
     # a table written before rows named their scenario has no such column
     scenarios = sorted(set(data["scenario"].dropna().astype(str))) if "scenario" in data else []
     task = f"{', '.join(scenarios)}: " if scenarios else ""
     fixed = _shared_settings(results)
-    import textwrap
     # wrapped to the figure's width: a network study's [set] ran off both edges on one line
     lines = [f"{task}{DESCRIPTIONS.get(metric, metric)}", f"over {x} and {y}{mean}"] + ([fixed] if fixed else [])
     return "\n".join(textwrap.fill(line, TITLE_CHARACTERS) for line in lines)
