@@ -771,13 +771,9 @@ def main(argv: list[str] | None = None) -> int:
     """Run the command line; return the exit status (0, 1 failed run, 2 bad input, 128 + the
     signal's number when interrupted: 130 for SIGINT)."""
     import signal
-    import threading
-    saved = {}
-    if threading.current_thread() is threading.main_thread():
-        # a terminating signal unwinds like Ctrl-C, so that every finally removes what was
-        # being written (the FMU loop defers them to between its FMI calls)
-        for s in (signal.SIGTERM, signal.SIGHUP):
-            saved[s] = signal.signal(s, _raise_interrupted)
+    # a terminating signal unwinds like Ctrl-C, so that every finally removes what was
+    # being written (the FMU loop defers them to between its FMI calls)
+    saved = errors.take_signals((signal.SIGTERM, signal.SIGHUP), _raise_interrupted)
     try:
         parser = build_parser()
         args = parser.parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
@@ -795,8 +791,7 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"teleop: error: {_first_line(e)}")
         return EXIT_FAILED
     finally:
-        for s, handler in saved.items():
-            signal.signal(s, handler)
+        errors.restore_signals(saved)
 
 
 if __name__ == "__main__":

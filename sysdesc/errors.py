@@ -79,3 +79,29 @@ class Interrupted(KeyboardInterrupt):
         import signal
         self.signum = int(signum)
         super().__init__(f"interrupted by {signal.Signals(self.signum).name}")
+
+
+def take_signals(signals, handler) -> dict:
+    """Install ``handler`` for each of ``signals`` that the process does not ignore, in the
+    main thread only (elsewhere Python cannot); return the handlers it replaced, for
+    :func:`restore_signals`.
+
+    A signal the process was started ignoring stays ignored: SIGHUP under ``nohup``, SIGINT
+    in a shell script's background job (``teleop run … &``). Taken, they stopped the run the
+    user had asked to outlive them.
+    """
+    import signal
+    import threading
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    return {s: signal.signal(s, handler) for s in signals if signal.getsignal(s) is not signal.SIG_IGN}
+
+
+def restore_signals(saved: dict) -> None:
+    """Put back the handlers :func:`take_signals` replaced (one set outside Python, which
+    Python cannot name, is left as it is)."""
+    import signal
+    for s, handler in saved.items():
+        if handler is not None:
+            signal.signal(s, handler)
+    saved.clear()

@@ -141,6 +141,57 @@ def test_ctrl_c_while_the_library_is_imported_is_one_line(tmp_path):
     assert list(tmp_path.iterdir()) == []
 
 
+
+# a Ctrl-C that comes while an extension initialises, as lxml.etree's does: the handler's
+# KeyboardInterrupt raised inside a call whose errors the initialisation drops, or turns into
+# its own error (numpy's ImportError); raise_signal runs the handler there, deterministically
+SIGNAL_IN_AN_IMPORT = """
+import builtins, signal, sys
+real, done = builtins.__import__, []
+def importing(name, *args, **kwargs):
+    if name.split(".")[0] == "lxml" and not done:
+        done.append(name)
+        try:
+            signal.raise_signal(signal.SIGINT)
+        except BaseException as e:
+            if {turned!r}:
+                raise ImportError("the initialisation failed") from e
+    return real(name, *args, **kwargs)
+builtins.__import__ = importing
+from sysdesc.cli import main
+sys.exit(main(["run", "free_space", "--engine", "python", "--stop-time", "1", "--out", "r.csv"]))
+"""
+
+
+@pytest.mark.parametrize("turned", [False, True], ids=["swallowed", "turned-into-an-ImportError"])
+def test_ctrl_c_inside_an_extensions_import_is_not_lost(tmp_path, turned):
+    """A real SIGINT 0.4-0.6 s into `teleop run` on a busy machine came inside lxml's
+    initialisation, which dropped its KeyboardInterrupt: the run went on and exited 0."""
+    proc = subprocess.run([sys.executable, "-c", SIGNAL_IN_AN_IMPORT.format(turned=turned)], cwd=tmp_path,
+                          capture_output=True, text=True, timeout=120)
+    assert (proc.returncode, proc.stderr, proc.stdout) == (130, "teleop: interrupted\n", "")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("sig, engine", [(signal.SIGHUP, "python"), (signal.SIGHUP, "fmu"), (signal.SIGINT, "fmu")],
+                         ids=["nohup-python", "nohup-fmu", "background-job-fmu"])
+def test_a_signal_the_process_was_started_ignoring_stays_ignored(tmp_path, sig, engine):
+    """`nohup teleop run …` ignores SIGHUP, and a shell script's `teleop run … &` SIGINT, so
+    that the run outlives the terminal: `teleop` took them anyway and stopped the run."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "sysdesc.cli", "run", "free_space", "--engine", engine,
+                             "--stop-time", "20", "--out", "r.csv"], cwd=tmp_path, env={**os.environ, "TMPDIR": str(tmp)},
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            preexec_fn=lambda: signal.signal(sig, signal.SIG_IGN))
+    wait_for_the_loop(proc, tmp_path)
+    proc.send_signal(sig)
+    out, err = proc.communicate(timeout=300)
+    assert proc.returncode == 0 and "interrupted" not in err, err
+    assert (tmp_path / "r.csv").is_file()
+
+
 def test_the_package_imports_its_api_when_first_used():
     """`import sysdesc` imports nothing heavy (what keeps an early Ctrl-C to one line), and
     the API and the modules under it are there as an eager import gave them."""

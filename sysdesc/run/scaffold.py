@@ -10,7 +10,6 @@ import math
 import numbers
 import signal
 import sys
-import threading
 import time as _time
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -19,7 +18,7 @@ from channel import STEP_TOLERANCE, delay_steps, whole_steps
 from channel.delay import shown
 
 from ..description.system import check_step
-from ..errors import InputError, Interrupted, TeleopError
+from ..errors import InputError, Interrupted, TeleopError, restore_signals, take_signals
 from ..files import as_path
 from .results import Recorder, Result, ResultFile, check_columns
 
@@ -257,15 +256,11 @@ class DeferredSignals:
             raise Interrupted(self.signum)
 
     def __enter__(self):
-        if threading.current_thread() is threading.main_thread():
-            for s in CAUGHT_SIGNALS:
-                self._saved[s] = signal.signal(s, self._note)
+        self._saved = take_signals(CAUGHT_SIGNALS, self._note)
         return self
 
     def __exit__(self, kind, value, tb):
-        for s, handler in self._saved.items():
-            signal.signal(s, handler)
-        self._saved.clear()
+        restore_signals(self._saved)
         if kind is None:
             self.check()
 

@@ -54,7 +54,7 @@ from fmus.parameters import SAME_DELAY
 from ..description.scenarios import SCENARIOS
 from ..description.system import (COLUMNS, DEFAULT_STEP_SIZE, check_parameter_name, check_start_value,
                                   teleop_system)
-from ..errors import InputError, NotBatchable, ParameterError, SpecError
+from ..errors import InputError, NotBatchable, ParameterError, SpecError, restore_signals, take_signals
 from ..files import atomic_files, input_file, strict_json, writable_target
 
 ENGINES = ("fmu", "python", "batch")
@@ -885,10 +885,9 @@ def _client(scheduler, workers: int):
     from dask.distributed import Client
     if scheduler:
         return _connect(Client, scheduler), None
-    import threading
     cluster = client = None
     try:
-        with _signals_held(threading.current_thread() is threading.main_thread()):
+        with _signals_held():
             cluster = _local_cluster(workers)
             client = Client(cluster)
     except BaseException:
@@ -903,27 +902,23 @@ def _client(scheduler, workers: int):
 
 
 @contextmanager
-def _signals_held(main: bool):
+def _signals_held():
     """The signals while a LocalCluster starts. Ctrl-C is ignored: the workers inherit that (a
     terminal's Ctrl-C reaches the whole process group, and each worker printed its
     KeyboardInterrupt; the sweep alone takes it, and closing the cluster ends them), so one
     pressed in the second or two of the start is not seen (blocking it instead does not hold
     it: a thread this process does not own, OpenBLAS's, takes it and drops it). SIGTERM and
     SIGHUP are noted and raised once the cluster is whole: raised inside Dask's start, they
-    left it half made, and Dask's exit printed its tracebacks."""
-    if not main:
-        yield
-        return
+    left it half made, and Dask's exit printed its tracebacks. In the main thread only (the
+    others cannot take signals); one the process ignores stays ignored."""
     import signal
     noted = []
-    previous = {s: signal.signal(s, lambda signum, frame: noted.append(signum))
-                for s in (signal.SIGTERM, signal.SIGHUP)}
-    previous[signal.SIGINT] = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    previous = take_signals((signal.SIGTERM, signal.SIGHUP), lambda signum, frame: noted.append(signum))
+    previous.update(take_signals((signal.SIGINT,), signal.SIG_IGN))
     try:
         yield
     finally:
-        for s, handler in previous.items():
-            signal.signal(s, handler)
+        restore_signals(previous)
         for s in dict.fromkeys(noted):
             signal.raise_signal(s)
 
@@ -1031,8 +1026,7 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
         bar.close()
         # a second Ctrl-C while the cluster closes left its scratch space, and Dask's exit
         # handler printed its traceback: the sweep is ending already, so it waits for the close
-        import threading
-        with _signals_held(threading.current_thread() is threading.main_thread()):
+        with _signals_held():
             client.close()
             if cluster is not None:
                 cluster.close()
