@@ -10,31 +10,35 @@ import sys
 
 
 def main(argv: list[str] | None = None) -> int:
-    """Run the command line (:func:`sysdesc.commands.main`); 130 when interrupted while the
-    library is being imported (the Ctrl-C is taken once the import is done)."""
+    """Run the command line (:func:`sysdesc.commands.main`); 128 + the signal's number
+    when interrupted while the library is being imported (the signal is taken once the
+    import is done), 1 when the library cannot be imported."""
     import signal
 
-    from .errors import restore_signals, take_signals
+    from .errors import Interrupted, first_line, restore_signals, say, take_signals
     came = []
 
     # noted while the library is imported, and raised once it is: raised inside an
     # extension's initialisation, the KeyboardInterrupt was swallowed (lxml.etree's, inside
     # the abc.register it calls: the run went on to its end) or became another error and
-    # its traceback (numpy's ImportError, a dataclass's RuntimeError)
-    saved = take_signals((signal.SIGINT,), lambda signum, frame: came.append(signum))
+    # its traceback (numpy's ImportError, a dataclass's RuntimeError); SIGTERM and SIGHUP,
+    # not yet the command's, killed it without a word
+    saved = take_signals((signal.SIGINT, signal.SIGTERM, signal.SIGHUP), lambda signum, frame: came.append(signum))
     try:
         try:
             from .commands import main as run
         finally:
-            restore_signals(saved)      # from here on a Ctrl-C is the command's
+            restore_signals(saved)      # from here on a signal is the command's
         if came:
-            raise KeyboardInterrupt
-    except KeyboardInterrupt:
-        try:
-            print("teleop: interrupted", file=sys.stderr)
-        except (OSError, ValueError, AttributeError):
-            pass
-        return 130
+            raise KeyboardInterrupt if came[0] == signal.SIGINT else Interrupted(came[0])
+    except KeyboardInterrupt as e:
+        interrupted = isinstance(e, Interrupted)
+        say("teleop: interrupted" + (f" ({e})" if interrupted else ""))
+        return 128 + (e.signum if interrupted else signal.SIGINT)
+    except Exception as e:
+        # an install that cannot load (a missing extension, no memory left to map one)
+        say(f"teleop: error: the library could not be loaded: {type(e).__name__}: {first_line(e)}")
+        return 1
     return run(argv)
 
 

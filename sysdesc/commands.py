@@ -20,6 +20,7 @@ from channel import DEFAULT_DELAY, ChannelConfig
 from fmus.parameters import SAME_DELAY
 
 from . import errors
+from .errors import first_line, say
 from .description.scenarios import SCENARIOS
 from .description.system import DEFAULT_STEP_SIZE as DEFAULT_STEP
 from .files import input_file
@@ -610,7 +611,7 @@ def cmd_ssp(args: argparse.Namespace) -> int:
     texts = [f"{c.name}.{k}" for c in system.components for k, v in c.parameters.items() if isinstance(v, str) and v]
     if texts:
         # measured: OMSimulator logs "Unknown ParameterBinding-type" and runs the default; fmpy's .ssv has no String
-        _say(f"teleop: warning: {', '.join(texts)} is a String parameter, which fmpy and OMSimulator do not read: "
+        say(f"teleop: warning: {', '.join(texts)} is a String parameter, which fmpy and OMSimulator do not read: "
              "there the archive runs with the constant delay; this project and libcosim read it")
     return 0
 
@@ -672,7 +673,7 @@ def cmd_plot(args: argparse.Namespace) -> int:
                      inputs=(("the result", args.result), ("its sidecar", sidecar)))
     plot_result(args.result, out)
     if not sidecar.exists():
-        _say(f"teleop: warning: no {sidecar.name} beside {Path(args.result).name}: the task and the channel are "
+        say(f"teleop: warning: no {sidecar.name} beside {Path(args.result).name}: the task and the channel are "
              "unknown; drawn as free_space")
     _report(f"wrote {out}")
     return 0
@@ -695,17 +696,17 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         if kept and isinstance(e, OSError):         # a full disk: what is kept, in the one line
             raise RuntimeError(f"{e}; {kept} finished runs kept in {parts}: the same command resumes") from None
         if kept:
-            _say(f"teleop: {kept} finished runs kept in {parts}; the same command resumes")
+            say(f"teleop: {kept} finished runs kept in {parts}; the same command resumes")
         raise
     if done["redone"]:
-        _say(f"teleop: warning: {len(done['redone'])} unreadable rows in {out}.parts were run again: "
+        say(f"teleop: warning: {len(done['redone'])} unreadable rows in {out}.parts were run again: "
              + ", ".join(done["redone"]))
     handed = f"; {done['handed_over']} handed to the FMU engine" if done.get("handed_over") else ""
     _report(f"{spec.name}: {done['runs']} runs, {done['ran']} ran ({done['failed']} failed), "
             f"{done['skipped']} already done{handed}; wrote {done['table']}")
     if done["failed"]:
         shown = done["failures"][:10]
-        _say("teleop: failed runs: " + "; ".join(", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else
+        say("teleop: failed runs: " + "; ".join(", ".join(f"{k} = {v:g}" if isinstance(v, (int, float)) else
                                                              f"{k} = {v}" for k, v in f.items()) for f in shown)
              + (f"; and {done['failed'] - len(shown)} more (see the error column)" if done["failed"] > len(shown)
                 else ""))
@@ -729,38 +730,23 @@ COMMANDS = {"run": cmd_run, "scenarios": cmd_scenarios, "params": cmd_params, "s
             "sweep": cmd_sweep, "sweep-plot": cmd_sweep_plot}
 
 
-def _first_line(e: BaseException) -> str:
-    text = str(e).strip()
-    return text.splitlines()[0] if text else type(e).__name__
-
-
 def _report(text: str) -> None:
     """A line on stdout. Writing it can fail (a full disk, a closed pipe) after the work is
     done and its files are in place: say so on stderr, and let the run count as done."""
     if sys.stdout is None:                # started with stdout closed: Python has none
-        _say("teleop: warning: could not write to stdout (it is closed)")
+        say("teleop: warning: could not write to stdout (it is closed)")
         sys.stdout = open(os.devnull, "w")    # said once: the lines after it go nowhere
         return
     try:
         print(text)
         sys.stdout.flush()
     except (OSError, ValueError, AttributeError) as e:
-        _say(f"teleop: warning: could not write to stdout ({getattr(e, 'strerror', None) or e})")
+        say(f"teleop: warning: could not write to stdout ({getattr(e, 'strerror', None) or e})")
         try:
             # drop what is buffered, so that the interpreter's last flush does not fail again
             os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         except (OSError, ValueError, AttributeError):
             pass
-
-
-def _say(text: str) -> None:
-    """One line on stderr, when there is a stderr to write to."""
-    try:
-        if sys.stderr is not None:
-            print(text, file=sys.stderr)
-            sys.stderr.flush()
-    except (OSError, ValueError):
-        pass
 
 
 def _raise_interrupted(signum, frame):
@@ -778,17 +764,17 @@ def main(argv: list[str] | None = None) -> int:
         parser = build_parser()
         args = parser.parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
         if args.command is None:
-            _say(parser.format_help().rstrip())
+            say(parser.format_help().rstrip())
             return EXIT_USAGE
         return COMMANDS[args.command](args)
     except KeyboardInterrupt as e:
-        _say("teleop: interrupted" + (f" ({e})" if isinstance(e, errors.Interrupted) else ""))
+        say("teleop: interrupted" + (f" ({e})" if isinstance(e, errors.Interrupted) else ""))
         return 128 + (e.signum if isinstance(e, errors.Interrupted) else signal.SIGINT)
     except errors.InputError as e:
-        _say(f"teleop: error: {_first_line(e)}")
+        say(f"teleop: error: {first_line(e)}")
         return EXIT_USAGE
     except Exception as e:  # a failed run: one line, no traceback
-        _say(f"teleop: error: {_first_line(e)}")
+        say(f"teleop: error: {first_line(e)}")
         return EXIT_FAILED
     finally:
         errors.restore_signals(saved)

@@ -105,3 +105,21 @@ def restore_signals(saved: dict) -> None:
         if handler is not None:
             signal.signal(s, handler)
     saved.clear()
+
+
+def first_line(e: BaseException) -> str:
+    """The first line of an error's message, or its type's name when it has none: what
+    ``teleop`` prints of it."""
+    text = str(e).strip()
+    return text.splitlines()[0] if text else type(e).__name__
+
+
+def say(text: str) -> None:
+    """One line on stderr, when there is a stderr to write to."""
+    import sys
+    try:
+        if sys.stderr is not None:
+            print(text, file=sys.stderr)
+            sys.stderr.flush()
+    except (OSError, ValueError):
+        pass

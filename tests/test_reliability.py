@@ -173,6 +173,60 @@ def test_ctrl_c_inside_an_extensions_import_is_not_lost(tmp_path, turned):
     assert list(tmp_path.iterdir()) == []
 
 
+# as lxml is first imported, something happens: a signal comes, or the import fails
+WHILE_IMPORTING = """
+import builtins, signal, sys
+real, done = builtins.__import__, []
+def importing(name, *args, **kwargs):
+    if name.split(".")[0] == "lxml" and not done:
+        done.append(name)
+        {happens}
+    return real(name, *args, **kwargs)
+builtins.__import__ = importing
+from sysdesc.cli import main
+sys.exit(main(["run", "free_space", "--engine", "python", "--stop-time", "1", "--out", "r.csv"]))
+"""
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGHUP], ids=["SIGTERM", "SIGHUP"])
+def test_a_terminating_signal_during_the_import_is_reported(tmp_path, sig):
+    """SIGTERM or SIGHUP in the second the library takes to import under load killed
+    `teleop` without a word (not yet taken: the default action); 128 + its number, as a
+    shell reports a process it killed, and one line."""
+    script = WHILE_IMPORTING.format(happens=f"signal.raise_signal({int(sig)})")
+    proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 128 + sig and proc.stdout == "", proc.stderr
+    assert proc.stderr == f"teleop: interrupted (interrupted by {sig.name})\n"
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("error", ["ImportError('failed to map segment from shared object')", "MemoryError()"])
+def test_a_library_that_cannot_be_loaded_is_one_line(tmp_path, error):
+    """Under `ulimit -v 150000` the dynamic loader cannot map lxml's extension: the
+    ImportError's traceback was all that `teleop` said."""
+    script = WHILE_IMPORTING.format(happens=f"raise {error}")
+    proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
+    kind = error.split("(")[0]
+    assert proc.returncode == 1 and "Traceback" not in proc.stderr, proc.stderr
+    assert proc.stderr.startswith(f"teleop: error: the library could not be loaded: {kind}") and proc.stderr.count("\n") == 1
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("engine", ["python", "fmu"])
+def test_a_result_file_over_the_size_limit_is_named_not_an_fmu(tmp_path, engine):
+    """A file-size limit (`ulimit -f`) stops the CSV's writing with EFBIG: the FMU engine
+    said "component 'slave' failed in getReal", blaming an FMU for the result file. The
+    limit is above the largest file an FMU unpacks (its 346 kB binary) and below the 1.6 MB
+    of the CSV."""
+    import resource
+    proc = subprocess.run([sys.executable, "-m", "sysdesc.cli", "run", "free_space", "--engine", engine,
+                           "--stop-time", "5", "--out", "r.csv"], cwd=tmp_path, capture_output=True, text=True,
+                          timeout=300, preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (600_000, 600_000)))
+    assert proc.returncode == 1 and proc.stderr.count("\n") == 1, proc.stderr
+    assert "File too large" in proc.stderr and "r.csv" in proc.stderr and "component" not in proc.stderr, proc.stderr
+    assert list(tmp_path.iterdir()) == []
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("sig, engine", [(signal.SIGHUP, "python"), (signal.SIGHUP, "fmu"), (signal.SIGINT, "fmu")],
                          ids=["nohup-python", "nohup-fmu", "background-job-fmu"])

@@ -279,6 +279,7 @@ def test_a_value_longer_than_the_reader_parses_is_not_written(fmus, tmp_path, mo
     with monkeypatch.context() as m:
         m.setattr(ssp, "_check_tags", lambda root: None)
         m.setattr(ssp, "_parse", lambda data, where: None)
+        m.setattr(ssp, "_read_back", lambda tmp, path: None)
         write_ssp(system, p)
     with pytest.raises(sysdesc.SSPError, match="not well-formed XML"):
         Package(p)
@@ -316,6 +317,44 @@ def test_the_writer_refuses_what_the_reader_refuses(fmus, tmp_path, change, word
     with pytest.raises(sysdesc.SSPError, match=words):
         write_ssp(system, tmp_path / "x.ssp")
     assert not (tmp_path / "x.ssp").exists()
+
+
+def _delay_first_connection(system, delay):
+    import dataclasses
+    system.connections[0] = dataclasses.replace(system.connections[0], delay=delay)
+
+
+# a System changed by hand after teleop_system: only reading the archive back refuses these
+@pytest.mark.parametrize("change,words", [
+    (lambda s: setattr(s, "stop_time", s.start_time - 1), "stopTime -1 is before startTime 0"),
+    (lambda s: s.component("master").parameters.update(q0_1="-2.09"),
+     "component 'master': parameter 'q0_1' is a String here and a Real in its FMU"),
+    (lambda s: setattr(s.component("slave"), "step_multiple", 0), "component 'slave': stepMultiple must be a whole number"),
+    (lambda s: _delay_first_connection(s, -1.0), "master.s_out_x -> channel.s_in_master_x: negative transport delay"),
+], ids=["stop before start", "String for a Real", "step multiple 0", "negative delay"])
+def test_an_archive_its_reader_refuses_is_not_written(fmus, tmp_path, scratch, monkeypatch, change, words):
+    system = system_with(fmus)
+    change(system)
+    out = tmp_path / "x.ssp"
+    with pytest.raises(sysdesc.SSPError, match=rf"x\.ssp: not written: SystemStructure\.ssd: .*{words}"):
+        write_ssp(system, out)
+    assert not out.exists() and list(scratch.iterdir()) == []
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["tmp"]      # no temporary archive either
+    # written without the reading back, it is indeed an archive nothing reads
+    monkeypatch.setattr(ssp, "_read_back", lambda tmp, path: None)
+    write_ssp(system, out)
+    with pytest.raises(sysdesc.SSPError, match=words):
+        Package(out)
+
+
+def test_a_package_never_closed_removes_its_folder_when_dropped(obstacle_ssp, scratch):
+    import gc
+    pkg = Package(obstacle_ssp)
+    folder = pkg.folder
+    assert any(folder.rglob("*.fmu"))
+    del pkg
+    gc.collect()
+    assert not folder.exists() and list(scratch.iterdir()) == []
 
 
 def test_a_profile_at_the_row_bound_round_trips(fmus, tmp_path):

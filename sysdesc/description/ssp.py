@@ -19,6 +19,7 @@ import os
 import re
 import shutil
 import tempfile
+import weakref
 import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
@@ -270,7 +271,8 @@ def _zip_method(data: bytes) -> int:
 
 def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STEP_SIZE) -> Path:
     """Write a self-contained .ssp archive: the ssd, every FMU under resources/, and
-    resources/parameters.ssv. Written to a temporary file and renamed into place.
+    resources/parameters.ssv. Written to a temporary file, read back as :class:`Package`
+    reads it, and renamed into place.
 
     Raises
     ------
@@ -321,7 +323,20 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
         with zipfile.ZipFile(tmp) as z:
             # an FMU file that deflates too well: the reader would take it for a zip bomb
             _check_sizes(f"{path}: not written", z.infolist())
+        _read_back(tmp, path)
     return path
+
+
+def _read_back(tmp: str, path: Path) -> None:
+    """Read the archive just written to ``tmp`` as :class:`Package` would, so that one it
+    would refuse is not renamed onto ``path``: a System changed by hand after
+    :func:`teleop_system` (a stop before the start, a String bound to a Real) wrote an
+    archive that no run could read."""
+    try:
+        Package(tmp).close()
+    except SSPError as e:
+        text = str(e).removeprefix(f"{tmp}: ")
+        raise SSPError(f"{path}: not written: {text}") from None
 
 
 # -- reading ----------------------------------------------------------------------------------
@@ -555,13 +570,16 @@ def _number(text, what, where):
 
 
 class Package:
-    """An .ssp archive extracted into a temporary folder, removed by :meth:`close`."""
+    """An .ssp archive extracted into a temporary folder, removed by :meth:`close` (or, for
+    one never closed, when it is collected or at the interpreter's exit)."""
 
     def __init__(self, path: str | os.PathLike):
         self.path = as_path(path, "an archive")
         if not self.path.is_file():
             raise SSPError(f"{self.path}: no such file")
         self.folder = Path(tempfile.mkdtemp(prefix="teleop_ssp_"))
+        # a Package made without `with` and dropped kept its copy of every FMU on the disk
+        self._remove = weakref.finalize(self, shutil.rmtree, self.folder, ignore_errors=True)
         try:
             # the description first: only what it refers to is extracted after it
             safe_extract(self.path, self.folder, only=[SSD_NAME])
@@ -586,7 +604,8 @@ class Package:
             raise
 
     def close(self) -> None:
-        shutil.rmtree(self.folder, ignore_errors=True)
+        """Remove the extracted folder (again: nothing)."""
+        self._remove()
 
     def __enter__(self):
         return self

@@ -386,7 +386,11 @@ class _Loop:
         row = [t]
         for values, start, stop in self.row:
             row += values[start:stop]
-        self.run.record(row)
+        try:
+            self.run.record(row)
+        except Exception:
+            self.call = None            # the result file's failure (a full disk), no FMU's
+            raise
 
     def step_all(self, k: int, full: bool) -> None:
         """Steps [t_k, t_k+1) of every component due, and the reads after them; ``full``
@@ -548,6 +552,8 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
                 loop()
             except Exception as e:
                 signals.check()         # a failure that an interrupt caused is the interrupt
+                if loop.call is None:
+                    raise
                 raise loop.inst.failure(loop.call, loop.t, e) from None
             end = run.time(run.n)
             for inst in instances:

@@ -928,8 +928,9 @@ def _local_cluster(workers: int):
     from dask.distributed import LocalCluster
     import logging
     import warnings
-    # nor do the workers warn of each task an interrupt cancels: a failed run is its row's
-    # error; and the scheduler's HTTP server (no dashboard) takes another port than a busy
+    # nor do the workers warn of each task an interrupt cancels, nor log as errors the
+    # heartbeat that the close cuts short (thirty lines of CommClosedError after a SIGHUP):
+    # a failed run is its row's error, a lost worker the sweep's; and the scheduler's HTTP server (no dashboard) takes another port than a busy
     # 8787 without saying so in four lines
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
@@ -941,7 +942,7 @@ def _local_cluster(workers: int):
             # the nannies take theirs from the configuration, the workers from the argument
             with dask.config.set({"temporary-directory": scratch}):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                       dashboard_address=None, silence_logs=logging.ERROR,
+                                       dashboard_address=None, silence_logs=logging.CRITICAL,
                                        local_directory=scratch)
         except BaseException:
             shutil.rmtree(scratch, ignore_errors=True)
