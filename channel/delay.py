@@ -40,8 +40,11 @@ def bounded_lines(f, most: int = MAX_LINE):
 
 
 def table_problem(path, error: Exception) -> str:
-    """The one line that says why ``path`` is no CSV table of numbers: not UTF-8 text, or a
-    field beyond the csv module's limit (a line of megabytes), naming the file."""
+    """The one line that says why ``path`` is no CSV table of numbers: not UTF-8 text, a
+    field beyond the csv module's limit (a line of megabytes), or a file that cannot be read
+    (a missing one, an I/O error), naming the file."""
+    if isinstance(error, OSError):
+        return f"{path}: cannot be read ({error.strerror or error})"
     if isinstance(error, UnicodeDecodeError):
         return f"{path}: not a text file in UTF-8 (byte {error.object[error.start]:#04x} at {error.start})"
     return f"{path}: not a CSV table ({error})"
@@ -183,7 +186,11 @@ def checked_seed(value, what: str = "seed") -> int:
 
 def shown(value, most: int = 40) -> str:
     """``repr(value)`` for a message, cut short as :func:`cut` does."""
-    return cut(repr(value), most)
+    try:
+        return cut(repr(value), most)
+    except ValueError:
+        # an int of more digits than Python turns into text (4300, sys.set_int_max_str_digits)
+        return f"an integer of about {math.floor(math.log10(abs(value))) + 1} digits"
 
 
 def unsigned_zero(value):

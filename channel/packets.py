@@ -207,11 +207,12 @@ def read_delay_trace(path) -> TraceDelay:
     ------
     ValueError
         One line naming the file and line: a malformed number, a negative or decreasing
-        send time, a negative or infinite delay, or no rows at all.
+        send time, a negative or infinite delay, or no rows at all; or naming the file that
+        cannot be read.
     """
     try:
         times, delays = _trace_rows(path)
-    except (UnicodeDecodeError, csv.Error) as e:
+    except (UnicodeDecodeError, csv.Error, OSError) as e:
         raise ValueError(table_problem(path, e)) from None
     if not times:
         raise ValueError(f"{path}: no (send_time, delay) rows")

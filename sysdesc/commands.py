@@ -9,6 +9,7 @@ for a run that failed; no traceback and no result file.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import dataclasses
 import decimal
 import math
@@ -17,6 +18,7 @@ import sys
 from pathlib import Path
 
 from channel import DEFAULT_DELAY, ChannelConfig
+from channel.delay import cut
 from fmus.parameters import SAME_DELAY
 
 from . import errors
@@ -67,18 +69,25 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
+MAX_WHOLE = 2**63 - 1        # past every whole option's own bound, and what a C int64 holds
+
+
 def _whole(text: str) -> int:
-    """A whole number, also written as a float is ("1e8", "1e+08", the form --help prints)."""
+    """A whole number, also written as a float is ("1e8", "1e+08", the form --help prints),
+    of at most MAX_WHOLE in magnitude."""
     try:
-        return int(text)
+        value = int(text)
     except ValueError:
-        pass
-    try:
-        value = decimal.Decimal(text.strip())
-    except decimal.InvalidOperation:
-        value = None
-    if value is None or not value.is_finite() or value != value.to_integral_value():
-        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number")
+        try:
+            value = decimal.Decimal(text.strip())
+        except decimal.InvalidOperation:
+            value = None
+        if value is None or not value.is_finite() or value != value.to_integral_value():
+            raise argparse.ArgumentTypeError(f"{cut(repr(text))} is not a whole number") from None
+    # before int(): turning 1e1000000 into an int took minutes, in C, deaf to signals
+    if value.copy_abs() > MAX_WHOLE if isinstance(value, decimal.Decimal) else abs(value) > MAX_WHOLE:
+        raise argparse.ArgumentTypeError(f"{cut(repr(text))} is out of range: at most {MAX_WHOLE} (2**63 - 1) "
+                                         "in magnitude")
     return int(value)
 
 
@@ -258,13 +267,21 @@ def _check_time(name, value, positive=False):
     return value
 
 
+def _check_out_text(path_text) -> None:
+    """Refuse an ``--out`` that names no file: '' (taken for not given, it wrote the default
+    file), or one ending in '/' (a path drops the slash: ``o.csv/`` wrote ``o.csv``)."""
+    if path_text == "":
+        raise UsageError("--out '' names no file")
+    if path_text is not None and path_text.endswith(("/", os.sep)):
+        raise UsageError(f"--out {path_text!r} ends in '/', as a folder does: it names no file")
+
+
 def _check_out(path_text, default, suffixes=None, inputs=()):
     """The output path: a new file or a regular one, in a folder that exists, with one of
     ``suffixes``, that is neither of the ``inputs`` ((option, path) pairs), nor is its
     JSON sidecar (a result CSV's)."""
     from .files import writable_target
-    if path_text == "":
-        raise UsageError("--out '' names no file")
+    _check_out_text(path_text)
     out = Path(default if path_text is None else path_text)
     if suffixes and out.suffix.lower() not in suffixes:
         raise UsageError(f"--out: {str(out)!r} must end in {' or '.join(suffixes)}")
@@ -627,9 +644,13 @@ def cmd_build(args: argparse.Namespace) -> int:
     if out.exists() and not out.is_dir():
         raise UsageError(f"--out: {str(out)!r} is a file, not a folder")
     current = not args.force and is_current(out)
+    made = not out.exists()
     try:
         paths = build_fmus(out, force=args.force)
     except OSError as e:            # a read-only file system, a folder that cannot hold files
+        if made:
+            with contextlib.suppress(OSError):
+                out.rmdir()         # the folder it made, empty: a full disk left it behind
         raise UsageError(f"--out: {str(out)!r} cannot be written ({e.strerror or e})") from None
     _report(("up to date: " if current else "built: ") + ", ".join(str(p) for p in paths.values()))
     return 0
@@ -683,8 +704,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     from . import run_sweep
     if args.workers < 1:
         raise UsageError(f"--workers must be at least 1, not {args.workers}")
+    if not args.spec:
+        raise UsageError("the specification '' names no file")
     spec = Path(args.spec)
-    out = Path(args.out) if args.out else Path(f"{spec.stem}.parquet")
+    _check_out_text(args.out)
+    out = Path(args.out) if args.out is not None else Path(f"{spec.stem}.parquet")
     if out.suffix not in (".parquet", ".csv"):
         raise UsageError(f"--out: {str(out)!r} must end in .parquet or .csv")
     try:

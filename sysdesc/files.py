@@ -52,8 +52,10 @@ def input_file(path: str | os.PathLike, what: str = "") -> Path:
         Saying which it is not: there is nothing there, a folder, or a device, FIFO or
         socket (``what``, an option's name, prefixes the line).
     """
-    p = as_path(path, what or "a file to read")
     prefix = f"{what}: " if what else ""
+    if isinstance(path, str) and not path:
+        raise InputError(f"{prefix}'' names no file")        # as a Path it is '.', a folder
+    p = as_path(path, what or "a file to read")
     try:
         mode = os.stat(p).st_mode
     except FileNotFoundError:

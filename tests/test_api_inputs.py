@@ -57,6 +57,10 @@ CALLS = {
                             "stop time must be a non-negative number, not '0.1'"),
     "a stop time of 400 digits": (lambda: sysdesc.run_batch("bolt", [{}], stop_time=10**400), sysdesc.InputError,
                                   "not 10000000000000000000… (401 characters)"),
+    # more digits than Python turns into text: the message's repr raised "Exceeds the limit (4300 digits)"
+    "a seed of 5001 digits": (lambda: sysdesc.run_python("free_space", stop_time=0.01,
+                                                         start_values={"channel.seed": 10**5000}),
+                              sysdesc.ParameterError, "channel.seed is a 32-bit Integer; an integer of about 5001 digits"),
 }
 
 

@@ -150,6 +150,22 @@ CONFLICTS = [
     (["ssp", "obstacle", "--out", "o.ssp", "--delay", "-inf"], "--delay must be a non-negative number of seconds, not -inf"),
     (["run", "free_space", "--stop-time", "-1E2"], "--stop-time must be a non-negative number of seconds, not -100.0"),
     (["sweep-plot", "a.csv", "--x", "T", "--y", "b", "--metric", "pos_rmse"], "is drawn by `teleop plot`)\n"),
+    # pandas' "Grouper for 'T' not 1-dimensional", exit 1
+    (["sweep-plot", "a.csv", "--x", "T", "--y", "b", "--metric", "T"], "--metric 'T' is also --x"),
+    # a whole number past 2⁶³: its repr in the message raised, "Exceeds the limit (4300 digits)", exit 1
+    (["run", "free_space", "--send-period", "1e5000"], "argument --send-period: '1e5000' is out of range: at most "
+                                                       "9223372036854775807 (2**63 - 1) in magnitude"),
+    (["run", "free_space", "--jitter", "0.001", "--seed", "1e5000"], "argument --seed: '1e5000' is out of range"),
+    (["run", "free_space", "--max-steps", "-1e30"], "'-1e30' is out of range"),
+    # each in range, together no finite start: the FMU engine failed at its initialisation, exit 1,
+    # and teleop ssp wrote an archive no run could start
+    (["run", "free_space", "--set", "master.b=1e-320"], "the master side's s_out_x at the start is nan"),
+    (["ssp", "free_space", "--out", "x.ssp", "--set", "slave.b=1e-320"], "the slave side's s_out_x at the start is nan"),
+    # '' was taken for no --out: the default file was written
+    (["sweep", "s.toml", "--out", ""], "--out '' names no file"),
+    (["run", "free_space", "--engine", "python", "--out", "o.csv/"], "--out 'o.csv/' ends in '/'"),  # wrote o.csv
+    (["compare", "", "a.csv"], "'' names no file"),                           # "'' is a folder"
+    (["sweep", ""], "the specification '' names no file"),                    # "'.' is a folder"
 ]
 
 
@@ -163,6 +179,30 @@ def test_refused_with_one_line(argv, words, capsys, tmp_path):
     code, _, err = run(argv, capsys)
     assert code == 2 and err.count("\n") == 1 and words in err, err
     assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+@pytest.mark.skipif(not Path("/proc/self/mem").exists(), reason="Linux's /proc")
+@pytest.mark.parametrize("argv", [["run", "free_space", "--engine", "python", "--delay-profile", "/proc/self/mem"],
+                                  ["run", "free_space", "--engine", "python", "--trace", "/proc/self/mem"],
+                                  ["compare", "a.csv", "/proc/self/mem"], ["plot", "/proc/self/mem"]],
+                         ids=["--delay-profile", "--trace", "compare", "plot"])
+def test_a_file_whose_reading_fails_is_named(argv, capsys, tmp_path):
+    """/proc/self/mem is a regular file whose reading fails at offset 0 (EIO): the error
+    was "[Errno 5] Input/output error", naming no file, exit 1."""
+    assert main(["run", "free_space", "--engine", "python", "--stop-time", "0.01", "--out", "a.csv"]) == 0
+    capsys.readouterr()
+    code, _, err = run(argv, capsys)
+    assert code == 2 and err.count("\n") == 1 and "/proc/self/mem: cannot be read (Input/output error)" in err, err
+
+
+def test_a_whole_number_of_a_million_digits_is_refused_at_once(tmp_path):
+    """int() of 1e1000000 took minutes, in C, where SIGTERM waits: the run hung."""
+    import subprocess
+    import sys
+    proc = subprocess.run([sys.executable, "-m", "sysdesc.cli", "run", "free_space", "--engine", "python",
+                           "--max-steps", "1e1000000"], cwd=tmp_path, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2 and "'1e1000000' is out of range" in proc.stderr, proc.stderr
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_discoverable(capsys):
@@ -263,7 +303,7 @@ def test_network_options_run_what_the_library_runs(capsys, tmp_path):
     (["--trace", "trace.csv", "--set", "channel.delay=0.3"], "delay = 0.3 would go unused"),
     (["--trace", "big.csv", "--set", "channel.delay_back=0.1"], "characters) gives every packet's delay"),
     (["--jitter", "1e308", "--jitter-model", "ar1"], "jitter_std = 1e+308 is outside its range [0, 1e+300]"),
-    (["--send-period", "1e400"], "10000000000000000000… (401 characters) is not one"),
+    (["--send-period", "1e400"], "argument --send-period: '1e400' is out of range"),   # 401 digits, not read into one
     (["--trace", "binary.csv"], "binary.csv: not a text file in UTF-8 (byte 0xa5 at 0)"),
     (["--delay-profile", "binary.csv"], "binary.csv: not a text file in UTF-8 (byte 0xa5 at 0)"),
 ])

@@ -124,13 +124,18 @@ def test_a_grip_handle_around_the_end_effector_is_refused_with_its_reason(tmp_pa
     ({"master.b": 5e-324}, "the master side's s_out_x at the start is nan"),     # the declared min: b > 0
     ({"slave.arm_a1": 1e300}, "the slave side's energy_stored at the start is nan"),
 ])
-def test_parameters_the_arithmetic_cannot_carry_are_refused_at_the_start(fmus, values, words):
+def test_parameters_the_arithmetic_cannot_carry_are_refused_at_the_start(fmus, values, words, monkeypatch):
     """Each value in its declared range, together beyond doubles: the FMU sent NaN from its
     initialization with status OK and refused only its first step; the in-process engine
-    wrote a first row of NaN. Each engine now refuses before the first step, saying why."""
+    wrote a first row of NaN. Each engine now refuses before the first step, saying why:
+    the FMU engine as bad input before it loads an FMU, and the FMU itself, past that
+    check, at its initialization."""
     import sysdesc
     with pytest.raises(InputError, match=words):
         run_python("free_space", stop_time=0.01, start_values=values)
+    with pytest.raises(sysdesc.ParameterError, match=words):
+        sysdesc.simulate(sysdesc.teleop_system("free_space", fmus), stop_time=0.01, start_values=values)
+    monkeypatch.setattr(sysdesc.run.scaffold, "check_sides", lambda system, h: None)
     with pytest.raises(sysdesc.ComponentFailure) as failure:
         sysdesc.simulate(sysdesc.teleop_system("free_space", fmus), stop_time=0.01, start_values=values)
     assert failure.value.call == "exitInitializationMode" and words in str(failure.value)

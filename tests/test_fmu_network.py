@@ -145,10 +145,11 @@ def test_bad_values_are_refused_naming_parameter_value_and_range(key, value, wor
 ])
 def test_the_fmus_refuse_bad_values_at_initialization(fmus, component, values, words, monkeypatch):
     """The FMU's own checks, past the description's (bound here without them, and without
-    the check simulate makes of a system's settings together): the run fails at
+    the checks simulate makes of a system's settings together): the run fails at
     initialization, and what the FMU logged names the parameter and the value. (Values out
     of a parameter's declared range: tests/test_fmu_robustness.py, BAD_VALUES.)"""
     monkeypatch.setattr(sysdesc.run.orchestrator, "complete_remedies", lambda system: system)
+    monkeypatch.setattr(sysdesc.run.scaffold, "check_sides", lambda system, h: None)
     system = sysdesc.teleop_system("free_space", fmus, network=NetworkConfig(), wave_sampling="average",
                                    drift_compensation=True)
     system.component(component).parameters.update(values)

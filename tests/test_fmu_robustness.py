@@ -447,9 +447,11 @@ FAILING_THEN_GOOD = """
 import sys, tempfile
 import sysdesc
 import sysdesc.run.orchestrator
+import sysdesc.run.scaffold
 from sysdesc.cli import main
-# the FMU's own check is the point: simulate's check of the settings together is passed by
+# the FMU's own check is the point: simulate's checks of the settings together are passed by
 sysdesc.run.orchestrator.complete_remedies = lambda system: system
+sysdesc.run.scaffold.check_sides = lambda system, h: None
 d = tempfile.mkdtemp()
 fmus = sysdesc.build_fmus(sysdesc.fmu_dir())
 for i in range(6):

@@ -14,7 +14,7 @@ from pathlib import Path
 from channel import ChannelConfig, NetworkConfig
 from channel.delay import shown
 from fmus.parameters import (CHANNEL_COUNTS, NETWORK_ONLY, PARAMETERS, PAYLOAD_SUFFIXES, SAME_DELAY, SIDE_CHOICES,
-                             check_parameter, compensation_parameters, delay_back_of, format_profile,
+                             build_side, check_parameter, compensation_parameters, delay_back_of, format_profile,
                              model_parameters, network_config, network_parameters, parameter, parse_profile,
                              side_options)
 from master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, as_compensation
@@ -472,6 +472,33 @@ def check_parameter_name(system: System, key: str):
     return comp_name, param, v, model
 
 
+def check_sides(system: System, h: float) -> None:
+    """Refuse before a run the parameters of a side, each in range, that it cannot start from
+    together (b = 1e-320 divides its waves by zero: ``master_slave.Side`` refuses a start
+    that is not finite), by building the side as its FMU and the in-process engine do
+    (``fmus.parameters.build_side``), for steps of h [s] at its step multiple: its FMU
+    refuses them only at its initialisation, as a failed run.
+
+    Raises
+    ------
+    ParameterError
+        The side's reason, as the in-process engine gives it.
+    """
+    for comp in system.components:
+        try:
+            model = _parameters_of(comp)[1]
+        except ParameterError:            # no FMU, or none readable: the run's loading says so
+            continue
+        if model in SIDE_MODELS:
+            try:
+                build_side(SIDE_MODELS[model], effective_parameters(comp), h * comp.step_multiple, system.start_time)
+            except ValueError as e:
+                raise ParameterError(str(e)) from None
+
+
+SIDE_MODELS = {"MasterSide": MASTER, "SlaveSide": SLAVE}       # a side FMU's model → its role
+
+
 def check_step(system: System, h: float) -> list[tuple[str, int, int]]:
     """Refuse before a run a communication step h [s] that a side of this project cannot take
     (more RK4 substeps than ``master_slave.side.substeps_of`` allows): its FMU refuses it only
@@ -601,7 +628,7 @@ def read_delay_profile(path: str | os.PathLike) -> tuple:
                 except ValueError as e:
                     raise InputError(str(e)) from None
                 rows.append((t, d))
-    except (UnicodeDecodeError, csv.Error) as e:
+    except (UnicodeDecodeError, csv.Error, OSError) as e:
         raise InputError(table_problem(p, e)) from None
     if not rows:
         raise InputError(f"{p} holds no (time, delay) rows")

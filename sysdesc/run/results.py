@@ -20,7 +20,7 @@ from typing import TYPE_CHECKING, Callable, Sequence
 
 import numpy as np
 
-from channel.delay import cut
+from channel.delay import cut, table_problem
 
 from ..description.ssp import column_problem
 from ..errors import InputError
@@ -199,10 +199,18 @@ def checked_table(path: str | os.PathLike) -> np.ndarray:
         For a missing file, one of more than ``MAX_TABLE_BYTES``, one fmpy cannot read (why
         it has no table's shape, when that is why), one whose first column is not time, or
         whose time is not finite or goes backwards (equal times, an event's two sides, are
-        allowed).
+        allowed), or that cannot be read (an I/O error).
     """
-    from fmpy.util import read_csv
     path = input_file(path)
+    try:
+        return _read_table(path)
+    except OSError as e:
+        # a regular file whose reading fails (/proc/self/mem): the file named, bad input
+        raise InputError(table_problem(path, e)) from None
+
+
+def _read_table(path: Path) -> np.ndarray:
+    from fmpy.util import read_csv
     size = os.path.getsize(path)
     if size > MAX_TABLE_BYTES:
         # read whole, a CSV takes about five times its size in memory

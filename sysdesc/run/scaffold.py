@@ -17,7 +17,7 @@ from typing import TYPE_CHECKING
 from channel import STEP_TOLERANCE, delay_steps, whole_steps
 from channel.delay import shown
 
-from ..description.system import check_step
+from ..description.system import check_sides, check_step
 from ..errors import InputError, Interrupted, TeleopError, restore_signals, take_signals
 from ..files import as_path
 from .results import Recorder, Result, ResultFile, check_columns
@@ -103,9 +103,11 @@ def check_substeps(side: str, steps: int, substeps: int, max_steps: int) -> None
 def check_work(system: System, h: float, steps: int, max_steps: int) -> None:
     """Refuse ``steps`` communication steps of h [s] of a system's sides that take RK4
     substeps (:func:`~sysdesc.description.system.check_step`) more than ``max_steps`` in all,
-    each side at its own step multiple (:func:`check_substeps`)."""
+    each side at its own step multiple (:func:`check_substeps`), and sides whose parameters
+    give them no finite start (:func:`~sysdesc.description.system.check_sides`)."""
     for name, multiple, substeps in check_step(system, h):
         check_substeps(name, -(-steps // multiple), substeps, max_steps)
+    check_sides(system, h)
 
 
 def recording_stride(output_interval: float | None, h: float) -> int:

@@ -1220,6 +1220,10 @@ def _map_table(results, x, y, metric):
     copy; SpecError for what it cannot draw (see :func:`sweep_plot`)."""
     if x == y:
         raise SpecError(f"--x and --y are both {x!r}: a heat map needs two different parameters")
+    if metric in (x, y):
+        # pandas' pivot cannot group by the column it takes the values of
+        raise SpecError(f"--metric {metric!r} is also {'--x' if metric == x else '--y'}: a heat map colours a "
+                        "third column over the two it is drawn on")
     table = load_results(results, advice="")
     if "id" not in table:
         raise SpecError(f"{results}: not a table of sweep results (no column 'id'; a result of "
