@@ -18,7 +18,9 @@ from __future__ import annotations
 import bisect
 import csv
 import math
+import os
 import random
+import stat
 
 from .delay import ConstantDelay, bounded_lines, check_table_rows, is_header, shown, table_problem
 
@@ -208,9 +210,15 @@ def read_delay_trace(path) -> TraceDelay:
     ValueError
         One line naming the file and line: a malformed number, a negative or decreasing
         send time, a negative or infinite delay, or no rows at all; or naming the file that
-        cannot be read.
+        cannot be read or is no regular file, or saying that ``path`` is no path.
     """
+    # open() takes a number for a file descriptor: trace=1 read stdout and closed it
+    if isinstance(path, bool) or not isinstance(path, (str, os.PathLike)):
+        raise ValueError(f"a trace is the path of a CSV file, not {type(path).__name__}")
     try:
+        if not stat.S_ISREG(os.stat(path).st_mode):
+            # a FIFO held the reader for good, /dev/zero filled the memory
+            raise ValueError(f"{path}: not a regular file (a folder, device, FIFO or socket)")
         times, delays = _trace_rows(path)
     except (UnicodeDecodeError, csv.Error, OSError) as e:
         raise ValueError(table_problem(path, e)) from None

@@ -8,6 +8,7 @@ the end of the step, scattering, no compensation.
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields
 
 from .models import param
@@ -60,9 +61,8 @@ class DriftCompensation:
             raise ValueError(f"enabled = {self.enabled!r} is not one of True, False")
         for f in fields(self):
             name, value = f.name, getattr(self, f.name)
-            if name != "enabled" and not (isinstance(value, (int, float)) and not isinstance(value, bool)
-                                          and math.isfinite(value) and value >= 0.0):
-                raise ValueError(f"drift compensation {name} = {value!r} is outside its range: finite and ≥ 0")
+            if name != "enabled" and not _finite_non_negative(value):
+                raise ValueError(f"drift compensation {name} = {_shown(value)} is outside its range: finite and ≥ 0")
         if self.alpha > 1.0:
             raise ValueError(f"drift compensation alpha = {self.alpha!r} is outside its range [0, 1]")
         if not self.tank_gate > 0.0 or not self.tank_max > self.tank_gate:
@@ -70,6 +70,27 @@ class DriftCompensation:
                              f"and {self.tank_max!r}")
         if self.tank0 > self.tank_max:
             raise ValueError(f"drift compensation tank0 = {self.tank0!r} exceeds tank_max = {self.tank_max!r}")
+
+
+def _finite_non_negative(value) -> bool:
+    """Whether ``value`` is a real number (no bool), finite and ≥ 0: numpy's integers are,
+    and an int past a double's range is not finite (math.isfinite raised OverflowError)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value) and value >= 0.0
+    except OverflowError:
+        return False
+
+
+def _shown(value) -> str:
+    """``repr(value)`` for a message, cut short; an int of more digits than Python turns
+    into text, by its length."""
+    try:
+        text = repr(value)
+    except ValueError:
+        return f"an integer of about {math.floor(math.log10(abs(value))) + 1} digits"
+    return text if len(text) <= 40 else f"{text[:20]}… ({len(text)} characters)"
 
 
 def check_choice(name: str, value, choices) -> str:

@@ -268,12 +268,13 @@ def _check_time(name, value, positive=False):
 
 
 def _check_out_text(path_text) -> None:
-    """Refuse an ``--out`` that names no file: '' (taken for not given, it wrote the default
-    file), or one ending in '/' (a path drops the slash: ``o.csv/`` wrote ``o.csv``)."""
-    if path_text == "":
-        raise UsageError("--out '' names no file")
-    if path_text is not None and path_text.endswith(("/", os.sep)):
-        raise UsageError(f"--out {path_text!r} ends in '/', as a folder does: it names no file")
+    """Refuse an ``--out`` that names no file (``files.check_output_name``): '' was taken
+    for not given, and the default file written."""
+    from .files import check_output_name
+    try:
+        check_output_name(path_text, "--out")
+    except errors.InputError as e:
+        raise UsageError(str(e)) from None
 
 
 def _check_out(path_text, default, suffixes=None, inputs=()):

@@ -26,6 +26,8 @@ from contextlib import contextmanager
 from pathlib import Path
 from typing import Iterator
 
+from channel.delay import cut
+
 from .errors import InputError
 
 
@@ -40,7 +42,29 @@ def as_path(path, what: str = "a path") -> Path:
     a number: ``open(5)`` would read file descriptor 5)."""
     if not isinstance(path, (str, os.PathLike)):
         raise InputError(f"{what} must be a str or a path, not {type(path).__name__}")
+    name = os.fspath(path)
+    if ("\0" if isinstance(name, str) else b"\0") in name:
+        # os.stat's "embedded null byte", a ValueError naming nothing
+        raise InputError(f"{what} {cut(repr(name))} holds a NUL character, which no file name can")
     return Path(path)
+
+
+def check_output_name(path, what: str = "") -> None:
+    """InputError for an output's name that names no file: '' (a Path makes it '.'), or one
+    ending in '/' (a Path drops the slash: ``o.csv/`` wrote ``o.csv``); ``what``, the
+    argument's name, starts the line."""
+    prefix = f"{what} " if what else ""
+    if isinstance(path, str) and not path:
+        raise InputError(f"{prefix}'' names no file")
+    if isinstance(path, str) and path.endswith(("/", os.sep)):
+        raise InputError(f"{prefix}{cut(repr(path))} ends in '/', as a folder does: it names no file")
+
+
+def output_path(path, what: str) -> Path:
+    """``path`` as the Path of a file to write (:func:`as_path`, :func:`check_output_name`)."""
+    p = as_path(path, what)
+    check_output_name(path, what)
+    return p
 
 
 def input_file(path: str | os.PathLike, what: str = "") -> Path:
@@ -83,8 +107,10 @@ def writable_target(path: str | os.PathLike) -> Path:
     Raises
     ------
     InputError
-        When the folder does not exist, or the target exists and is not a regular file.
+        When the folder does not exist, the target exists and is not a regular file, or
+        the name names no file (:func:`check_output_name`).
     """
+    check_output_name(path)
     path = as_path(path, "an output")
     target = Path(os.path.realpath(path)) if os.path.islink(path) else path
     if not folder_of(target).is_dir():

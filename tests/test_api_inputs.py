@@ -57,6 +57,28 @@ CALLS = {
                             "stop time must be a non-negative number, not '0.1'"),
     "a stop time of 400 digits": (lambda: sysdesc.run_batch("bolt", [{}], stop_time=10**400), sysdesc.InputError,
                                   "not 10000000000000000000… (401 characters)"),
+    # math.isfinite(10**400) raised OverflowError
+    "a gain past a double": (lambda: sysdesc.run_python("obstacle", stop_time=0.01, drift_compensation={"gain": 10**400}),
+                             sysdesc.InputError, "drift compensation gain = 10000000000000000000… (401 characters) is "
+                                                 "outside its range"),
+    # os.path.isdir(1.0): TypeError; of 10**5000, OverflowError
+    "a workdir of a number": (lambda: sysdesc.simulate(sysdesc.teleop_system("bolt"), workdir=1.0), sysdesc.InputError,
+                              "workdir must be a str or a path, not float"),
+    "an algorithm of 5001 digits": (lambda: sysdesc.simulate(sysdesc.teleop_system("bolt"), algorithm=10**5000),
+                                    sysdesc.InputError, "not an integer of about 5001 digits"),
+    "a cache of True": (lambda: sysdesc.simulate(sysdesc.teleop_system("bolt"), extract_cache=True), sysdesc.InputError,
+                        "extract_cache must be a str or a path, not bool"),
+    # names that name no file: '' was Path('.') ("has an empty name"), "x.csv/" wrote x.csv
+    "out of ''": (lambda: sysdesc.run_python("bolt", stop_time=0.01, out=""), sysdesc.InputError, "out '' names no file"),
+    "out ending in /": (lambda: sysdesc.run_python("bolt", stop_time=0.01, out="x.csv/"), sysdesc.InputError,
+                        "out 'x.csv/' ends in '/'"),
+    "out with a NUL": (lambda: sysdesc.run_python("bolt", stop_time=0.01, out="a\0.csv"), sysdesc.InputError,
+                       "holds a NUL character"),
+    "an archive of ''": (lambda: sysdesc.write_ssp(sysdesc.teleop_system("bolt"), ""), sysdesc.SSPError,
+                         "write_ssp: the path '' names no file"),
+    "a result to ''": (lambda: sysdesc.write_result("", sysdesc.Result(("time", "x"), [[0.0, 1.0]])),
+                       sysdesc.InputError, "path '' names no file"),
+    "a package of a folder": (lambda: sysdesc.Package("."), sysdesc.SSPError, "'.' is a folder, not a file"),  # "no such file"
     # more digits than Python turns into text: the message's repr raised "Exceeds the limit (4300 digits)"
     "a seed of 5001 digits": (lambda: sysdesc.run_python("free_space", stop_time=0.01,
                                                          start_values={"channel.seed": 10**5000}),
@@ -183,3 +205,68 @@ def test_write_result_writes_only_what_read_result_reads_back(tmp_path):
     assert list(tmp_path.iterdir()) == []
     path = sysdesc.write_result(tmp_path / "good.csv", Result(("time", "a"), t, {"rows": 2}))
     assert sysdesc.read_result(path).data.tolist() == t.tolist()
+
+
+def test_a_trace_given_as_a_number_opens_no_file_descriptor(tmp_path):
+    """open() takes an int for a file descriptor: trace=1 read the process's stdout, and
+    closed it; in a fresh process, so that this one's stays open whatever happens."""
+    import subprocess
+    import sys
+    code = ("import channel\n"
+            "try:\n    channel.NetworkConfig(trace=1)\n"
+            "except ValueError as e:\n    print(e)\n"
+            "print('stdout still open')\n")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120)
+    assert proc.stdout.splitlines() == ["a trace is the path of a CSV file, not int", "stdout still open"], proc.stderr
+
+
+@pytest.fixture
+def fifo(tmp_path):
+    """A FIFO no one writes to (opening it to read blocks), and an alarm that turns a
+    block into a failure rather than a hung test."""
+    import os
+    import signal
+    path = tmp_path / "fifo"
+    os.mkfifo(path)
+
+    def late(signum, frame):
+        raise TimeoutError("blocked on the FIFO")
+    previous = signal.signal(signal.SIGALRM, late)
+    signal.alarm(30)
+    yield path
+    signal.alarm(0)
+    signal.signal(signal.SIGALRM, previous)
+
+
+def test_a_fifo_is_refused_without_reading_it(fmus, fifo, tmp_path):
+    """Each of these blocked for good opening the FIFO to read (and /dev/zero, read as an
+    FMU, filled the memory)."""
+    import channel
+    with pytest.raises(ValueError, match="fifo: not a regular file"):
+        channel.NetworkConfig(trace=str(fifo))
+    with pytest.raises(sysdesc.ParameterError, match="component 'master': .*fifo' is not a regular file"):
+        sysdesc.simulate(sysdesc.teleop_system("free_space", {**fmus, "MasterSide": fifo}), stop_time=0.01)
+    system = sysdesc.teleop_system("free_space", fmus)
+    system.component("master").fmu = fifo
+    with pytest.raises(sysdesc.SSPError, match="not written: resources/fifo is not a readable FMU .*not a regular file"):
+        sysdesc.write_ssp(system, tmp_path / "a.ssp")
+    with pytest.raises(sysdesc.SSPError, match="fifo' is not a regular file"):
+        sysdesc.Package(fifo)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fifo"]
+
+
+def test_a_tolerance_past_a_double_is_refused(tmp_path):
+    """math.isfinite(10**400) raised OverflowError."""
+    sysdesc.run_python("bolt", stop_time=0.01, out=tmp_path / "r.csv")
+    with pytest.raises(sysdesc.CompareError, match=r"not 10000000000000000000… \(401 characters\)"):
+        sysdesc.compare(tmp_path / "r.csv", tmp_path / "r.csv", tolerance=10**400)
+
+
+def test_a_relative_extract_cache_is_the_working_folders(fmus, tmp_path, monkeypatch):
+    """fmpy instantiates from a file URI, which a relative folder is not: the run failed in
+    instantiate, as a component's failure, and left the FMUs unpacked."""
+    monkeypatch.chdir(tmp_path)
+    absolute = {name: Path(path).resolve() for name, path in fmus.items()}
+    result = sysdesc.simulate(sysdesc.teleop_system("bolt", absolute), stop_time=0.01, extract_cache="cache")
+    assert len(result.data) == 11
+    assert sorted(p.name.split("-")[0] for p in (tmp_path / "cache").iterdir()) == ["Channel", "MasterSide", "SlaveSide"]

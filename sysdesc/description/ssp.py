@@ -27,8 +27,8 @@ from typing import Iterable
 
 from lxml import etree
 
-from ..errors import SSPError
-from ..files import as_path, atomic_files
+from ..errors import InputError, SSPError
+from ..files import as_path, atomic_files, input_file, output_path
 from .system import DEFAULT_STEP_SIZE, Component, Connection, System
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -283,9 +283,10 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
     """
     if not isinstance(system, System):
         raise SSPError(f"write_ssp needs a System (sysdesc.teleop_system), not {type(system).__name__}")
-    if not isinstance(path, (str, os.PathLike)):
-        raise SSPError(f"write_ssp: the path must be a str or a path, not {type(path).__name__}")
-    path = Path(path)
+    try:
+        path = output_path(path, "write_ssp: the path")
+    except InputError as e:
+        raise SSPError(str(e)) from None
     if isinstance(step, bool) or not isinstance(step, numbers.Real) or not (math.isfinite(step) and step > 0):
         raise SSPError(f"{path}: not written: the step must be a positive number of seconds, not {step!r}")
     sources, seen = {}, {}
@@ -465,6 +466,10 @@ def check_fmu(path: str | os.PathLike, where: str, component: str | None = None)
     """
     of = f"component {component!r}: " if component else ""
     try:
+        input_file(path)                   # a FIFO held the zip reader, /dev/zero filled the memory
+    except InputError as e:
+        raise SSPError(f"{where} is not a readable FMU ({of}{e})") from None
+    try:
         zf = zipfile.ZipFile(path)
     except (zipfile.BadZipFile, OSError) as e:
         raise SSPError(f"{where} is not a readable FMU ({of}not a zip archive: {e})") from None
@@ -575,8 +580,10 @@ class Package:
 
     def __init__(self, path: str | os.PathLike):
         self.path = as_path(path, "an archive")
-        if not self.path.is_file():
-            raise SSPError(f"{self.path}: no such file")
+        try:
+            input_file(self.path)
+        except InputError as e:
+            raise SSPError(str(e)) from None          # a folder, a FIFO: not "no such file"
         self.folder = Path(tempfile.mkdtemp(prefix="teleop_ssp_"))
         # a Package made without `with` and dropped kept its copy of every FMU on the disk
         self._remove = weakref.finalize(self, shutil.rmtree, self.folder, ignore_errors=True)

@@ -370,6 +370,10 @@ def _parameters_of(comp: Component) -> tuple[dict, str | None]:
     if key not in _DESCRIBED:
         from fmpy import read_model_description
         try:
+            input_file(comp.fmu)            # a FIFO held the reader, /dev/zero filled the memory
+        except InputError as e:
+            raise ParameterError(f"component {comp.name!r}: {e}") from None
+        try:
             md = read_model_description(key)
         except Exception as e:
             raise ParameterError(f"component {comp.name!r}: {comp.fmu} has no readable modelDescription ({e})") from None

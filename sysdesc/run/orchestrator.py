@@ -35,10 +35,11 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave, fmi2Discard, fmi2Real, fmi2ValueReference, fmi2Warning
 
 from channel import whole_steps
+from channel.delay import shown
 
 from ..description.system import DEFAULT_STEP_SIZE, System, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
-from ..files import strict_json
+from ..files import as_path, strict_json
 from .results import Result, sidecar_path
 from .engine import ALGORITHMS
 from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_work, run_record
@@ -524,9 +525,12 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         raise InputError(f"simulate needs a System (sysdesc.teleop_system, or a Package's system), "
                          f"not {type(system).__name__}")
     if algorithm not in ALGORITHMS:
-        raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {algorithm!r}")
-    if workdir is not None and not os.path.isdir(workdir):
-        raise InputError(f"workdir {workdir!r} is not a folder")
+        raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {shown(algorithm)}")
+    if workdir is not None and not as_path(workdir, "workdir").is_dir():
+        raise InputError(f"workdir {shown(str(workdir))} is not a folder")
+    if extract_cache is not None:
+        # absolute: fmpy's instantiate takes the folder as a file URI, which a relative path is not
+        extract_cache = as_path(extract_cache, "extract_cache").resolve()
     _check_meta(meta)
     _check_out_is_no_fmu(system, out)
     # the system's own settings are checked together whether or not start values change them:

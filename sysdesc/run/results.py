@@ -27,7 +27,7 @@ from ..errors import InputError
 
 if TYPE_CHECKING:
     import pandas as pd
-from ..files import as_path, atomic_files, input_file, strict_json
+from ..files import atomic_files, input_file, output_path, strict_json
 
 BLOCK_ROWS = 4096          # rows a streamed run keeps in memory before writing them
 
@@ -74,6 +74,11 @@ class Result:
         self.path = Path(path) if path is not None else None
         if data is None and self.path is None:
             raise ValueError("a Result needs its data or the path of the file holding them")
+        if data is not None:
+            try:
+                data = np.asarray(data)          # rows as lists: every use of .data is numpy's
+            except ValueError as e:              # ragged rows
+                raise InputError(f"a Result's data are rows of numbers, one a column ({e})") from None
         self._data = data
         # the file a streamed run wrote, as it was then: another run may write the same path
         self._written = _identity(self.path) if data is None else None
@@ -482,7 +487,7 @@ def write_result(path: str | os.PathLike, result: Result) -> Path:
         rows; nothing is written then.
     """
     _check_writable(result)
-    sink = ResultFile(as_path(path, "path"), result.names)
+    sink = ResultFile(output_path(path, "path"), result.names)
     try:
         sink.write(result.data)
     except BaseException:

@@ -19,7 +19,7 @@ from channel.delay import shown
 
 from ..description.system import check_sides, check_step
 from ..errors import InputError, Interrupted, TeleopError, restore_signals, take_signals
-from ..files import as_path
+from ..files import output_path
 from .results import Recorder, Result, ResultFile, check_columns
 
 if TYPE_CHECKING:
@@ -384,7 +384,7 @@ class RunScaffold:
                              f"{rows * len(self.names) * 8 / 2**30:.1f} GiB of memory: stream them to a file "
                              "(out=) or record less often (output_interval=)")
         if out is not None:
-            out = as_path(out, "out")
+            out = output_path(out, "out")
             _check_room(out, rows, len(self.names))
         self.sink = ResultFile(out, self.names) if out is not None else None
         self.recorder = Recorder(self.names, rows, self.sink, summarise=DELAY_COLUMNS)

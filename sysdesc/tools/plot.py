@@ -43,7 +43,7 @@ from master_slave import Bolt, GripHandle, Wall
 from ..description.scenarios import SCENARIOS
 from ..description.system import effective_parameters, teleop_system
 from ..errors import InputError
-from ..files import as_path, atomic_files
+from ..files import atomic_files, output_path
 from ..run.results import Result, register_plotter, sidecar_path, table_result
 from ..run.scaffold import exchange_seconds
 from .compare import read_table
@@ -571,7 +571,7 @@ def save_figure(fig: object, out_path: str | os.PathLike) -> Path:
     that does not end in ``.png`` (PNG bytes under another name, over a result CSV or a
     sweep's table the figure was drawn from, say)."""
     import matplotlib.pyplot as plt
-    out = as_path(out_path, "a figure's path")
+    out = output_path(out_path, "a figure's path")
     if out.suffix.lower() != ".png":
         plt.close(fig)
         raise InputError(f"{cut(str(out))}: a figure is written as PNG, and its name must end in .png")
