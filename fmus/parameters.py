@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass
 from typing import Mapping
 
@@ -319,14 +320,20 @@ def check_parameters(fmu: str, values: Mapping) -> dict:
 
 
 # -- model objects <-> parameter values -----------------------------------------------------------
-def _fields_to_values(obj) -> dict:
+def _fields_to_values(obj, where: str = "") -> dict:
+    """A model's fields as its FMU's parameters; TypeError naming a field that is not a
+    number, or a part that is not the model it must be (a Hand's trajectory)."""
+    if type(obj) not in MODEL_NAMES:
+        raise TypeError(f"{where or 'a model'} is {type(obj).__name__}, not a model of this project")
     prefix, rename = MODEL_NAMES[type(obj)]
     nested = _NESTED.get(type(obj), {})
     out = {}
     for f in dataclasses.fields(obj):
         value = getattr(obj, f.name)
         if f.name in nested:
-            out.update(_fields_to_values(value))
+            out.update(_fields_to_values(value, f"{type(obj).__name__}.{f.name}"))
+        elif isinstance(value, bool) or not isinstance(value, numbers.Real):
+            raise TypeError(f"{type(obj).__name__}.{f.name} = {shown(value)} is not a number")
         else:
             out[rename.get(f.name, prefix + f.name)] = float(value)
     return out
@@ -499,6 +506,9 @@ def network_config(values: Mapping):
 def network_parameters(config) -> dict:
     """The Channel parameters of a ``channel.NetworkConfig`` (``network`` 1); its trace file
     is read into the ``trace`` parameter's rows."""
+    # checked again as at its construction: a NetworkConfig is not frozen, and a field set
+    # since (loss = "x") failed here with "tuple.index(x): x not in tuple"
+    dataclasses.replace(config)
     out = {"network": 1}
     for f in dataclasses.fields(channel.NetworkConfig):
         v = getattr(config, f.name)

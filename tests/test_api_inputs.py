@@ -270,3 +270,101 @@ def test_a_relative_extract_cache_is_the_working_folders(fmus, tmp_path, monkeyp
     result = sysdesc.simulate(sysdesc.teleop_system("bolt", absolute), stop_time=0.01, extract_cache="cache")
     assert len(result.data) == 11
     assert sorted(p.name.split("-")[0] for p in (tmp_path / "cache").iterdir()) == ["Channel", "MasterSide", "SlaveSide"]
+
+
+def _scenario(name, **changes):
+    import dataclasses
+    from sysdesc.description.scenarios import SCENARIOS
+    base = SCENARIOS[name]
+    parts = {part: dataclasses.replace(getattr(base, part), **fields) if isinstance(fields, dict) else fields
+             for part, fields in changes.items()}
+    return dataclasses.replace(base, **parts)
+
+
+def _handle_path(**fields):
+    import dataclasses
+    from sysdesc.description.scenarios import SCENARIOS
+    hand = SCENARIOS["handle"].operator
+    return dataclasses.replace(hand, trajectory=dataclasses.replace(hand.trajectory, **fields))
+
+
+@pytest.mark.parametrize("scenario,error,words", [
+    # TypeErrors from inside: float(None), 'NoneType' is not iterable, KeyError <class 'NoneType'>
+    (lambda: _scenario("obstacle", operator={"fx": None}), sysdesc.InputError, "ConstantWrench.fx = None is not a number"),
+    (lambda: _scenario("obstacle", q0=None), sysdesc.InputError, "q0 is the 3 joint angles [rad], not None"),
+    (lambda: _scenario("handle", operator={"trajectory": None}), sysdesc.InputError, "Hand.trajectory is NoneType"),
+    # two angles ran with the FMU's third
+    (lambda: _scenario("obstacle", q0=(0.1, 0.2)), sysdesc.InputError, "not (0.1, 0.2)"),
+    # ran, though start values refuse the same: a wall that pulls, a path of no time (ZeroDivisionError mid-run)
+    (lambda: _scenario("obstacle", environment={"k": -1.0}), sysdesc.ParameterError, "slave.wall_k = -1.0 is out of range"),
+    (lambda: _scenario("obstacle", environment={"x_w": float("nan")}), sysdesc.ParameterError, "slave.wall_x is a finite Real"),
+    (lambda: _scenario("handle", operator=_handle_path(duration=0.0)), sysdesc.ParameterError,
+     "master.path_duration = 0.0 is out of range (0, inf)"),
+], ids=["a wrench of None", "no joint angles", "a hand of no path", "two joint angles", "a wall of k < 0",
+        "a wall at NaN", "a path of no time"])
+def test_a_scenario_built_by_hand_is_checked_as_start_values_are(scenario, error, words):
+    with pytest.raises(error) as e:
+        sysdesc.run_python(scenario(), stop_time=0.01)
+    assert words in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def _replace_connection(system, **fields):
+    import dataclasses
+    system.connections[0] = dataclasses.replace(system.connections[0], **fields)
+
+
+# a System changed by hand: each was a TypeError, AttributeError, ZeroDivisionError or
+# OverflowError inside simulate or write_ssp, or (a negative delay, two masters) ran
+MUTATIONS = {
+    "no components": (lambda s: setattr(s, "components", None), "components must be a list of Component, not None"),
+    "a str among the connections": (lambda s: s.connections.append("x"), "connections must be a list of Connection"),
+    "parameters of None": (lambda s: setattr(s.components[0], "parameters", None),
+                           "the parameters of component 'master' must be a dict"),
+    "a String for a Real": (lambda s: s.components[0].parameters.update(kc_t="soft"),
+                            "master.kc_t must be a number a double holds (a Real parameter), not 'soft'"),
+    "a Real past a double": (lambda s: s.components[0].parameters.update(kc_t=10**400), "master.kc_t must be a number"),
+    "a step multiple of 0": (lambda s: setattr(s.components[2], "step_multiple", 0),
+                             "the step_multiple of component 'slave' must be a whole number ≥ 1, not 0"),
+    "a delay of None": (lambda s: _replace_connection(s, delay=None),
+                        "the delay of master.s_out_x -> channel.s_in_master_x must be a finite number ≥ 0 [s], not None"),
+    "a negative delay": (lambda s: _replace_connection(s, delay=-1.0), "must be a finite number ≥ 0 [s], not -1.0"),
+    "a start of NaN": (lambda s: setattr(s, "start_time", float("nan")), "start_time must be a finite number of seconds"),
+    "an output of a str": (lambda s: s.outputs.update(q="master.x"), "outputs must be a dict of column (str) to"),
+    "two masters": (lambda s: s.components.append(s.components[0]), "that no other component has, not 'master'"),
+}
+
+
+@pytest.mark.parametrize("write", [False, True], ids=["simulate", "write_ssp"])
+@pytest.mark.parametrize("mutation", list(MUTATIONS))
+def test_a_system_changed_by_hand_is_refused_naming_the_part(fmus, tmp_path, mutation, write):
+    change, words = MUTATIONS[mutation]
+    system = sysdesc.teleop_system("free_space", fmus)
+    change(system)
+    error = sysdesc.SSPError if write else sysdesc.InputError
+    with pytest.raises(error) as e:
+        sysdesc.write_ssp(system, tmp_path / "a.ssp") if write else sysdesc.simulate(system, stop_time=0.01)
+    assert words in str(e.value) and "\n" not in str(e.value), str(e.value)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("field,value,words", [
+    ("loss", "x", "loss = 'x' is not one of none, bernoulli, gilbert_elliott"),      # "tuple.index(x): x not in tuple"
+    ("in_order", 3, "in_order = 3 is not one of True, False"),
+    ("receiver", None, "receiver = None is not one of newest, playout"),
+])
+def test_a_network_changed_after_it_was_made_is_checked_again(field, value, words):
+    """A NetworkConfig is not frozen: a field set after its construction reached the
+    parameters unchecked."""
+    import channel
+    network = channel.NetworkConfig()
+    setattr(network, field, value)
+    with pytest.raises(sysdesc.InputError) as e:
+        sysdesc.run_python("obstacle", stop_time=0.01, network=network)
+    assert words in str(e.value) and "\n" not in str(e.value), str(e.value)
+
+
+def test_compare_takes_one_columns_name_as_that_column(tmp_path):
+    """A str was iterated: "column 'm' is not in both"."""
+    sysdesc.run_python("bolt", stop_time=0.01, out=tmp_path / "r.csv")
+    check = sysdesc.compare(tmp_path / "r.csv", tmp_path / "r.csv", columns="master.ee_x")
+    assert [c.column for c in check.columns] == ["master.ee_x"] and check.passed

@@ -319,19 +319,13 @@ def test_the_writer_refuses_what_the_reader_refuses(fmus, tmp_path, change, word
     assert not (tmp_path / "x.ssp").exists()
 
 
-def _delay_first_connection(system, delay):
-    import dataclasses
-    system.connections[0] = dataclasses.replace(system.connections[0], delay=delay)
-
-
-# a System changed by hand after teleop_system: only reading the archive back refuses these
+# a System changed by hand after teleop_system, in what check_system lets by and only
+# reading the archive back refuses (check_system's own refusals: tests/test_api_inputs.py)
 @pytest.mark.parametrize("change,words", [
     (lambda s: setattr(s, "stop_time", s.start_time - 1), "stopTime -1 is before startTime 0"),
-    (lambda s: s.component("master").parameters.update(q0_1="-2.09"),
-     "component 'master': parameter 'q0_1' is a String here and a Real in its FMU"),
-    (lambda s: setattr(s.component("slave"), "step_multiple", 0), "component 'slave': stepMultiple must be a whole number"),
-    (lambda s: _delay_first_connection(s, -1.0), "master.s_out_x -> channel.s_in_master_x: negative transport delay"),
-], ids=["stop before start", "String for a Real", "step multiple 0", "negative delay"])
+    (lambda s: s.component("master").parameters.update(kc_t=True),
+     "component 'master': parameter 'kc_t' is a Boolean here and a Real in its FMU"),
+], ids=["stop before start", "a Boolean for a Real"])
 def test_an_archive_its_reader_refuses_is_not_written(fmus, tmp_path, scratch, monkeypatch, change, words):
     system = system_with(fmus)
     change(system)

@@ -27,9 +27,9 @@ from typing import Iterable
 
 from lxml import etree
 
-from ..errors import InputError, SSPError
+from ..errors import InputError, SSPError, first_line
 from ..files import as_path, atomic_files, input_file, output_path
-from .system import DEFAULT_STEP_SIZE, Component, Connection, System
+from .system import DEFAULT_STEP_SIZE, Component, Connection, System, check_system
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -287,6 +287,10 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
         path = output_path(path, "write_ssp: the path")
     except InputError as e:
         raise SSPError(str(e)) from None
+    try:
+        check_system(system)
+    except InputError as e:
+        raise SSPError(f"{path}: not written: {e}") from None
     if isinstance(step, bool) or not isinstance(step, numbers.Real) or not (math.isfinite(step) and step > 0):
         raise SSPError(f"{path}: not written: the step must be a positive number of seconds, not {step!r}")
     sources, seen = {}, {}
@@ -315,6 +319,8 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
             check_fmu(fmu, arcname)
     except SSPError as e:
         raise SSPError(f"{path}: not written: {e}") from None
+    except ValueError as e:            # lxml's: a name with a control character, which XML cannot hold
+        raise SSPError(f"{path}: not written: {first_line(e)}") from None
     with atomic_files(path) as (tmp,):
         with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as z:
             z.writestr(SSD_NAME, ssd, _zip_method(ssd))

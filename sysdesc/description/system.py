@@ -6,7 +6,9 @@ plain data classes.
 from __future__ import annotations
 
 import math
+import numbers
 import os
+import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -96,6 +98,81 @@ class System:
         return self
 
 
+def check_system(system: System) -> None:
+    """Refuse a System whose parts are not what it declares (one changed by hand after
+    :func:`teleop_system` or a Package): a list of uniquely named Components, of Connections
+    with a finite delay ≥ 0, outputs of column → (component, variable), a finite start and
+    stop. ``simulate`` and ``write_ssp`` met them as a TypeError or AttributeError inside.
+
+    Raises
+    ------
+    InputError
+        Naming the part and what it must be.
+    """
+    def refuse(what, value, should):
+        raise InputError(f"system {shown(system.name)}: {what} must be {should}, not {shown(value)}")
+
+    if not isinstance(system.name, str) or not system.name:
+        refuse("its name", system.name, "a str, not empty")
+    for what in ("start_time", "stop_time"):
+        if not _finite_number(getattr(system, what)):
+            refuse(what, getattr(system, what), "a finite number of seconds")
+    if not isinstance(system.components, list) or not all(isinstance(c, Component) for c in system.components):
+        refuse("components", system.components, "a list of Component")
+    seen = set()
+    for c in system.components:
+        if not isinstance(c.name, str) or not c.name or c.name in seen:
+            refuse("a component's name", c.name, "a str, not empty, that no other component has")
+        seen.add(c.name)
+        if c.fmu is not None and not isinstance(c.fmu, (str, os.PathLike)):
+            refuse(f"the fmu of component {c.name!r}", c.fmu, "a path, or None")
+        if not isinstance(c.parameters, dict) or not all(
+                isinstance(k, str) and isinstance(v, (numbers.Real, str)) for k, v in c.parameters.items()):
+            refuse(f"the parameters of component {c.name!r}", c.parameters, "a dict of name (str) to number or str")
+        _check_parameter_kinds(c, refuse)
+        if isinstance(c.step_multiple, bool) or not isinstance(c.step_multiple, int) or c.step_multiple < 1:
+            refuse(f"the step_multiple of component {c.name!r}", c.step_multiple, "a whole number ≥ 1")
+    if not isinstance(system.connections, list) or not all(isinstance(c, Connection) for c in system.connections):
+        refuse("connections", system.connections, "a list of Connection")
+    for c in system.connections:
+        if not all(isinstance(s, str) for s in (c.start, c.start_var, c.end, c.end_var)):
+            refuse("a connection's ends", c, "str")
+        if not (_finite_number(c.delay) and c.delay >= 0):
+            refuse(f"the delay of {c.start}.{c.start_var} -> {c.end}.{c.end_var}", c.delay, "a finite number ≥ 0 [s]")
+    if not isinstance(system.outputs, dict) or not all(
+            isinstance(k, str) and isinstance(v, (tuple, list)) and len(v) == 2 and all(isinstance(s, str) for s in v)
+            for k, v in system.outputs.items()):
+        refuse("outputs", system.outputs, "a dict of column (str) to (component, variable)")
+
+
+def _check_parameter_kinds(comp: Component, refuse) -> None:
+    """A number for a declared Real, Integer or Boolean, within a double's range; a str for
+    a String (its value's range is checked where it is used)."""
+    try:
+        declared = _parameters_of(comp)[0]
+    except ParameterError:                 # no FMU, or none readable: the run's loading says so
+        return
+    for name, value in comp.parameters.items():
+        kind = getattr(declared.get(name), "type", None)
+        if kind is None:
+            continue                       # not a parameter of its FMU: the run names it
+        if kind == "String" and not isinstance(value, str):
+            refuse(f"{comp.name}.{name}", value, "a str (a String parameter)")
+        if kind != "String" and not (isinstance(value, numbers.Real)
+                                     and (isinstance(value, float) or abs(value) <= sys.float_info.max)):
+            article = "an" if kind == "Integer" else "a"
+            refuse(f"{comp.name}.{name}", value, f"a number a double holds ({article} {kind} parameter)")
+
+
+def _finite_number(value) -> bool:
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        return False
+    try:
+        return math.isfinite(value)
+    except OverflowError:                 # an int past a double's range
+        return False
+
+
 def wave_connections() -> list[Connection]:
     """Only waves cross component boundaries (docs/architecture.md): side → channel → side."""
     out = []
@@ -150,9 +227,25 @@ def channel_config(parameters: dict) -> ChannelConfig:
 
 
 def side_parameters(scenario: Scenario, role: str) -> dict:
-    """The MasterSide or SlaveSide FMU's parameters that a scenario sets."""
-    q0 = {f"q0_{i + 1}": float(v) for i, v in enumerate(scenario.q0)}
-    return {**q0, **model_parameters(scenario.operator if role == MASTER else scenario.environment, role)}
+    """The MasterSide or SlaveSide FMU's parameters that a scenario sets (their ranges are
+    checked as start values are, by :func:`teleop_system`).
+
+    Raises
+    ------
+    InputError
+        For joint angles that are not three numbers [rad], or an operator or environment
+        that is no model of this project or holds what is not a number.
+    """
+    q0 = scenario.q0
+    if not (isinstance(q0, (tuple, list)) and len(q0) == 3
+            and all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in q0)):
+        # two angles left the third at the FMU's default, four named a parameter that is not there
+        raise InputError(f"scenario {scenario.name!r}: q0 is the 3 joint angles [rad], not {shown(q0)}")
+    try:
+        model = model_parameters(scenario.operator if role == MASTER else scenario.environment, role)
+    except TypeError as e:
+        raise InputError(f"scenario {scenario.name!r}: {e}") from None
+    return {**{f"q0_{i + 1}": float(v) for i, v in enumerate(q0)}, **model}
 
 
 def payload_connections() -> list[Connection]:
@@ -292,7 +385,10 @@ def teleop_system(scenario: Scenario | str, fmus: dict[str, Path] | None = None,
         connections += payload_connections()
     system = System(components, connections, outputs, 0.0, scenario.stop_time, scenario.name)
     # the remedies' settings are checked as start values are: a send period beyond a 32-bit
-    # Integer is refused here as the FMU would refuse it, not run by the in-process engine alone
+    # Integer is refused here as the FMU would refuse it, not run by the in-process engine alone;
+    # so are a Scenario's own (a Wall of k = -1 ran)
+    system.with_start_values({f"{c.name}.{name}": value for c in (components[0], components[2])
+                              for name, value in c.parameters.items()})
     system.with_start_values({f"{role}.{name}": value for role, values in remedies.items()
                               for name, value in values.items()})
     system.with_start_values(start_values)

@@ -37,7 +37,7 @@ from fmpy.fmi2 import FMU2Slave, fmi2Discard, fmi2Real, fmi2ValueReference, fmi2
 from channel import whole_steps
 from channel.delay import shown
 
-from ..description.system import DEFAULT_STEP_SIZE, System, check_value, complete_remedies
+from ..description.system import DEFAULT_STEP_SIZE, System, check_system, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
 from ..files import as_path, strict_json
 from .results import Result, sidecar_path
@@ -524,6 +524,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
     if not isinstance(system, System):
         raise InputError(f"simulate needs a System (sysdesc.teleop_system, or a Package's system), "
                          f"not {type(system).__name__}")
+    check_system(system)
     if algorithm not in ALGORITHMS:
         raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {shown(algorithm)}")
     if workdir is not None and not as_path(workdir, "workdir").is_dir():

@@ -106,9 +106,9 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     ----------
     result_path, reference_path : path-like
         Result CSVs in the cross-check layout.
-    columns : list of str, optional
-        The columns to compare (default: all the two files share); a column named twice is
-        compared once.
+    columns : list of str, or str, optional
+        The columns to compare (default: all the two files share; a str: that one); a
+        column named twice is compared once.
     tolerance : float or dict, optional
         Also fail a column whose largest absolute error exceeds this [its unit]; a dict
         gives it per column, its key None for every other column.
@@ -138,6 +138,8 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
         For a file that is not a result CSV, columns the two do not share, or time ranges
         that do not overlap (see the notes).
     """
+    if isinstance(columns, str):
+        columns = [columns]          # one column's name, not its letters ("column 'm' is not in both")
     res, ref = read_table(result_path), read_table(reference_path)
     have = set(res.dtype.names)
     shared = [n for n in ref.dtype.names[1:] if n in have]
