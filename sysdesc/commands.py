@@ -85,7 +85,7 @@ def _whole(text: str) -> int:
         if value is None or not value.is_finite() or value != value.to_integral_value():
             raise argparse.ArgumentTypeError(f"{cut(repr(text))} is not a whole number") from None
     # before int(): turning 1e1000000 into an int took minutes, in C, deaf to signals
-    if value.copy_abs() > MAX_WHOLE if isinstance(value, decimal.Decimal) else abs(value) > MAX_WHOLE:
+    if decimal.Decimal(value).copy_abs() > MAX_WHOLE:      # copy_abs: no context to overflow
         raise argparse.ArgumentTypeError(f"{cut(repr(text))} is out of range: at most {MAX_WHOLE} (2**63 - 1) "
                                          "in magnitude")
     return int(value)

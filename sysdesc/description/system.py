@@ -8,13 +8,12 @@ from __future__ import annotations
 import math
 import numbers
 import os
-import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
 
 from channel import ChannelConfig, NetworkConfig
-from channel.delay import shown
+from channel.delay import finite, shown
 from fmus.parameters import (CHANNEL_COUNTS, NETWORK_ONLY, PARAMETERS, PAYLOAD_SUFFIXES, SAME_DELAY, SIDE_CHOICES,
                              build_side, check_parameter, compensation_parameters, delay_back_of, format_profile,
                              model_parameters, network_config, network_parameters, parameter, parse_profile,
@@ -158,19 +157,14 @@ def _check_parameter_kinds(comp: Component, refuse) -> None:
             continue                       # not a parameter of its FMU: the run names it
         if kind == "String" and not isinstance(value, str):
             refuse(f"{comp.name}.{name}", value, "a str (a String parameter)")
-        if kind != "String" and not (isinstance(value, numbers.Real)
-                                     and (isinstance(value, float) or abs(value) <= sys.float_info.max)):
+        # a float's NaN or infinity is the parameter's own check's; an int past a double is refused
+        if kind != "String" and not (isinstance(value, numbers.Real) and (isinstance(value, float) or finite(value))):
             article = "an" if kind == "Integer" else "a"
             refuse(f"{comp.name}.{name}", value, f"a number a double holds ({article} {kind} parameter)")
 
 
 def _finite_number(value) -> bool:
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        return False
-    try:
-        return math.isfinite(value)
-    except OverflowError:                 # an int past a double's range
-        return False
+    return not isinstance(value, bool) and isinstance(value, numbers.Real) and finite(value)
 
 
 def wave_connections() -> list[Connection]:

@@ -11,17 +11,15 @@ reference itself: a file failed against itself.
 
 from __future__ import annotations
 
-import math
 import numbers
 import os
-import sys
 
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.lib.stride_tricks import sliding_window_view
 
-from channel.delay import shown
+from channel.delay import finite, shown
 
 from ..errors import CompareError, InputError
 from ..run.results import checked_table
@@ -167,7 +165,7 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     for key, tol in per_column.items():
         # as --tolerance refuses them: NaN held nothing, True held to 1, "x" failed in numpy
         if tol is not None and (isinstance(tol, bool) or not isinstance(tol, numbers.Real)
-                                or not (tol >= 0 and tol <= sys.float_info.max and math.isfinite(tol))):
+                                or not (tol >= 0 and finite(tol))):
             raise CompareError(f"tolerance{'' if key is None else ' for ' + str(key)} must be a non-negative "
                                f"number, not {shown(tol)}")
     unknown = [c for c in per_column if c is not None and c not in shared]

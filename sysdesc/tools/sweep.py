@@ -930,8 +930,8 @@ def _local_cluster(workers: int):
     import warnings
     # nor do the workers warn of each task an interrupt cancels, nor log as errors the
     # heartbeat that the close cuts short (thirty lines of CommClosedError after a SIGHUP):
-    # a failed run is its row's error, a lost worker the sweep's; and the scheduler's HTTP server (no dashboard) takes another port than a busy
-    # 8787 without saying so in four lines
+    # a failed run is its row's error, a lost worker the sweep's; and the scheduler's HTTP
+    # server (no dashboard) takes another port than a busy 8787 without saying so in four lines
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
         # the workers' scratch space in a folder of the sweep's own, removed with the cluster
