@@ -413,8 +413,8 @@ def metrics(r) -> dict:
     energy_created: max over t of stored + in transit + dissipated − work of operator and
     environment [J] (``sysdesc.run.engine.energy_created``: 0 at t₀, ≤ 0 up to the
     integrator's and the sampling's error for a passive system); energy_dissipated: in both
-    sides' dampers by the end [J]; passive: the channel never below 0 and the energy created
-    within 1 % of the work done;
+    sides' dampers by the end [J]; passive: the channel never below 0 (−1e-12 × (1 J + the
+    work done), rounding) and the energy created within 1 % of (1 J + the work done);
     bounded: everything finite and the stored energy within 1000 × (1 J + the work done);
     delay_used, delay_back_used: T and the same back to the master (T₂) [s].
     """
