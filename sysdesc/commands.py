@@ -21,7 +21,7 @@ from channel import DEFAULT_DELAY, ChannelConfig
 from channel.delay import cut
 from fmus.parameters import SAME_DELAY
 
-from . import errors
+from . import errors, files
 from .errors import first_line, say
 from .description.scenarios import SCENARIOS
 from .description.system import DEFAULT_STEP_SIZE as DEFAULT_STEP
@@ -487,11 +487,16 @@ def _fmus(args) -> tuple[dict, Path]:
         try:
             return build_fmus(fmu_dir()), fmu_dir() / "unzipped"
         except OSError as e:
+            if isinstance(e, FileExistsError):   # a file where the folder would be
+                e.strerror = "a file is in the way"
             raise UsageError(f"cannot build the FMUs into {fmu_dir()} ({e.strerror or e}); set TELEOP_FMU_CACHE "
                              "to a folder that can be written, or give --fmu-dir") from None
     folder = Path(args.fmu_dir)
     paths = fmu_paths(folder)
-    missing = [str(p) for p in paths.values() if not p.is_file()]
+    try:
+        missing = [str(p) for p in paths.values() if not p.is_file()]
+    except OSError as e:            # a folder on the way that cannot be entered, a name too long
+        raise UsageError(f"--fmu-dir: {cut(str(folder))!r} cannot be read ({e.strerror})") from None
     if missing:
         raise UsageError(f"--fmu-dir: {missing[0]} does not exist (write them with `teleop build --out {folder}`)")
     from fmpy import read_model_description
@@ -640,12 +645,15 @@ def cmd_build(args: argparse.Namespace) -> int:
         raise UsageError("--out '' names no folder")
     out = Path(args.out) if args.out else DEFAULT_DIR
     parent = out.parent if str(out.parent) else Path(".")
-    if args.out and not parent.is_dir():
-        raise UsageError(f"--out: folder {str(parent)!r} does not exist")
-    if out.exists() and not out.is_dir():
-        raise UsageError(f"--out: {str(out)!r} is a file, not a folder")
-    current = not args.force and is_current(out)
-    made = not out.exists()
+    try:
+        if args.out and not parent.is_dir():
+            raise UsageError(f"--out: folder {str(parent)!r} does not exist")
+        if out.exists() and not out.is_dir():
+            raise UsageError(f"--out: {str(out)!r} is a file, not a folder")
+        current = not args.force and is_current(out)
+        made = not out.exists()
+    except OSError as e:            # a folder on the way that cannot be entered, a name too long
+        raise UsageError(f"--out: {cut(str(out))!r} cannot be written ({e.strerror})") from None
     try:
         paths = build_fmus(out, force=args.force)
     except OSError as e:            # a read-only file system, a folder that cannot hold files
@@ -786,6 +794,8 @@ def main(argv: list[str] | None = None) -> int:
     # being written (the FMU loop defers them to between its FMI calls)
     saved = errors.take_signals((signal.SIGTERM, signal.SIGHUP), _raise_interrupted)
     try:
+        files.current_folder()
+        files.ensure_open_files()
         parser = build_parser()
         args = parser.parse_args(_negative_values(sys.argv[1:] if argv is None else list(argv)))
         if args.command is None:

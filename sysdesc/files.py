@@ -92,6 +92,36 @@ def input_file(path: str | os.PathLike, what: str = "") -> Path:
     return p
 
 
+OPEN_FILES = 256          # descriptors a run or a sweep (its cluster's sockets) may need
+
+
+def ensure_open_files(needed: int = OPEN_FILES) -> None:
+    """Raise this process's soft limit of open files to ``needed`` when it is lower and the
+    hard limit allows. Below a few dozen a Dask cluster failed to start, or spun forever
+    logging EMFILE, deaf to signals; a run could not remove its temporary folder.
+
+    Raises
+    ------
+    InputError
+        When the hard limit is below ``needed``.
+    """
+    import resource
+    soft, hard = resource.getrlimit(resource.RLIMIT_NOFILE)
+    if soft == resource.RLIM_INFINITY or soft >= needed:
+        return
+    if hard != resource.RLIM_INFINITY and hard < needed:
+        raise InputError(f"at most {hard} files may be open (ulimit -n), and teleop needs {needed}")
+    resource.setrlimit(resource.RLIMIT_NOFILE, (needed, hard))
+
+
+def current_folder() -> Path:
+    """The current folder; InputError, naming it, when it no longer exists."""
+    try:
+        return Path(os.getcwd())
+    except FileNotFoundError:
+        raise InputError("the current folder no longer exists (deleted while teleop ran in it?)") from None
+
+
 def _not_a_file(path, mode: int) -> str | None:
     """What a path of this st_mode is instead of a regular file, or None."""
     if stat.S_ISDIR(mode):
@@ -113,7 +143,11 @@ def writable_target(path: str | os.PathLike) -> Path:
     check_output_name(path)
     path = as_path(path, "an output")
     target = Path(os.path.realpath(path)) if os.path.islink(path) else path
-    if not folder_of(target).is_dir():
+    try:
+        is_dir = folder_of(target).is_dir()
+    except OSError as e:        # a folder on the way that cannot be entered, a name too long
+        raise InputError(f"{cut(str(path))!r} cannot be written ({e.strerror})") from None
+    if not is_dir:
         raise InputError(f"output folder {str(folder_of(target))!r} does not exist")
     try:
         mode = os.stat(target).st_mode

@@ -17,6 +17,7 @@ round(delay/h) (halves up); the delays a run really had go into its metadata.
 
 from __future__ import annotations
 
+import fcntl
 import hashlib
 import itertools
 import json
@@ -39,7 +40,7 @@ from channel.delay import shown
 
 from ..description.system import DEFAULT_STEP_SIZE, System, check_system, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
-from ..files import as_path, strict_json
+from ..files import as_path, current_folder, strict_json
 from .results import Result, sidecar_path
 from .engine import ALGORITHMS
 from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_work, run_record
@@ -208,33 +209,87 @@ def _call(instance: _Instance, call: str, t: float, fn, *args):
 
 # -- the phases of a run -----------------------------------------------------------------------
 
-def _unzip(fmu, work, cache) -> str:
+def _unzip(fmu, work, cache, held: list) -> str:
     """The folder an FMU is unpacked in: a new one under ``work``, or one under ``cache``
     named after the file's path, size and time, unpacked by whichever run needs it first.
-    A cache that cannot be written (read-only) is passed over for ``work``."""
+    A cache that cannot be written (read-only, full) is passed over for ``work``.
+
+    A folder of the cache is held while the run uses it (a shared flock on the folder, its
+    descriptor appended to ``held``): runs that rebuild the FMUs at the same moment find
+    each other's folders stale, and removing one a run was loading crashed that run."""
     if cache is None:
         return extract(fmu, unzipdir=tempfile.mkdtemp(dir=work))
     st = os.stat(fmu)
     stem = Path(fmu).stem
     key = hashlib.sha256(f"{os.path.abspath(fmu)}:{st.st_size}:{st.st_mtime_ns}".encode()).hexdigest()[:16]
     target = Path(cache) / f"{stem}-{key}"
-    if (target / "modelDescription.xml").is_file():
-        return str(target)
+    for _ in range(3):              # a folder removed between finding and holding it
+        if not (target / "modelDescription.xml").is_file() and not _unpack(fmu, cache, target):
+            break
+        fd = _hold(target)
+        if fd is not None:
+            held.append(fd)
+            _remove_stale(Path(cache), stem, target)
+            return str(target)
+    return extract(fmu, unzipdir=tempfile.mkdtemp(dir=work))
+
+
+def _unpack(fmu, cache, target: Path) -> bool:
+    """Unpack ``fmu`` into the cache as ``target`` (unless another run got there first);
+    False when the cache cannot take it."""
     try:
         Path(cache).mkdir(parents=True, exist_ok=True)
         tmp = tempfile.mkdtemp(prefix=".unzip-", dir=cache)
     except OSError:
-        return extract(fmu, unzipdir=tempfile.mkdtemp(dir=work))
-    extract(fmu, unzipdir=tmp)
+        return False
     try:
+        extract(fmu, unzipdir=tmp)
         os.rename(tmp, target)
-    except OSError:                 # another run got there first
+    except OSError:                 # a full cache; or the target is there: another run's
         shutil.rmtree(tmp, ignore_errors=True)
-    # the copies of earlier builds of this FMU are stale: a cache keeps one per FMU
-    for old in Path(cache).glob(f"{stem}-*"):
-        if old != target and old.is_dir() and len(old.name) == len(target.name):
+        return (target / "modelDescription.xml").is_file()
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return True
+
+
+def _hold(folder: Path) -> int | None:
+    """A descriptor holding a shared lock on ``folder``, or None when it was removed first."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        return None
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH)
+    except OSError:                 # a file system without flock: held as before, unlocked
+        pass
+    try:
+        if os.path.samestat(os.fstat(fd), os.stat(folder)) and (folder / "modelDescription.xml").is_file():
+            return fd
+    except OSError:
+        pass
+    os.close(fd)
+    return None
+
+
+def _remove_stale(cache: Path, stem: str, keep: Path) -> None:
+    """Remove the copies of earlier builds of this FMU that no run holds: a cache keeps one
+    per FMU."""
+    for old in cache.glob(f"{stem}-*"):
+        if old == keep or len(old.name) != len(keep.name):
+            continue
+        try:
+            fd = os.open(old, os.O_RDONLY | os.O_DIRECTORY)
+        except OSError:
+            continue
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)      # refused while a run holds it
             shutil.rmtree(old, ignore_errors=True)
-    return str(target)
+        except OSError:
+            pass
+        finally:
+            os.close(fd)
 
 
 def _digest(path) -> str:
@@ -245,8 +300,9 @@ def _digest(path) -> str:
     return h.hexdigest()
 
 
-def _load(system: System, work, cache, logs: _Logs) -> tuple[list[_Instance], dict]:
-    """Unpack each FMU once and make an (uninstantiated) instance per component."""
+def _load(system: System, work, cache, logs: _Logs, held: list) -> tuple[list[_Instance], dict]:
+    """Unpack each FMU once and make an (uninstantiated) instance per component; the
+    descriptors holding the cache's folders are appended to ``held``."""
     unzipped, digests, instances = {}, {}, []
     for comp in system.components:
         if comp.fmu is None:
@@ -254,7 +310,7 @@ def _load(system: System, work, cache, logs: _Logs) -> tuple[list[_Instance], di
         key = str(comp.fmu)
         if key not in unzipped:
             try:
-                folder = _unzip(comp.fmu, work, cache)
+                folder = _unzip(comp.fmu, work, cache, held)
                 md = read_model_description(folder)
             except Exception as e:
                 raise SystemDescriptionError(f"component {comp.name!r}: {comp.fmu} is not a readable FMU ({e})") from None
@@ -527,6 +583,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
     check_system(system)
     if algorithm not in ALGORITHMS:
         raise InputError(f"algorithm must be one of {', '.join(ALGORITHMS)}, not {shown(algorithm)}")
+    current_folder()                # fmpy loads each library from its folder and comes back
     if workdir is not None and not as_path(workdir, "workdir").is_dir():
         raise InputError(f"workdir {shown(str(workdir))} is not a folder")
     if extract_cache is not None:
@@ -541,13 +598,13 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
     names = ("time",) + tuple(system.outputs)
     logs = _Logs()
     work = tempfile.mkdtemp(prefix="teleop_cosim_", dir=workdir)
-    instances = []
+    instances, held = [], []
     try:
         with DeferredSignals() as signals, RunScaffold(
                 names, step_size=step_size, start_time=system.start_time, stop_time=stop,
                 output_interval=output_interval, progress=progress, out=out, max_steps=max_steps) as run:
             check_work(system, run.h, run.n, run.max_steps)
-            instances, digests = _load(system, work, extract_cache, logs)
+            instances, digests = _load(system, work, extract_cache, logs, held)
             links, columns, exchanged = _wire(system, instances, run.h, run.n)
             _initialize(instances, run.t0, exchanged, logs)
             signals.check()
@@ -569,5 +626,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
             return run.finish({**record, **(meta or {})})
     finally:
         _free(instances)
+        for fd in held:
+            os.close(fd)
         logs.close()
         shutil.rmtree(work, ignore_errors=True)

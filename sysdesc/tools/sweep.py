@@ -55,7 +55,7 @@ from ..description.scenarios import SCENARIOS
 from ..description.system import (COLUMNS, DEFAULT_STEP_SIZE, check_parameter_name, check_start_value,
                                   teleop_system)
 from ..errors import InputError, NotBatchable, ParameterError, SpecError, restore_signals, take_signals
-from ..files import atomic_files, input_file, strict_json, writable_target
+from ..files import atomic_files, ensure_open_files, input_file, strict_json, writable_target
 
 ENGINES = ("fmu", "python", "batch")
 DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one Dask task)
@@ -925,6 +925,7 @@ def _signals_held():
 
 def _local_cluster(workers: int):
     """A LocalCluster of ``workers`` single-threaded processes, its scratch space its own."""
+    ensure_open_files()         # with too few, the cluster spun logging EMFILE, deaf to signals
     from dask.distributed import LocalCluster
     import logging
     import warnings

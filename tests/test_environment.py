@@ -1,0 +1,157 @@
+"""What the machine around a run does to it: other runs sharing the FMU cache, few file
+descriptors, a current folder deleted, paths the system cannot take."""
+
+import errno
+import os
+import resource
+import shutil
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from sysdesc.cli import main
+from sysdesc.run import orchestrator
+
+TELEOP = [sys.executable, "-m", "sysdesc.cli"]
+TOO_LONG = "x/" * 2100                  # past PATH_MAX (4096): ENAMETOOLONG, even for root
+
+
+def one_line(err: str) -> str:
+    lines = err.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("teleop: error: ") and "Traceback" not in err, err
+    return lines[0]
+
+
+# -- the FMU cache shared by runs -------------------------------------------------------------
+
+def test_a_folder_a_run_holds_is_not_removed_as_stale(fmus, tmp_path):
+    """Runs that rebuild the FMUs at one moment each find the others' unpacked folders stale
+    (another file time); removing the one a run was loading crashed it (exit 139, or "failed
+    in instantiate"). A held folder stays; once released, the next run removes it."""
+    fmu = tmp_path / "Channel.fmu"
+    shutil.copy(fmus["Channel"], fmu)
+    cache = tmp_path / "cache"
+    first, second, third = [], [], []
+    a = Path(orchestrator._unzip(fmu, tmp_path, cache, first))
+    os.utime(fmu, ns=(0, os.stat(fmu).st_mtime_ns + 10**9))       # rebuilt by another run
+    b = Path(orchestrator._unzip(fmu, tmp_path, cache, second))
+    assert a != b and a.parent == b.parent == cache
+    assert (a / "modelDescription.xml").is_file() and (b / "modelDescription.xml").is_file()
+    for fd in first:                                                 # the first run ends
+        os.close(fd)
+    assert Path(orchestrator._unzip(fmu, tmp_path, cache, third)) == b
+    assert not a.exists()                                            # stale, no longer held
+    for fd in second + third:
+        os.close(fd)
+
+
+def test_a_folder_removed_before_it_is_held_is_unpacked_again(fmus, tmp_path, monkeypatch):
+    fmu = tmp_path / "Channel.fmu"
+    shutil.copy(fmus["Channel"], fmu)
+    cache, held = tmp_path / "cache", []
+    target = Path(orchestrator._unzip(fmu, tmp_path, cache, held))
+    os.close(held.pop())
+    hold = orchestrator._hold
+    calls = []
+
+    def removed_first(folder):
+        if not calls:
+            shutil.rmtree(folder)                    # another run's clean-up, just before
+        calls.append(folder)
+        return hold(folder)
+    monkeypatch.setattr(orchestrator, "_hold", removed_first)
+    assert Path(orchestrator._unzip(fmu, tmp_path, cache, held)) == target
+    assert len(calls) == 2 and (target / "modelDescription.xml").is_file() and len(held) == 1
+    os.close(held.pop())
+
+
+def test_a_cache_that_cannot_take_the_fmu_keeps_no_partial_copy(fmus, tmp_path, monkeypatch):
+    """A full cache left a partly unpacked .unzip-* folder at every run; the run now unpacks
+    into its own folder instead."""
+    real = orchestrator.extract
+    cache = tmp_path / "cache"
+
+    def full(fmu, unzipdir):
+        if Path(unzipdir).parent == cache:
+            (Path(unzipdir) / "part").write_bytes(b"x")
+            raise OSError(errno.ENOSPC, "No space left on device")
+        return real(fmu, unzipdir=unzipdir)
+    monkeypatch.setattr(orchestrator, "extract", full)
+    held = []
+    (tmp_path / "work").mkdir()
+    folder = Path(orchestrator._unzip(fmus["Channel"], tmp_path / "work", cache, held))
+    assert folder.parent == tmp_path / "work" and (folder / "modelDescription.xml").is_file()
+    assert list(cache.iterdir()) == [] and held == []
+
+
+@pytest.mark.slow
+def test_three_first_runs_at_once_all_succeed(tmp_path):
+    """Three `teleop run` on an empty FMU cache, started together: each builds, unpacks and
+    runs; 8 of 10 such batches had a run crash or fail."""
+    env = {**os.environ, "TELEOP_FMU_CACHE": str(tmp_path / "cache")}
+    procs = []
+    for i in range(3):
+        (tmp_path / f"c{i}").mkdir()
+        procs.append(subprocess.Popen(TELEOP + ["run", "free_space", "--stop-time", "0.3"], cwd=tmp_path / f"c{i}",
+                                      env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True))
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+    for i in range(3):
+        assert sorted(p.name for p in (tmp_path / f"c{i}").iterdir()) == ["free_space.csv", "free_space.json"]
+    assert not [p for p in (tmp_path / "cache" / "unzipped").iterdir() if p.name.startswith(".unzip-")]
+
+
+# -- limits of the process ----------------------------------------------------------------------
+
+def limit_files(soft, hard):
+    return lambda: resource.setrlimit(resource.RLIMIT_NOFILE, (soft, hard))
+
+
+def test_too_few_file_descriptors_are_one_line():
+    """Under `ulimit -n 12` a sweep's cluster spun at full CPU, deaf to SIGTERM, logging EMFILE
+    tracebacks (923 MB in 10 minutes); a run left its unpacked FMUs in TMPDIR."""
+    proc = subprocess.run(TELEOP + ["run", "free_space", "--engine", "python", "--stop-time", "0.1", "--out", "r.csv"],
+                          preexec_fn=limit_files(12, 12), capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "12" in one_line(proc.stderr) and "ulimit -n" in proc.stderr
+
+
+@pytest.mark.slow
+def test_a_low_soft_limit_of_file_descriptors_is_raised_for_a_sweep(tmp_path):
+    spec = tmp_path / "s.toml"
+    spec.write_text('scenario = "free_space"\nengine = "python"\nstop_time = 0.1\n[grid]\ndelay = [0.1, 0.2]\n')
+    hard = resource.getrlimit(resource.RLIMIT_NOFILE)[1]
+    proc = subprocess.run(TELEOP + ["sweep", str(spec), "--workers", "1", "--out", str(tmp_path / "r.csv")],
+                          cwd=tmp_path, preexec_fn=limit_files(12, hard), capture_output=True, text=True, timeout=180)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "2 ran (0 failed)" in proc.stdout
+
+
+def test_a_deleted_current_folder_is_one_line(tmp_path):
+    """It was "[Errno 2] No such file or directory", naming nothing, exit 1."""
+    gone = tmp_path / "gone"
+    gone.mkdir()
+    script = f"import os, sys; os.chdir({str(gone)!r}); os.rmdir({str(gone)!r}); " \
+             "from sysdesc.cli import main; sys.exit(main())"
+    proc = subprocess.run([sys.executable, "-c", script, "run", "free_space", "--stop-time", "0.1",
+                           "--out", str(tmp_path / "r.csv")], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert "current folder no longer exists" in one_line(proc.stderr)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("argv", [
+    ["run", "free_space", "--engine", "python", "--out", TOO_LONG + "r.csv"],
+    ["ssp", "free_space", "--out", TOO_LONG + "a.ssp"],
+    ["build", "--out", TOO_LONG + "b"],
+    ["run", "free_space", "--fmu-dir", TOO_LONG + "b"],
+], ids=["run", "ssp", "build", "fmu-dir"])
+def test_a_path_too_long_for_the_system_is_one_line(argv, capsys, tmp_path, monkeypatch):
+    """These were "[Errno 36] File name too long: '<the whole 4 KB path>'", exit 1."""
+    monkeypatch.chdir(tmp_path)
+    assert main(argv) == 2
+    line = one_line(capsys.readouterr().err)
+    assert "File name too long" in line and len(line) < 200
