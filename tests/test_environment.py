@@ -155,3 +155,18 @@ def test_a_path_too_long_for_the_system_is_one_line(argv, capsys, tmp_path, monk
     assert main(argv) == 2
     line = one_line(capsys.readouterr().err)
     assert "File name too long" in line and len(line) < 200
+
+
+def test_a_file_size_limit_while_an_archive_unpacks_is_not_a_damaged_archive(tmp_path, fmus, monkeypatch):
+    """Under `ulimit -f 50` the archive's FMUs could not be unpacked, and the archive was
+    called damaged."""
+    monkeypatch.setenv("TELEOP_FMU_CACHE", str(fmus["MasterSide"].parent))
+    ssp = tmp_path / "o.ssp"
+    assert main(["ssp", "free_space", "--out", str(ssp)]) == 0
+    proc = subprocess.run(TELEOP + ["run", str(ssp), "--stop-time", "0.1", "--out", str(tmp_path / "o.csv")],
+                          preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (50 * 1024, 50 * 1024)),
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    line = one_line(proc.stderr)
+    assert "cannot be unpacked into" in line and "File too large" in line and "damaged" not in line
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o.ssp"]

@@ -13,6 +13,7 @@ result columns.
 
 from __future__ import annotations
 
+import errno
 import math
 import numbers
 import os
@@ -441,9 +442,18 @@ def safe_extract(archive: str | os.PathLike, target: str | os.PathLike, only: It
         for info in infos:
             try:
                 zf.extract(info, target)
-            except (zipfile.BadZipFile, OSError, EOFError, zlib.error, RuntimeError, NotImplementedError) as e:
+            except OSError as e:
+                if e.errno in UNWRITABLE:    # the archive is fine: where it unpacks is not
+                    raise SSPError(f"{archive}: entry {info.filename!r} cannot be unpacked into {target} "
+                                   f"({e.strerror})") from None
+                raise SSPError(f"{archive}: entry {info.filename!r} cannot be extracted (damaged?): {e}") from None
+            except (zipfile.BadZipFile, EOFError, zlib.error, RuntimeError, NotImplementedError) as e:
                 raise SSPError(f"{archive}: entry {info.filename!r} cannot be extracted (damaged?): {e}") from None
     return target
+
+
+# the errors of writing, not of reading: a file-size limit, a full or read-only disk
+UNWRITABLE = (errno.EFBIG, errno.ENOSPC, errno.EDQUOT, errno.EROFS, errno.EACCES)
 
 
 def check_fmu(path: str | os.PathLike, where: str, component: str | None = None):
