@@ -270,9 +270,8 @@ def _check_time(name, value, positive=False):
 def _check_out_text(path_text) -> None:
     """Refuse an ``--out`` that names no file (``files.check_output_name``): '' was taken
     for not given, and the default file written."""
-    from .files import check_output_name
     try:
-        check_output_name(path_text, "--out")
+        files.check_output_name(path_text, "--out")
     except errors.InputError as e:
         raise UsageError(str(e)) from None
 
@@ -281,13 +280,12 @@ def _check_out(path_text, default, suffixes=None, inputs=()):
     """The output path: a new file or a regular one, in a folder that exists, with one of
     ``suffixes``, that is neither of the ``inputs`` ((option, path) pairs), nor is its
     JSON sidecar (a result CSV's)."""
-    from .files import writable_target
     _check_out_text(path_text)
     out = Path(default if path_text is None else path_text)
     if suffixes and out.suffix.lower() not in suffixes:
         raise UsageError(f"--out: {str(out)!r} must end in {' or '.join(suffixes)}")
     try:
-        writable_target(out)
+        files.writable_target(out)
     except errors.InputError as e:
         raise UsageError(f"--out: {e}") from None
     from .run.results import sidecar_path
@@ -487,9 +485,9 @@ def _fmus(args) -> tuple[dict, Path]:
         try:
             return build_fmus(fmu_dir()), fmu_dir() / "unzipped"
         except OSError as e:
-            if isinstance(e, FileExistsError):   # a file where the folder would be
-                e.strerror = "a file is in the way"
-            raise UsageError(f"cannot build the FMUs into {fmu_dir()} ({e.strerror or e}); set TELEOP_FMU_CACHE "
+            # FileExistsError: a file where the folder would be
+            reason = "a file is in the way" if isinstance(e, FileExistsError) else e.strerror or e
+            raise UsageError(f"cannot build the FMUs into {fmu_dir()} ({reason}); set TELEOP_FMU_CACHE "
                              "to a folder that can be written, or give --fmu-dir") from None
     folder = Path(args.fmu_dir)
     paths = fmu_paths(folder)

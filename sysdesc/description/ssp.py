@@ -442,12 +442,10 @@ def safe_extract(archive: str | os.PathLike, target: str | os.PathLike, only: It
         for info in infos:
             try:
                 zf.extract(info, target)
-            except OSError as e:
-                if e.errno in UNWRITABLE:    # the archive is fine: where it unpacks is not
+            except (zipfile.BadZipFile, OSError, EOFError, zlib.error, RuntimeError, NotImplementedError) as e:
+                if isinstance(e, OSError) and e.errno in UNWRITABLE:    # the archive is fine: where it unpacks is not
                     raise SSPError(f"{archive}: entry {info.filename!r} cannot be unpacked into {target} "
                                    f"({e.strerror})") from None
-                raise SSPError(f"{archive}: entry {info.filename!r} cannot be extracted (damaged?): {e}") from None
-            except (zipfile.BadZipFile, EOFError, zlib.error, RuntimeError, NotImplementedError) as e:
                 raise SSPError(f"{archive}: entry {info.filename!r} cannot be extracted (damaged?): {e}") from None
     return target
 
