@@ -10,12 +10,15 @@ A build is skipped when the folder already holds the FMUs of the same digest.
 
 from __future__ import annotations
 
+import errno
+import fcntl
 import hashlib
 import json
 import os
 import shutil
 import sys
 import tempfile
+import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -89,27 +92,86 @@ def _file_digest(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _replace_atomically(path: Path, data: bytes) -> None:
-    """Write ``path`` through a uniquely named temporary file, so that processes building at
-    the same time (the workers of a sweep) never see, or make, a half-written file."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+def _replace_all(files: dict[Path, bytes]) -> None:
+    """Write each file through a uniquely named temporary file beside it, all of them before
+    any is replaced: processes building at the same time (the workers of a sweep) never see,
+    or make, a half-written file, and a disk that fills up leaves the build before whole."""
+    staged = {}
     try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        for path, data in files.items():
+            if path.is_dir():
+                raise IsADirectoryError(errno.EISDIR, "a folder is in the way", str(path))
+            fd, staged[path] = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+            with os.fdopen(fd, "wb") as f:
+                f.write(data)
+            os.chmod(staged[path], 0o644)
+        for path in list(staged):
+            os.replace(staged[path], path)
+            del staged[path]
+    finally:
+        for tmp in staged.values():
+            Path(tmp).unlink(missing_ok=True)
+
+
+@contextmanager
+def _build_lock(out: Path, wait: float = 120.0):
+    """An exclusive flock on the folder ``out`` while a build goes into it, so that runs
+    started together on an empty cache build once, the others waiting for it. After ``wait``
+    seconds without the lock (a build held stopped), or on a file system without flock, the
+    build goes ahead unlocked: the files are replaced whole either way."""
+    try:
+        fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
+    except OSError:
+        fd = None
+    try:
+        deadline = time.monotonic() + wait
+        while fd is not None:
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                break
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    break
+                time.sleep(0.05)
+            except OSError:
+                break
+        yield
+    finally:
+        if fd is not None:
+            os.close(fd)
 
 
 def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> dict[str, Path]:
     """Build the three FMUs into ``out_dir`` unless they are current; return their paths."""
+    build(out_dir, force)
+    return fmu_paths(out_dir)
+
+
+def build(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> bool:
+    """Build the three FMUs into ``out_dir`` unless they are current (``force``: even then).
+
+    Returns
+    -------
+    bool
+        True when this call built them; False when they were current, or another process
+        built them while this one waited for it.
+    """
     out = Path(out_dir)
     paths = fmu_paths(out)
     if not force and is_current(out):
-        return paths
+        return False
     out.mkdir(parents=True, exist_ok=True)
+    for path in paths.values():             # before the build: it takes a second or two
+        if path.is_dir():
+            raise IsADirectoryError(errno.EISDIR, "a folder is in the way", str(path))
+    with _build_lock(out):
+        if not force and is_current(out):
+            return False
+        _build_into(out, paths)
+    return True
+
+
+def _build_into(out: Path, paths: dict[str, Path]) -> None:
     digest = source_digest()
     bundle = f"teleop_physics_{digest[:16]}"
     with _builder_imports(bundle, digest), tempfile.TemporaryDirectory(prefix="teleop_build_") as tmp:
@@ -133,14 +195,12 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
             staged_script = src / script_module(script, digest)
             staged_script.write_text(text.replace("\nBUNDLE = None\n", f"\nBUNDLE = {bundle!r}\n"))
             FmuBuilder.build_FMU(staged_script, dest=staged / f"{name}.fmu", project_files=[pkg], **OPTIONS)
-        for name, path in paths.items():
-            _replace_atomically(path, (staged / f"{name}.fmu").read_bytes())
+        _replace_all({path: (staged / f"{name}.fmu").read_bytes() for name, path in paths.items()})
     info = {"digest": digest, "pythonfmu": _pythonfmu_version(), "bundle": bundle,
             "fmus": {name: p.name for name, p in paths.items()},
             "sha256": {name: _file_digest(p) for name, p in paths.items()}}
     # written last: a build another process interrupts is never taken for current
-    _replace_atomically(out / INFO, (json.dumps(info, indent=2) + "\n").encode())
-    return paths
+    _replace_all({out / INFO: (json.dumps(info, indent=2) + "\n").encode()})
 
 
 @contextmanager

@@ -638,7 +638,7 @@ def cmd_ssp(args: argparse.Namespace) -> int:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    from fmus.build import DEFAULT_DIR, build_fmus, is_current
+    from fmus.build import DEFAULT_DIR, build, fmu_paths
     if args.out == "":
         raise UsageError("--out '' names no folder")
     out = Path(args.out) if args.out else DEFAULT_DIR
@@ -648,18 +648,18 @@ def cmd_build(args: argparse.Namespace) -> int:
             raise UsageError(f"--out: folder {str(parent)!r} does not exist")
         if out.exists() and not out.is_dir():
             raise UsageError(f"--out: {str(out)!r} is a file, not a folder")
-        current = not args.force and is_current(out)
         made = not out.exists()
     except OSError as e:            # a folder on the way that cannot be entered, a name too long
         raise UsageError(f"--out: {cut(str(out))!r} cannot be written ({e.strerror})") from None
     try:
-        paths = build_fmus(out, force=args.force)
+        built = build(out, force=args.force)
     except OSError as e:            # a read-only file system, a folder that cannot hold files
         if made:
             with contextlib.suppress(OSError):
                 out.rmdir()         # the folder it made, empty: a full disk left it behind
-        raise UsageError(f"--out: {str(out)!r} cannot be written ({e.strerror or e})") from None
-    _report(("up to date: " if current else "built: ") + ", ".join(str(p) for p in paths.values()))
+        where = e.filename if isinstance(e, IsADirectoryError) and e.filename else str(out)
+        raise UsageError(f"--out: {cut(where, 240)!r} cannot be written ({e.strerror or e})") from None
+    _report(("built: " if built else "up to date: ") + ", ".join(str(p) for p in fmu_paths(out).values()))
     return 0
 
 

@@ -104,6 +104,61 @@ def test_three_first_runs_at_once_all_succeed(tmp_path):
     assert not [p for p in (tmp_path / "cache" / "unzipped").iterdir() if p.name.startswith(".unzip-")]
 
 
+
+# -- builds into one folder ---------------------------------------------------------------------
+
+def test_a_folder_in_the_way_of_an_fmu_is_refused_before_any_is_written(tmp_path, capsys):
+    """`build --out s2` with a folder s2/SlaveSide.fmu replaced MasterSide.fmu, then failed
+    naming s2."""
+    (tmp_path / "s2" / "SlaveSide.fmu").mkdir(parents=True)
+    assert main(["build", "--out", str(tmp_path / "s2")]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert str(tmp_path / "s2" / "SlaveSide.fmu") in line and "folder is in the way" in line
+    assert [p.name for p in (tmp_path / "s2").iterdir()] == ["SlaveSide.fmu"]
+
+
+def test_files_of_a_build_are_all_written_before_any_is_replaced(tmp_path):
+    """The second of three files cannot be written: the first is not replaced either, and no
+    temporary file is left."""
+    from fmus.build import _replace_all
+    (tmp_path / "a").write_bytes(b"old a")
+    (tmp_path / "c").write_bytes(b"old c")
+    with pytest.raises(FileNotFoundError):
+        _replace_all({tmp_path / "a": b"new a", tmp_path / "gone" / "b": b"new b", tmp_path / "c": b"new c"})
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "c"]
+    assert (tmp_path / "a").read_bytes() == b"old a" and (tmp_path / "c").read_bytes() == b"old c"
+
+
+@pytest.mark.slow
+def test_builds_started_together_build_once(tmp_path):
+    """Three `teleop build` into one empty folder at once: one builds, the others wait for it
+    and find the FMUs current (each built them again, as each first run on an empty cache did)."""
+    procs = [subprocess.Popen(TELEOP + ["build", "--out", str(tmp_path / "b")], stdout=subprocess.PIPE,
+                              stderr=subprocess.PIPE, text=True) for _ in range(3)]
+    outs = []
+    for p in procs:
+        out, err = p.communicate(timeout=300)
+        assert p.returncode == 0, err
+        outs.append(out.split(":")[0])
+    assert sorted(outs) == ["built", "up to date", "up to date"]
+    assert sorted(p.name for p in (tmp_path / "b").iterdir()) == [
+        "Channel.fmu", "MasterSide.fmu", "SlaveSide.fmu", "build-info.json"]
+
+
+def test_a_build_lock_held_for_good_is_passed_over(tmp_path):
+    """A build stopped while it holds the folder's lock does not hang the next build for good."""
+    import fcntl
+    from fmus.build import _build_lock
+    fd = os.open(tmp_path, os.O_RDONLY | os.O_DIRECTORY)
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        entered = False
+        with _build_lock(tmp_path, wait=0.2):
+            entered = True
+        assert entered
+    finally:
+        os.close(fd)
+
 # -- limits of the process ----------------------------------------------------------------------
 
 def limit_files(soft, hard):
