@@ -487,6 +487,8 @@ def _fmus(args) -> tuple[dict, Path]:
         except OSError as e:
             # FileExistsError: a file where the folder would be
             reason = "a file is in the way" if isinstance(e, FileExistsError) else e.strerror or e
+            if isinstance(e, IsADirectoryError) and e.filename:
+                reason = f"{reason}: {Path(e.filename).name}"
             raise UsageError(f"cannot build the FMUs into {fmu_dir()} ({reason}); set TELEOP_FMU_CACHE "
                              "to a folder that can be written, or give --fmu-dir") from None
     folder = Path(args.fmu_dir)

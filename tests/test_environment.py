@@ -117,6 +117,14 @@ def test_a_folder_in_the_way_of_an_fmu_is_refused_before_any_is_written(tmp_path
     assert [p.name for p in (tmp_path / "s2").iterdir()] == ["SlaveSide.fmu"]
 
 
+
+def test_a_folder_in_the_way_in_the_fmu_cache_is_named(tmp_path, capsys, monkeypatch):
+    monkeypatch.setenv("TELEOP_FMU_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "cache" / "Channel.fmu").mkdir(parents=True)
+    assert main(["run", "free_space", "--stop-time", "0.01", "--out", str(tmp_path / "r.csv")]) == 2
+    assert "a folder is in the way: Channel.fmu" in one_line(capsys.readouterr().err)
+    assert [p.name for p in (tmp_path / "cache").iterdir()] == ["Channel.fmu"]
+
 def test_files_of_a_build_are_all_written_before_any_is_replaced(tmp_path):
     """The second of three files cannot be written: the first is not replaced either, and no
     temporary file is left."""
