@@ -105,6 +105,28 @@ def test_three_first_runs_at_once_all_succeed(tmp_path):
 
 
 
+
+def test_fmus_run_from_folders_whose_uri_is_escaped(fmus, tmp_path):
+    """A cache and a TMPDIR named with é and + (a home folder's name, say): PythonFMU 0.7's
+    binary takes the percent-escaped resource URI fmpy passes for a path, finds no slave class
+    and crashed the run at fmi2Instantiate (exit 139, no word)."""
+    cache, tmp = tmp_path / "cach\u00e9", tmp_path / "tmp+\u00e9"
+    shutil.copytree(fmus["MasterSide"].parent, cache)
+    tmp.mkdir()
+    env = {**os.environ, "TELEOP_FMU_CACHE": str(cache), "TMPDIR": str(tmp)}
+    proc = subprocess.run(TELEOP + ["run", "free_space", "--stop-time", "0.05", "--out", str(tmp_path / "r.csv")],
+                          env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr
+    assert len((tmp_path / "r.csv").read_text().splitlines()) == 1 + 51
+    assert list(tmp.iterdir()) == [] and not (cache / "unzipped").exists()
+
+
+@pytest.mark.parametrize("name, plain", [("a b", True), ("a_b-c.d~e", True), ("caf\u00e9", False),
+                                         ("a+b", False), ("a@b", False), ("a%20b", False)])
+def test_a_folder_is_loadable_when_its_file_uri_escapes_nothing_but_spaces(tmp_path, name, plain):
+    # RFC 3986 leaves unreserved characters (letters, digits, - . _ ~) and the slashes as they are
+    assert orchestrator._uri_plain(tmp_path / name) is plain
+
 # -- builds into one folder ---------------------------------------------------------------------
 
 def test_a_folder_in_the_way_of_an_fmu_is_refused_before_any_is_written(tmp_path, capsys):

@@ -217,7 +217,7 @@ def _unzip(fmu, work, cache, held: list) -> str:
     A folder of the cache is held while the run uses it (a shared flock on the folder, its
     descriptor appended to ``held``): runs that rebuild the FMUs at the same moment find
     each other's folders stale, and removing one a run was loading crashed that run."""
-    if cache is None:
+    if cache is None or not _uri_plain(cache):
         return extract(fmu, unzipdir=tempfile.mkdtemp(dir=work))
     st = os.stat(fmu)
     stem = Path(fmu).stem
@@ -232,6 +232,27 @@ def _unzip(fmu, work, cache, held: list) -> str:
             _remove_stale(Path(cache), stem, target)
             return str(target)
     return extract(fmu, unzipdir=tempfile.mkdtemp(dir=work))
+
+
+def _uri_plain(folder) -> bool:
+    """Whether the file URI of ``folder`` is its absolute path as it is (a space aside, %20).
+    PythonFMU 0.7's binary reads the resource URI that fmpy passes (``Path.as_uri()``,
+    percent-escaped as RFC 3986 asks) as that path, and decodes no other escape: from a
+    folder named with é, + or @ it found no slave class and crashed the host (exit 139)."""
+    path = os.path.abspath(folder)
+    return Path(path).as_uri() == "file://" + path.replace(" ", "%20")
+
+
+def _work_folder(workdir) -> str:
+    """A new temporary folder to unpack FMUs in: under ``workdir``, else the temporary folder,
+    else /tmp or /var/tmp, the first whose path PythonFMU can load from (:func:`_uri_plain`)."""
+    places = ([] if workdir is None else [os.fspath(workdir)]) + [tempfile.gettempdir(), "/tmp", "/var/tmp"]
+    for place in places:
+        if _uri_plain(place) and os.path.isdir(place) and os.access(place, os.W_OK | os.X_OK):
+            return tempfile.mkdtemp(prefix="teleop_cosim_", dir=place)
+    raise InputError(f"no folder to unpack the FMUs in that PythonFMU 0.7 can load from: the path of "
+                     f"{shown(places[0])} has characters that a file URI escapes (only ASCII letters, digits, "
+                     f"spaces and / . _ - ~ can be loaded), and /tmp cannot be written; set TMPDIR to such a folder")
 
 
 def _unpack(fmu, cache, target: Path) -> bool:
@@ -559,8 +580,11 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         Added to the result's metadata.
     workdir : path-like, optional
         Where to unpack the FMUs (a new temporary folder, removed afterwards, by default).
+        A folder whose path a file URI escapes (é, +, @) is passed over for the temporary
+        folder, then /tmp: PythonFMU 0.7's FMUs cannot be loaded from it.
     extract_cache : path-like, optional
-        Unpack each FMU once and for all into this folder, where later runs find it.
+        Unpack each FMU once and for all into this folder, where later runs find it (not one
+        whose path a file URI escapes, as ``workdir``).
 
     Returns
     -------
@@ -597,7 +621,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
     stop = system.stop_time if stop_time is None else stop_time
     names = ("time",) + tuple(system.outputs)
     logs = _Logs()
-    work = tempfile.mkdtemp(prefix="teleop_cosim_", dir=workdir)
+    work = _work_folder(workdir)
     instances, held = [], []
     try:
         with DeferredSignals() as signals, RunScaffold(
