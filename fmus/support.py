@@ -50,14 +50,14 @@ def callback(kind: str):
     """Make a PythonFMU callback safe: no exception escapes; a failure is logged, remembered,
     and answered with the status PythonFMU allows (do_step: False → fmi2Discard; the others:
     fmi2Fatal, the only non-OK status the binary returns for them). Once failed, the
-    instance refuses every call but the getters and terminate. (get_real, set_real and
-    do_step, made nine times a communication step, do the same inline: the wrapper's frame
-    would cost them 0.15 µs each.)"""
+    instance refuses every call but the getters and terminate, and, after a doStep that
+    failed (stepFailed), getFMUstate. (get_real, set_real and do_step, made nine times a
+    communication step, do the same inline: the wrapper's frame would cost them 0.15 µs each.)"""
     after_failure = kind in ("get", "terminate")
 
     def wrap(fn):
         def run(self, *args):
-            if self._failure is not None and not after_failure:
+            if self._failure is not None and not after_failure and not (kind == "state" and self._discarded):
                 return self._refused_after_failure(kind, fn.__name__)
             try:
                 return fn(self, *args)
@@ -77,6 +77,36 @@ def same_step(a: float, b: float, t: float = 0.0) -> bool:
 
 
 UNREADABLE = "__unreadable__"      # the key of a state deserialized from bytes that hold none
+
+
+def _saved_clock(clock, physics) -> list:
+    """A state's ``__clock__`` [life-cycle state, h, k, unbuilt, start, stop] as getFMUstate
+    saves it; ValueError for anything else (bytes altered, yet JSON, ran into AttributeErrors
+    at the next doStep)."""
+    try:
+        state, h, k, unbuilt, start, stop = clock
+        valid = (state in (INSTANTIATED, INITIALIZATION, STEPPING, TERMINATED)
+                 and (h is None or (type(h) is float and 0.0 < h < math.inf))
+                 and type(k) is int and k >= 0 and type(unbuilt) is bool
+                 and type(start) is float and math.isfinite(start) and type(stop) is float and stop >= start
+                 and (physics is not None or state != STEPPING))
+    except (TypeError, ValueError):
+        valid = False
+    if not valid:
+        raise ValueError(f"setFMUstate: the state's clock {str(clock)[:100]} is not one an FMU saved")
+    return list(clock)
+
+
+def _saved_failure(failure) -> tuple:
+    """A state's ``__failure__`` [first line or None, discarded]; ValueError for anything else."""
+    try:
+        message, discarded = failure
+        valid = (message is None and discarded is False) or (type(message) is str and type(discarded) is bool)
+    except (TypeError, ValueError):
+        valid = False
+    if not valid:
+        raise ValueError(f"setFMUstate: the state's failure {str(failure)[:100]} is not one an FMU saved")
+    return message, discarded
 
 
 class TeleopSlave(Fmi2Slave):
@@ -442,6 +472,8 @@ class TeleopSlave(Fmi2Slave):
         # setupExperiment's times too: a state restored into a new instance runs on its clock
         state["__clock__"] = [self._state, self._h, self._k, self._unbuilt, self.start_time, self._stop]
         state["__fmu__"] = [self.FMU, P.__name__]      # the module names the build (its digest)
+        # a state saved in stepFailed restores a failed instance, which a state before undoes
+        state["__failure__"] = [self._failure, self._discarded]
         return state
 
     @staticmethod
@@ -470,15 +502,21 @@ class TeleopSlave(Fmi2Slave):
             if [fmu, build] != [self.FMU, P.__name__]:
                 raise ValueError(f"setFMUstate: the state is one of {fmu or 'another FMU'} ({build}), not of this "
                                  f"{self.FMU} ({P.__name__})")
-            physics = state.pop("__physics__")
+            physics = state.pop("__physics__", None)
+            clock = _saved_clock(state.pop("__clock__", None), physics)
+            failure = _saved_failure(state.pop("__failure__", [None, False]))
             # with whether its physics were of parameters set since: a read builds them then
-            self._state, self._h, self._k, unbuilt, self.start_time, self._stop = state.pop("__clock__")
+            self._state, self._h, self._k, unbuilt, self.start_time, self._stop = clock
             self._checked_step = None        # the step and the parameters may be others now
             self._set_plans.clear()          # they skip the state's checks: a terminated one takes no input
             super()._set_fmu_state(state)
-            self.restore_physics(physics)
+            try:
+                self.restore_physics(physics)
+            except (KeyError, IndexError, TypeError, ValueError, AttributeError) as e:
+                raise ValueError(f"setFMUstate: the state's physics are not ones an FMU saved "
+                                 f"({type(e).__name__}: {str(e)[:100]})") from None
             self._unbuilt = unbuilt
-            self._failure, self._discarded = None, False
+            self._failure, self._discarded = failure
         except Exception as e:
             return self._caught("state", "_set_fmu_state", e)
 
@@ -534,7 +572,9 @@ class TeleopSlave(Fmi2Slave):
             if not (current_time == now or abs(current_time - now) < 0.5 * h):    # half of 5e-324 is 0
                 return self.fail(f"doStep refused: currentCommunicationPoint {current_time!r} s is not this "
                                  f"instance's time, {now!r} s")
-            if now + h > self._stop and not same_step(now + h, self._stop):
+            # within rounding of the grid (k·h is off by up to two units in the last place of
+            # the time: at 1e6 s, 2.3e-10 s), not within a billionth of the time (1 ms there)
+            if now + h - self._stop > P.channel.STEP_TOLERANCE * h + 4.0 * math.ulp(self._stop):
                 # FMI 2.0 §2.1.6: past a defined stopTime the FMU returns an error (PythonFMU
                 # 0.7's doStep can answer only fmi2Discard or fmi2Fatal)
                 return self.fail(f"doStep refused: the step to {now + h!r} s ends after the stopTime "

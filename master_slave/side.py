@@ -261,21 +261,27 @@ class Side:
             self.s_in = (float(s_in[0]), float(s_in[1]), float(s_in[2]))
         if w_in is not None:
             self.w_in = (float(w_in[0]), float(w_in[1]), float(w_in[2]))
+        saved = (self.reference, self.offset, self.payload_delay, self.sampling_loss) if self.features else None
         try:
             if self.features:
-                wave = self._step_features(payload)
+                y, wave = self._step_features(payload)
             else:
-                self.y, wave = self._advance(self.y, self.time, self.h / self.substeps, self.substeps,
-                                             self.s_in, self.w_in)
+                y, wave = self._advance(self.y, self.time, self.h / self.substeps, self.substeps,
+                                        self.s_in, self.w_in)
         except (ValueError, OverflowError, ZeroDivisionError) as err:
             # math's sin and cos refuse an infinite angle: the state ran away within the step;
             # a determinant of masses near 0 underflows to 0 (numpy, on the batch, gives inf)
             if str(err) not in MATH_ERRORS:
                 raise
-            raise not_finite(self.role, self.t0 + (self.steps + 1) * self.h) from None
+            y = None
+        if y is None or not math.isfinite(sum(y)):      # a NaN or an infinity anywhere spoils the sum
+            # the state stays that of t_k: an FMU's outputs after a failed step are those of
+            # its last successful time, and a run stopped here records t_k as it was
+            if saved is not None:
+                self.reference, self.offset, self.payload_delay, self.sampling_loss = saved
+            raise not_finite(self.role, self.t0 + (self.steps + 1) * self.h)
+        self.y = y
         self.steps += 1
-        if not math.isfinite(sum(self.y)):      # a NaN or an infinity anywhere spoils the sum
-            raise not_finite(self.role, self.time)
         return wave
 
     # -- the remedies of issue 12 -------------------------------------------------------
@@ -294,15 +300,15 @@ class Side:
             kd = self.compensation.gain
             self.reference = self._drift_reference(payload)
         ref = self.reference if self.reference is not None else (0.0, 0.0, 0.0)
-        y = self.y
-        y[18] = y[19] = y[20] = 0.0                  # ∫o dt over this step only
-        port0 = y[16]
-        y = self._advance_ext(y, self.time, h / self.substeps, self.substeps, u, self.w_in, ref, kd)
+        y0 = list(self.y)                            # the state of t_k, kept until the step succeeds
+        y0[18] = y0[19] = y0[20] = 0.0               # ∫o dt over this step only
+        port0 = y0[16]
+        y = self._advance_ext(y0, self.time, h / self.substeps, self.substeps, u, self.w_in, ref, kd)
         while y[24] < 0.0 and kd > 0.0:
             # the fade γ of eq. (D7) is exact in continuous time only: a step that would overdraw
             # the tank is taken again with less correction, and at kd = 0 the tank only fills
             kd = eq.reduced_gain(kd, self.compensation.gain, eq.select)
-            y = self._advance_ext(self.y, self.time, h / self.substeps, self.substeps, u, self.w_in, ref, kd)
+            y = self._advance_ext(y0, self.time, h / self.substeps, self.substeps, u, self.w_in, ref, kd)
         if self.wave_sampling == "average":
             out = (y[18] / h, y[19] / h, y[20] / h)
             if self.coupling == "wave":
@@ -313,8 +319,7 @@ class Side:
                 self.sampling_loss += loss
         else:
             out = self._output_at(y, u)
-        self.y = y
-        return out
+        return y, out
 
     def _drift_reference(self, payload):
         """r of eq. (D5), held over the step: p* = r + F_own/b with r = p_other + F_other/b − L,

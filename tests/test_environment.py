@@ -111,7 +111,9 @@ def test_fmus_run_from_folders_whose_uri_is_escaped(fmus, tmp_path):
     binary takes the percent-escaped resource URI fmpy passes for a path, finds no slave class
     and crashed the run at fmi2Instantiate (exit 139, no word)."""
     cache, tmp = tmp_path / "cach\u00e9", tmp_path / "tmp+\u00e9"
-    shutil.copytree(fmus["MasterSide"].parent, cache)
+    cache.mkdir()
+    for name in ("MasterSide.fmu", "SlaveSide.fmu", "Channel.fmu", "build-info.json"):
+        shutil.copy2(fmus["MasterSide"].parent / name, cache)   # not the unpacked FMUs other tests left
     tmp.mkdir()
     env = {**os.environ, "TELEOP_FMU_CACHE": str(cache), "TMPDIR": str(tmp)}
     proc = subprocess.run(TELEOP + ["run", "free_space", "--stop-time", "0.05", "--out", str(tmp_path / "r.csv")],
