@@ -257,3 +257,16 @@ def test_a_file_size_limit_while_an_archive_unpacks_is_not_a_damaged_archive(tmp
     line = one_line(proc.stderr)
     assert "cannot be unpacked into" in line and "File too large" in line and "damaged" not in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o.ssp"]
+
+
+def test_a_workdir_fmus_cannot_be_loaded_from_is_passed_over(tmp_path):
+    plain, escaped = tmp_path / "w", tmp_path / "w+\u00e9"
+    plain.mkdir()
+    escaped.mkdir()
+    made = [orchestrator._work_folder(plain), orchestrator._work_folder(escaped)]
+    try:
+        assert Path(made[0]).parent == plain
+        assert Path(made[1]).parent != escaped and orchestrator._uri_plain(made[1])
+    finally:
+        for folder in made:
+            os.rmdir(folder)

@@ -244,14 +244,17 @@ def _uri_plain(folder) -> bool:
 
 
 def _work_folder(workdir) -> str:
-    """A new temporary folder to unpack FMUs in: under ``workdir``, else the temporary folder,
-    else /tmp or /var/tmp, the first whose path PythonFMU can load from (:func:`_uri_plain`)."""
-    places = ([] if workdir is None else [os.fspath(workdir)]) + [tempfile.gettempdir(), "/tmp", "/var/tmp"]
-    for place in places:
+    """A new temporary folder to unpack FMUs in: under ``workdir``, unless PythonFMU cannot
+    load from its path (:func:`_uri_plain`); then under the temporary folder, /tmp or
+    /var/tmp, the first it can load from."""
+    if workdir is not None and _uri_plain(workdir):
+        return tempfile.mkdtemp(prefix="teleop_cosim_", dir=workdir)
+    for place in (tempfile.gettempdir(), "/tmp", "/var/tmp"):
         if _uri_plain(place) and os.path.isdir(place) and os.access(place, os.W_OK | os.X_OK):
             return tempfile.mkdtemp(prefix="teleop_cosim_", dir=place)
+    first = tempfile.gettempdir() if workdir is None else os.fspath(workdir)
     raise InputError(f"no folder to unpack the FMUs in that PythonFMU 0.7 can load from: the path of "
-                     f"{shown(places[0])} has characters that a file URI escapes (only ASCII letters, digits, "
+                     f"{shown(first)} has characters that a file URI escapes (only ASCII letters, digits, "
                      f"spaces and / . _ - ~ can be loaded), and /tmp cannot be written; set TMPDIR to such a folder")
 
 
