@@ -104,8 +104,6 @@ def test_three_first_runs_at_once_all_succeed(tmp_path):
     assert not [p for p in (tmp_path / "cache" / "unzipped").iterdir() if p.name.startswith(".unzip-")]
 
 
-
-
 def test_fmus_run_from_folders_whose_uri_is_escaped(fmus, tmp_path):
     """A cache and a TMPDIR named with é and + (a home folder's name, say): PythonFMU 0.7's
     binary takes the percent-escaped resource URI fmpy passes for a path, finds no slave class
@@ -129,6 +127,20 @@ def test_a_folder_is_loadable_when_its_file_uri_escapes_nothing_but_spaces(tmp_p
     # RFC 3986 leaves unreserved characters (letters, digits, - . _ ~) and the slashes as they are
     assert orchestrator._uri_plain(tmp_path / name) is plain
 
+
+def test_a_workdir_fmus_cannot_be_loaded_from_is_passed_over(tmp_path):
+    plain, escaped = tmp_path / "w", tmp_path / "w+\u00e9"
+    plain.mkdir()
+    escaped.mkdir()
+    made = [orchestrator._work_folder(plain), orchestrator._work_folder(escaped)]
+    try:
+        assert Path(made[0]).parent == plain
+        assert Path(made[1]).parent != escaped and orchestrator._uri_plain(made[1])
+    finally:
+        for folder in made:
+            os.rmdir(folder)
+
+
 # -- builds into one folder ---------------------------------------------------------------------
 
 def test_a_folder_in_the_way_of_an_fmu_is_refused_before_any_is_written(tmp_path, capsys):
@@ -141,13 +153,13 @@ def test_a_folder_in_the_way_of_an_fmu_is_refused_before_any_is_written(tmp_path
     assert [p.name for p in (tmp_path / "s2").iterdir()] == ["SlaveSide.fmu"]
 
 
-
 def test_a_folder_in_the_way_in_the_fmu_cache_is_named(tmp_path, capsys, monkeypatch):
     monkeypatch.setenv("TELEOP_FMU_CACHE", str(tmp_path / "cache"))
     (tmp_path / "cache" / "Channel.fmu").mkdir(parents=True)
     assert main(["run", "free_space", "--stop-time", "0.01", "--out", str(tmp_path / "r.csv")]) == 2
     assert "a folder is in the way: Channel.fmu" in one_line(capsys.readouterr().err)
     assert [p.name for p in (tmp_path / "cache").iterdir()] == ["Channel.fmu"]
+
 
 def test_files_of_a_build_are_all_written_before_any_is_replaced(tmp_path):
     """The second of three files cannot be written: the first is not replaced either, and no
@@ -190,6 +202,7 @@ def test_a_build_lock_held_for_good_is_passed_over(tmp_path):
         assert entered
     finally:
         os.close(fd)
+
 
 # -- limits of the process ----------------------------------------------------------------------
 
@@ -236,6 +249,8 @@ def test_a_deleted_current_folder_is_one_line(tmp_path):
     ["build", "--out", TOO_LONG + "b"],
     ["run", "free_space", "--fmu-dir", TOO_LONG + "b"],
 ], ids=["run", "ssp", "build", "fmu-dir"])
+
+
 def test_a_path_too_long_for_the_system_is_one_line(argv, capsys, tmp_path, monkeypatch):
     """These were "[Errno 36] File name too long: '<the whole 4 KB path>'", exit 1."""
     monkeypatch.chdir(tmp_path)
@@ -257,16 +272,3 @@ def test_a_file_size_limit_while_an_archive_unpacks_is_not_a_damaged_archive(tmp
     line = one_line(proc.stderr)
     assert "cannot be unpacked into" in line and "File too large" in line and "damaged" not in line
     assert sorted(p.name for p in tmp_path.iterdir()) == ["o.ssp"]
-
-
-def test_a_workdir_fmus_cannot_be_loaded_from_is_passed_over(tmp_path):
-    plain, escaped = tmp_path / "w", tmp_path / "w+\u00e9"
-    plain.mkdir()
-    escaped.mkdir()
-    made = [orchestrator._work_folder(plain), orchestrator._work_folder(escaped)]
-    try:
-        assert Path(made[0]).parent == plain
-        assert Path(made[1]).parent != escaped and orchestrator._uri_plain(made[1])
-    finally:
-        for folder in made:
-            os.rmdir(folder)
