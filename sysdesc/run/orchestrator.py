@@ -217,7 +217,7 @@ def _unzip(fmu, work, cache, held: list) -> str:
     A folder of the cache is held while the run uses it (a shared flock on the folder, its
     descriptor appended to ``held``): runs that rebuild the FMUs at the same moment find
     each other's folders stale, and removing one a run was loading crashed that run."""
-    if cache is None or not _uri_plain(cache):
+    if cache is None:
         return extract(fmu, unzipdir=tempfile.mkdtemp(dir=work))
     st = os.stat(fmu)
     stem = Path(fmu).stem
@@ -616,6 +616,8 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
     if extract_cache is not None:
         # absolute: fmpy's instantiate takes the folder as a file URI, which a relative path is not
         extract_cache = as_path(extract_cache, "extract_cache").resolve()
+        if not _uri_plain(extract_cache):
+            extract_cache = None        # unpacked into the work folder instead
     _check_meta(meta)
     _check_out_is_no_fmu(system, out)
     # the system's own settings are checked together whether or not start values change them:
