@@ -398,7 +398,7 @@ def ipc_parameters(values: Mapping):
 
 
 # the Channel's packet counts (of channel.network.COUNTS) that it outputs per direction
-CHANNEL_COUNTS = ("sent", "lost", "late", "held")
+CHANNEL_COUNTS = ("sent", "lost", "late", "held", "zeroed")
 # the payload variables: the seven of Side.payload(), then a flag (1 a payload, 0 none)
 PAYLOAD_SUFFIXES = tuple(str(i) for i in range(7)) + ("valid",)
 

@@ -769,7 +769,8 @@ class SideComponent(TeleopSlave):
 
 # the Channel's packet counts (channel.network.COUNTS), as Real outputs a run records
 COUNTS = tuple(zip(P.CHANNEL_COUNTS, ("packets sent", "packets lost", "packets too late to be played",
-                                      "steps that held an older sample")))
+                                      "steps that held an older sample", "steps that got zero for want of a fresh "
+                                      "sample (missing = zero)")))
 
 
 class ChannelComponent(TeleopSlave):

@@ -1,4 +1,20 @@
+import tempfile
+
 import pytest
+
+
+@pytest.fixture(scope="session", autouse=True)
+def _session_tmpdir(tmp_path_factory):
+    """TMPDIR, for this process and the ones it starts, is a folder of the session's, which
+    pytest prunes after three sessions: fmpy's ``extract`` with no target and the scripts run
+    in subprocesses unpack into the temporary folder and leave it there, about 20 FMU copies a
+    run of the suite, which would pile up in /tmp."""
+    folder = str(tmp_path_factory.mktemp("tmpdir"))
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setenv("TMPDIR", folder)
+        mp.setattr(tempfile, "tempdir", None)         # gettempdir() reads TMPDIR again
+        assert tempfile.gettempdir() == folder
+        yield folder
 
 
 @pytest.fixture(scope="session")

@@ -65,6 +65,25 @@ def test_the_delays_of_a_coarser_record_say_over_how_many_rows_they_are(tmp_path
     assert stats == {"0.001": 1000, "0.25": 4}
 
 
+@pytest.mark.parametrize("engine", ["python", "fmu"])
+def test_a_trace_whose_first_packets_are_lost_gives_no_delay_of_zero(engine, capsys):
+    """Until a packet that is not lost is on its way the network knows no delay, and its delay
+    column holds 0; the sidecar's figures are of the delays the waves had (at least a step,
+    here about the trace's 0.15 s), over the rows that had one."""
+    Path("tr.csv").write_text("send_time,delay\n0.0,\n0.01,nan\n0.02,0.15\n0.3,0.15\n")
+    code, _, err = run(["run", "obstacle", "--engine", engine, "--trace", "tr.csv", "--stop-time", "0.4",
+                        "--out", "t.csv"], capsys)
+    assert code == 0, err
+    data = np.genfromtxt("t.csv", delimiter=",", names=True, deletechars="")
+    e2e = meta_of("t.csv")["end_to_end_delay"]
+    for way in ("slave", "master"):
+        seen = data[f"channel.delay_to_{way}"][1:]
+        assert 10 <= (seen == 0).sum() <= 30 and (seen[seen > 0] >= 0.15).all()
+        stats = e2e[f"to_{way}_seconds"]
+        assert stats["min"] == seen[seen > 0].min() >= 0.15 and stats["max"] == seen.max()
+        assert stats["mean"] == pytest.approx(seen[seen > 0].mean(), rel=1e-12)
+
+
 @pytest.mark.parametrize("varying", [["--delay-profile", "flat.csv"], ["--delay", "0.05", "--loss", "1e-9"]])
 def test_a_varying_delay_under_gauss_seidel_records_the_end_to_end_delay(tmp_path, monkeypatch, capsys, varying):
     """A profile that stays at 0.05 s, and a network that loses nothing, deliver every wave as

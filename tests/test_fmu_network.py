@@ -41,10 +41,31 @@ def assert_same(python, fmu, skip=()):
             np.testing.assert_array_equal(fmu[name], python[name], err_msg=name)
 
 
+def test_a_lost_sample_is_counted_held_or_zeroed_as_the_missing_policy_says(fmus):
+    """With no jitter each lost packet leaves one step without a fresh sample, d steps after it
+    was sent (d the delay of every fresh sample): the output holds the last sample then, or
+    under ``missing="zero"`` gives zero, and the column of that policy counts it; the other
+    stays 0. Both policies see the same losses (the same seed), on both engines."""
+    runs = {}
+    for missing in ("hold", "zero"):
+        net = NetworkConfig(delay=0.02, loss="bernoulli", loss_probability=0.1, missing=missing, seed=3)
+        python, fmu = both("obstacle", fmus, 0.5, network=net)
+        assert_same(python, fmu)
+        runs[missing] = python
+    hold, zero = runs["hold"], runs["zero"]
+    assert (hold["channel.zeroed_to_slave"] == 0).all() and (zero["channel.held_to_slave"] == 0).all()
+    np.testing.assert_array_equal(zero["channel.zeroed_to_master"], hold["channel.held_to_master"])
+    for way in ("slave", "master"):
+        # the delay of a fresh sample; a zeroed step's column is the age of the last one
+        d = int(np.bincount(np.rint(zero[f"channel.delay_to_{way}"][100:] / 1e-3).astype(int)).argmax())
+        lost, zeroed = zero[f"channel.lost_to_{way}"], zero[f"channel.zeroed_to_{way}"]
+        assert lost[-1] > 20 and np.abs(zeroed[d:] - lost[:-d]).max() <= 1
+
+
 def test_a_lossy_jittery_network_with_a_playout_buffer_is_the_same_on_both_engines(fmus):
     python, fmu = both("obstacle", fmus, 0.4, network=LOSSY)
     assert python.names[len(COLUMNS):] == tuple(f"channel.{c}_to_{d}" for d in ("slave", "master")
-                                                for c in ("sent", "lost", "late", "held"))
+                                                for c in ("sent", "lost", "late", "held", "zeroed"))
     assert_same(python, fmu)
     assert fmu["channel.lost_to_slave"][-1] > 0 and fmu["channel.late_to_master"][-1] > 0
 
@@ -250,7 +271,7 @@ def test_remedies_by_start_values_alone_run_the_same_on_both_engines(fmus):
     ref = sysdesc.run_python("free_space", stop_time=0.8, wave_sampling="average", drift_compensation=True,
                              channel=sysdesc.ChannelConfig(profile=((0.0, 0.05), (0.5, 0.3))))
     np.testing.assert_array_equal(py.data, ref.data)
-    with pytest.raises(sysdesc.ParameterError, match="both sides must"):
+    with pytest.raises(sysdesc.ParameterError, match="both sides must have the same wave_sampling"):
         sysdesc.teleop_system("free_space", start_values={"master.wave_sampling": 1})
 
 

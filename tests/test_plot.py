@@ -267,3 +267,18 @@ def test_every_title_stays_within_the_figure(runs):
         for text in [a.title for a in fig.axes if a.get_visible()] + [fig._suptitle]:
             extent = text.get_window_extent(renderer)
             assert box.x0 <= extent.x0 and extent.x1 <= box.x1, (r.meta["scenario"], text.get_text())
+
+
+def test_under_power_coupling_the_channel_line_is_what_the_ports_put_in_on_the_fmu_engine(fmus):
+    """The Channel FMU cannot see the ports' powers: its ``energy`` output under power coupling
+    accounts for the velocity and force samples it carries, and stays ≥ 0. The figure draws
+    the energy in transit of the README, master.energy_port + slave.energy_port, as on the
+    in-process engine, whose ``channel.energy`` column is that sum."""
+    system = sysdesc.teleop_system("free_space", fmus, coupling="power")
+    r = sysdesc.simulate(system, stop_time=1.5, output_interval=0.01)
+    drawn = lines_by_label(panel(sysdesc.plot_result(r), "energy balance"))["in the channel"].get_ydata()
+    ports = r["master.energy_port"] + r["slave.energy_port"]
+    np.testing.assert_array_equal(drawn, ports)
+    assert r["channel.energy"].min() >= 0 > ports.min()     # without scattering energy is drawn from the line
+    ref = sysdesc.run_python("free_space", stop_time=1.5, output_interval=0.01, coupling="power")
+    np.testing.assert_array_equal(ref["channel.energy"], ports)

@@ -64,7 +64,7 @@ def test_a_run_with_a_remedy_adds_only_its_columns():
     extra = [c for c in r.names if c not in COLUMNS]
     assert tuple(r.names[:len(COLUMNS)]) == COLUMNS
     assert extra == ["slave.tank_energy"] + [f"channel.{c}_to_{d}" for d in ("slave", "master")
-                                             for c in ("sent", "lost", "late", "held")]
+                                             for c in ("sent", "lost", "late", "held", "zeroed")]
     assert r["channel.sent_to_slave"][-1] == 50          # one packet a step, steps 0 … 49
 
 

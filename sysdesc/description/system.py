@@ -409,7 +409,7 @@ def complete_remedies(system: System) -> System:
     for choice in SIDE_CHOICES:
         if values[MASTER].get(choice, 0) != values[SLAVE].get(choice, 0):
             raise ParameterError(f"master.{choice} = {values[MASTER].get(choice)} and slave.{choice} = "
-                                 f"{values[SLAVE].get(choice)}: both sides must {choice.replace('_', ' ')} alike")
+                                 f"{values[SLAVE].get(choice)}: both sides must have the same {choice}")
         if values[MASTER].get(choice, 0):
             system.component(CHANNEL).parameters[choice] = values[MASTER][choice]
     channel = effective_parameters(system.component(CHANNEL))

@@ -375,6 +375,12 @@ class ResultFile:
             self.abort()
 
 
+def known(values: np.ndarray) -> np.ndarray:
+    """The values of a delay column that are delays [s]: a 0 is none known, a network's
+    column before its first packet that was not lost (a delay is at least a step)."""
+    return values[values != 0.0]
+
+
 class Recorder:
     """Rows of a run, kept in a block of at most ``block`` rows: handed to ``sink`` (a
     ResultFile) whenever the block is full, or kept in memory when there is no sink."""
@@ -383,7 +389,8 @@ class Recorder:
                  summarise=()):
         self.width = len(names)
         self.sink = sink
-        # running min, sum, max and count of some columns, from the second row on
+        # running min, sum, max and count of some columns, from the second row on, of their
+        # values other than 0: a delay column's 0 is no delay known (no packet on its way yet)
         self._summarised = [(name, list(names).index(name)) for name in summarise if name in names]
         self._stats = {name: [math.inf, 0.0, -math.inf, 0] for name, _ in self._summarised}
         size = min(rows_hint, block) if sink is not None else rows_hint
@@ -404,7 +411,7 @@ class Recorder:
     def _flush(self):
         first = 1 if self.rows == self.n else 0         # this block holds the run's first row
         for name, i in self._summarised:
-            values = self.block[first:self.n, i]
+            values = known(self.block[first:self.n, i])
             if len(values):
                 st = self._stats[name]
                 st[0], st[1] = min(st[0], float(values.min())), st[1] + float(values.sum())
@@ -416,7 +423,8 @@ class Recorder:
         self.n = 0
 
     def summary(self) -> dict:
-        """min, mean and max of each summarised column over the rows after the first."""
+        """min, mean and max of each summarised column over the rows after the first, its
+        zeros left out (:func:`known`)."""
         return {name: {"min": st[0], "mean": st[1] / st[3], "max": st[2]}
                 for name, st in self._stats.items() if st[3]}
 

@@ -20,7 +20,7 @@ from channel.delay import shown
 from ..description.system import check_sides, check_step
 from ..errors import InputError, Interrupted, TeleopError, restore_signals, take_signals
 from ..files import output_path
-from .results import Recorder, Result, ResultFile, check_columns
+from .results import Recorder, Result, ResultFile, check_columns, known
 
 if TYPE_CHECKING:
     from ..description.system import System
@@ -222,14 +222,14 @@ def summary_of(names, data) -> dict:
     out = {}
     if len(data) > 1:
         for name in DELAY_COLUMNS:
-            if name in names:
-                values = data[1:, list(names).index(name)]
+            values = known(data[1:, list(names).index(name)]) if name in names else ()
+            if len(values):
                 out[name] = {"min": float(values.min()), "mean": float(values.sum()) / len(values),
                              "max": float(values.max())}
     return out
 
 
-PACKET_COUNTS = ("sent", "lost", "late", "held")
+PACKET_COUNTS = ("sent", "lost", "late", "held", "zeroed")
 DELAY_COLUMNS = ("channel.delay_to_slave", "channel.delay_to_master")
 CAUGHT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 

@@ -44,6 +44,7 @@ from ..description.scenarios import SCENARIOS
 from ..description.system import effective_parameters, teleop_system
 from ..errors import InputError
 from ..files import atomic_files, output_path
+from ..run.engine import energy_in_transit
 from ..run.results import Result, register_plotter, sidecar_path, table_result
 from ..run.scaffold import exchange_seconds
 from .compare import read_table
@@ -501,10 +502,12 @@ def _tank(a, r):
 
 
 def _packets(a, r):
+    # steps zeroed only where a missing sample was (--missing zero): held is 0 there
     lines = [(f"{what} to the {d}", style, r[f"channel.{what}_to_{d}"])
-             for d, style in (("master", "-"), ("slave", "--")) for what in ("lost", "late", "held")
-             if f"channel.{what}_to_{d}" in r]
-    _columns(a, r, "packets lost, too late, and steps held (so far)", "count", lines)
+             for d, style in (("master", "-"), ("slave", "--")) for what in ("lost", "late", "held", "zeroed")
+             if f"channel.{what}_to_{d}" in r and (what != "zeroed" or r[f"channel.{what}_to_{d}"].any())]
+    zeroed = any(label.startswith("zeroed") for label, _, _ in lines)
+    _columns(a, r, f"packets lost, too late, and steps {'held or zeroed' if zeroed else 'held'} (so far)", "count", lines)
 
 
 def _balance_terms(r, side):
@@ -525,8 +528,17 @@ def _balance(a, r):
             a.plot(t, supplied, linestyle="none", marker="o" if side == "master" else "x", markevery=every,
                    color=colour, ms=4, label=f"{side}: work − port − dissipated")
     if "channel.energy" in r:
-        a.plot(t, r["channel.energy"], linestyle=(0, (1, 3)), color="C2", lw=1.4, label="in the channel")
+        a.plot(t, _in_transit(r), linestyle=(0, (1, 3)), color="C2", lw=1.4, label="in the channel")
     _finish(a, "time [s]", "energy [J]", "energy balance of each side (eq. 2)")
+
+
+def _in_transit(r):
+    """The energy in transit [J]: under power coupling what the two ports put in, as on every
+    engine's metrics; the Channel FMU's own ``energy`` (that column on the FMU engine) is then
+    its account of the samples it carries, no energy."""
+    if all(f"{side}.energy_port" in r for side, _ in SIDES):
+        return energy_in_transit(r)
+    return r["channel.energy"]
 
 
 def _residual(a, r):
