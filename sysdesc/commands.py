@@ -720,13 +720,14 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out is not None else Path(f"{spec.stem}.parquet")
     if out.suffix not in (".parquet", ".csv"):
         raise UsageError(f"--out: {str(out)!r} must end in .parquet or .csv")
+    from .tools.sweep import ClusterLost
     try:
         done = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers)
-    except (KeyboardInterrupt, OSError) as e:
+    except (KeyboardInterrupt, OSError, ClusterLost) as e:
         from .tools.sweep import parts_folder
         parts = parts_folder(out)
         kept = len(list(parts.glob("*.json"))) if parts.is_dir() else 0
-        if kept and isinstance(e, OSError):         # a full disk: what is kept, in the one line
+        if kept and not isinstance(e, KeyboardInterrupt):   # a full disk, a lost scheduler: what is kept, in the one line
             raise RuntimeError(f"{e}; {kept} finished runs kept in {parts}: the same command resumes") from None
         if kept:
             say(f"teleop: {kept} finished runs kept in {parts}; the same command resumes")

@@ -132,13 +132,14 @@ def test_a_workdir_fmus_cannot_be_loaded_from_is_passed_over(tmp_path):
     plain, escaped = tmp_path / "w", tmp_path / "w+\u00e9"
     plain.mkdir()
     escaped.mkdir()
-    made = [orchestrator._work_folder(plain), orchestrator._work_folder(escaped)]
+    made = [orchestrator.work_folder(plain), orchestrator.work_folder(escaped)]
     try:
-        assert Path(made[0]).parent == plain
-        assert Path(made[1]).parent != escaped and orchestrator._uri_plain(made[1])
+        assert Path(made[0][0]).parent == plain
+        assert Path(made[1][0]).parent != escaped and orchestrator._uri_plain(made[1][0])
     finally:
-        for folder in made:
+        for folder, fd in made:
             os.rmdir(folder)
+            os.close(fd)
 
 
 # -- builds into one folder ---------------------------------------------------------------------

@@ -72,6 +72,48 @@ def test_a_signal_stops_the_fmu_engine_cleanly(tmp_path, sig, target, fmus):
     assert list(tmp.iterdir()) == []                # no extracted archive, no co-simulation folder
 
 
+@pytest.mark.slow
+def test_what_a_killed_run_left_in_the_temporary_folder_the_next_run_removes(tmp_path):
+    """SIGKILL cannot be caught: a run of an archive killed so leaves the archive's folder and
+    the co-simulation's (some 6 MB of FMUs) in TMPDIR. No process holds them, so once they
+    are older than a minute the next run there removes them, and only them."""
+    work, tmp = tmp_path / "work", tmp_path / "tmp"
+    work.mkdir()
+    tmp.mkdir()
+    assert subprocess.run([sys.executable, "-m", "sysdesc.cli", "ssp", "obstacle", "--out", str(tmp_path / "o.ssp")],
+                          capture_output=True).returncode == 0
+    proc = start_teleop(["run", str(tmp_path / "o.ssp"), "--stop-time", "600", "--out", "r.csv"], work, tmp)
+    wait_for_the_loop(proc, work)
+    proc.kill()
+    proc.communicate(timeout=60)
+    left = sorted(p.name.split("_")[1] for p in tmp.iterdir())
+    assert left == ["cosim", "ssp"], left
+    other = tmp / "teleop_notes"                    # not one of ours: kept, however old
+    other.mkdir()
+    young = tmp / "teleop_cosim_young"              # may be a run's that has not locked it yet
+    young.mkdir()
+    an_hour_ago = time.time() - 3600
+    for p in tmp.iterdir():
+        if p != young:
+            os.utime(p, (an_hour_ago, an_hour_ago))
+    proc = start_teleop(["run", "bolt", "--stop-time", "0.05", "--out", "b.csv"], work, tmp)
+    assert proc.wait(timeout=120) == 0
+    assert sorted(p.name for p in tmp.iterdir()) == ["teleop_cosim_young", "teleop_notes"]
+
+
+def test_a_temporary_folder_a_process_holds_is_never_taken_for_abandoned(tmp_path):
+    from sysdesc.files import held_folder, release_folder, remove_abandoned
+    folder, fd = held_folder("teleop_cosim_", tmp_path)
+    old = time.time() - 3600
+    os.utime(folder, (old, old))
+    assert remove_abandoned(tmp_path) == [] and os.path.isdir(folder)
+    os.close(fd)                                    # its process ended without removing it
+    assert remove_abandoned(tmp_path) == [folder] and not os.path.exists(folder)
+    folder, fd = held_folder("teleop_ssp_", tmp_path)
+    release_folder(folder, fd)
+    assert list(tmp_path.iterdir()) == []
+
+
 def signalled_sweep(folder, engine: str, stop: float, runs: int, sig, env=None):
     """An obstacle sweep of ``runs`` delays in its own process group, ``sig`` sent to the
     group once a run has finished; the process and its stderr."""

@@ -619,6 +619,7 @@ def test_a_sigterm_while_the_cluster_starts_is_raised_once_it_is_whole(monkeypat
         def __init__(self):
             self.teleop_scratch = str(tmp_path / "scratch")
             os.mkdir(self.teleop_scratch)
+            self.teleop_scratch_lock = os.open(self.teleop_scratch, os.O_RDONLY)
 
         def close(self):
             closed.append("cluster")

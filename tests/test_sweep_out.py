@@ -2,6 +2,9 @@
 be replaced at the end (it used to be found after every run), and steps that no run of the
 specification could take (each run used to fail on its own)."""
 
+import os
+from pathlib import Path
+
 import pandas as pd
 import pytest
 
@@ -187,7 +190,6 @@ def test_what_is_no_row_file_in_the_parts_folder_is_passed_over(tmp_path):
     so named stopped it with 'Is a directory' (exit 1); a file of only an id was taken for a
     run that had succeeded."""
     import json
-    import os
     import signal
     out = tmp_path / "t.parquet"
     parts = sweep.parts_folder(out)
@@ -208,3 +210,175 @@ def test_what_is_no_row_file_in_the_parts_folder_is_passed_over(tmp_path):
         signal.signal(signal.SIGALRM, previous)
     assert table["id"].tolist() == ["dddddddddddddddd"]
     assert [p.name for p in bad] == ["cccccccccccccccc.json"]
+
+
+@pytest.mark.slow
+def test_runs_whose_workers_died_are_run_again_by_the_same_command(tmp_path):
+    """A worker killed under its run (here by its nanny, for its memory, as an OOM killer
+    would, with no retry allowed) fails that run for the cluster, not for its case: the row
+    says so, and the same command runs it again and gives the row an uninterrupted sweep has."""
+    import subprocess
+    import sys
+    (tmp_path / "s.toml").write_text(SPEC)
+    teleop = [sys.executable, "-c", "import sys; from sysdesc.cli import main; sys.exit(main())",
+              "sweep", "s.toml", "--workers", "1"]
+    dying = {**os.environ, "DASK_DISTRIBUTED__SCHEDULER__ALLOWED_FAILURES": "0",
+             "DASK_DISTRIBUTED__WORKER__MEMORY__TERMINATE": "0.00001"}
+    first = subprocess.run(teleop + ["--out", "r.csv"], cwd=tmp_path, env=dying, capture_output=True, text=True,
+                           timeout=300)
+    assert first.returncode == 1, first.stderr
+    table = pd.read_csv(tmp_path / "r.csv")
+    assert table["error"].str.startswith("worker failed (KilledWorker: ").all() and table["pos_rmse"].isna().all()
+    assert "Traceback" not in first.stderr and first.stderr.count("\n") == 1, first.stderr
+    again = subprocess.run(teleop + ["--out", "r.csv"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and "2 ran (0 failed), 0 already done" in again.stdout, again.stderr
+    whole = subprocess.run(teleop + ["--out", "w.csv"], cwd=tmp_path, capture_output=True, text=True, timeout=300)
+    assert whole.returncode == 0, whole.stderr
+    a, b = (pd.read_csv(tmp_path / f).drop(columns="wall_time") for f in ("r.csv", "w.csv"))
+    pd.testing.assert_frame_equal(a, b)
+    assert a["error"].isna().all()
+
+
+@pytest.mark.slow
+def test_a_cluster_that_cancels_the_runs_ends_the_sweep_in_one_line_and_it_resumes(tmp_path, monkeypatch, capsys):
+    """A lost scheduler cancels every run in flight (Dask's FutureCancelledError): none of
+    them failed, so none gets a row; the sweep ends with one line and no table, and the same
+    command runs what is left."""
+    from sysdesc.cli import main
+    (tmp_path / "s.toml").write_text(SPEC)
+    real_client = sweep._client
+
+    def cancelling(scheduler, workers):
+        client, cluster = real_client(scheduler, workers)
+        submit = client.submit
+
+        def submit_and_cancel(*args, **kwargs):
+            fut = submit(*args, **kwargs)
+            client.cancel(fut)
+            return fut
+        client.submit = submit_and_cancel
+        return client, cluster
+    monkeypatch.setattr(sweep, "_client", cancelling)
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", "s.toml", "--out", "o.csv", "--workers", "1"]) == 1
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("teleop: error: the Dask cluster cancelled the runs ("), err
+    assert not (tmp_path / "o.csv").exists() and not list((tmp_path / "o.csv.parts").glob("*.json"))
+    monkeypatch.setattr(sweep, "_client", real_client)
+    assert main(["sweep", "s.toml", "--out", "o.csv", "--workers", "1"]) == 0
+    assert "2 runs, 2 ran (0 failed), 0 already done" in capsys.readouterr().out
+    assert (pd.read_csv(tmp_path / "o.csv")["error"].isna()).all()
+
+
+@pytest.mark.slow
+def test_the_scratch_space_is_where_pythonfmu_can_load_from_whatever_tmpdir_is(tmp_path, monkeypatch):
+    """The FMU runs' folders go in the cluster's scratch space, which the sweep removes even
+    when a SIGTERM ends its workers first: under a TMPDIR whose file URI escapes a character
+    (PythonFMU cannot load from it) they went to /tmp instead, and stayed there."""
+    import tempfile
+    odd = tmp_path / "t+mp"
+    odd.mkdir()
+    monkeypatch.setenv("TMPDIR", str(odd))
+    monkeypatch.setattr(tempfile, "tempdir", None)
+    cluster = sweep._local_cluster(1)
+    try:
+        scratch = Path(cluster.teleop_scratch)
+        assert scratch.as_uri() == "file://" + str(scratch) and scratch.parent == Path("/tmp")
+    finally:
+        cluster.close()
+        import shutil
+        shutil.rmtree(scratch, ignore_errors=True)
+    assert list(odd.iterdir()) == []
+
+
+def test_a_table_named_through_a_symbolic_link_is_the_table_it_names(tmp_path, monkeypatch):
+    """The runs, the lock and the record of a sweep go beside the table, not beside the link:
+    a sweep through the link and one on the table share them (one of them used to record the
+    other's runs, and a race of the two ended in a KeyError)."""
+    (tmp_path / "s.toml").write_text(SPEC)
+    monkeypatch.chdir(tmp_path)
+    os.symlink("r.csv", "link.csv")                       # dangling until the table is written
+    assert run_sweep("s.toml", "link.csv", workers=1, progress=False)["ran"] == 2
+    assert os.path.islink("link.csv") and len(pd.read_csv("r.csv")) == 2
+    assert sorted(os.listdir()) == ["link.csv", "r.csv", "r.csv.json", "s.toml"]
+    again = run_sweep("s.toml", "r.csv", workers=1, progress=False)
+    assert (again["ran"], again["skipped"]) == (0, 2)
+    (tmp_path / "r.csv.parts").mkdir()
+    with sweep._locked(tmp_path / "r.csv.parts", tmp_path / "r.csv"):
+        with pytest.raises(SpecError, match="in use by another sweep"):
+            run_sweep("s.toml", "link.csv", workers=1, progress=False)
+
+
+@pytest.mark.slow
+def test_a_scheduler_without_workers_is_said_and_waited_for(tmp_path):
+    """Runs submitted to a scheduler that has no worker wait for one: the sweep says so within
+    seconds, then runs them when a worker comes (it used to wait without a word)."""
+    import subprocess
+    import sys
+    import threading
+    import time
+
+    from dask.distributed import LocalCluster
+    (tmp_path / "s.toml").write_text(SPEC)
+    with LocalCluster(n_workers=0, processes=True, threads_per_worker=1, dashboard_address=None) as cluster:
+        proc = subprocess.Popen([sys.executable, "-c", "import sys; from sysdesc.cli import main; sys.exit(main())",
+                                 "sweep", "s.toml", "--out", "r.csv", "--scheduler", cluster.scheduler_address],
+                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        guard = threading.Timer(60, proc.kill)     # a sweep that says nothing would block the read
+        guard.start()
+        try:
+            line = proc.stderr.readline()            # blocks until the warning, or the end
+            assert "has no workers; the sweep waits for one" in line and proc.poll() is None, line
+            time.sleep(0.5)
+            cluster.scale(1)
+            out, err = proc.communicate(timeout=120)
+        finally:
+            guard.cancel()
+            proc.kill()
+    assert proc.returncode == 0 and "2 ran (0 failed)" in out, err
+    assert len(pd.read_csv(tmp_path / "r.csv")) == 2
+
+
+@pytest.mark.slow
+def test_a_scheduler_killed_under_a_sweep_is_one_line_and_the_sweep_resumes(tmp_path):
+    """A real loss: the scheduler at --scheduler killed while the runs go. Dask's client used to
+    log a traceback for each attempt to reconnect, and every run in flight became a row
+    'worker failed' that no resume ran again."""
+    import signal
+    import socket
+    import subprocess
+    import sys
+    import time
+    dask = str(Path(sys.executable).with_name("dask"))
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    address = f"tcp://127.0.0.1:{port}"
+    (tmp_path / "s.toml").write_text(SPEC.replace("stop_time = 0.01", "stop_time = 0.5").replace(
+        "T = [0.01, 0.02]", "T = {start = 0.01, stop = 0.2, num = 30}"))
+    quiet = {"stdout": subprocess.DEVNULL, "stderr": subprocess.DEVNULL, "start_new_session": True}
+    scheduler = subprocess.Popen([dask, "scheduler", "--host", "127.0.0.1", "--port", str(port), "--no-dashboard"],
+                                 cwd=tmp_path, **quiet)
+    worker = subprocess.Popen([dask, "worker", address, "--nworkers", "1", "--nthreads", "1", "--no-dashboard"],
+                              cwd=tmp_path, **quiet)
+    try:
+        proc = subprocess.Popen([sys.executable, "-c", "import sys; from sysdesc.cli import main; sys.exit(main())",
+                                 "sweep", "s.toml", "--out", "r.csv", "--scheduler", address], cwd=tmp_path,
+                                stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        parts, start = tmp_path / "r.csv.parts", time.monotonic()
+        while len(list(parts.glob("*.json"))) < 3 and proc.poll() is None and time.monotonic() - start < 120:
+            time.sleep(0.05)
+        scheduler.kill()
+        out, err = proc.communicate(timeout=120)
+    finally:
+        for p in (scheduler, worker):
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    kept = len(list(parts.glob("*.json")))
+    assert proc.returncode == 1 and 3 <= kept < 30, (out, err)
+    assert err.count("\n") == 1 and err.startswith("teleop: error: the Dask cluster cancelled the runs ("), err
+    assert "lost" in err and err.endswith(f"; {kept} finished runs kept in r.csv.parts: the same command resumes\n")
+    again = subprocess.run([sys.executable, "-c", "import sys; from sysdesc.cli import main; sys.exit(main())",
+                            "sweep", "s.toml", "--out", "r.csv", "--workers", "1"], cwd=tmp_path,
+                           capture_output=True, text=True, timeout=300)
+    assert again.returncode == 0 and f"30 runs, {30 - kept} ran (0 failed), {kept} already done" in again.stdout

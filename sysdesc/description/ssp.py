@@ -18,8 +18,6 @@ import math
 import numbers
 import os
 import re
-import shutil
-import tempfile
 import weakref
 import zipfile
 import zlib
@@ -29,7 +27,7 @@ from typing import Iterable
 from lxml import etree
 
 from ..errors import InputError, SSPError, first_line
-from ..files import as_path, atomic_files, input_file, output_path
+from ..files import as_path, atomic_files, held_folder, input_file, output_path, release_folder
 from .system import DEFAULT_STEP_SIZE, Component, Connection, System, check_system
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -598,9 +596,10 @@ class Package:
             input_file(self.path)
         except InputError as e:
             raise SSPError(str(e)) from None          # a folder, a FIFO: not "no such file"
-        self.folder = Path(tempfile.mkdtemp(prefix="teleop_ssp_"))
+        folder, fd = held_folder("teleop_ssp_")
+        self.folder = Path(folder)
         # a Package made without `with` and dropped kept its copy of every FMU on the disk
-        self._remove = weakref.finalize(self, shutil.rmtree, self.folder, ignore_errors=True)
+        self._remove = weakref.finalize(self, release_folder, folder, fd)
         try:
             # the description first: only what it refers to is extracted after it
             safe_extract(self.path, self.folder, only=[SSD_NAME])

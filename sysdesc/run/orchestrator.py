@@ -40,7 +40,7 @@ from channel.delay import shown
 
 from ..description.system import DEFAULT_STEP_SIZE, System, check_system, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
-from ..files import as_path, current_folder, strict_json
+from ..files import as_path, current_folder, held_folder, release_folder, strict_json
 from .results import Result, sidecar_path
 from .engine import ALGORITHMS
 from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_work, run_record
@@ -243,15 +243,21 @@ def _uri_plain(folder) -> bool:
     return Path(path).as_uri() == "file://" + path.replace(" ", "%20")
 
 
-def _work_folder(workdir) -> str:
-    """A new temporary folder to unpack FMUs in: under ``workdir``, unless PythonFMU cannot
-    load from its path (:func:`_uri_plain`); then under the temporary folder, /tmp or
-    /var/tmp, the first it can load from."""
+def work_folder(workdir=None, prefix: str = "teleop_cosim_") -> tuple[str, int]:
+    """A new temporary folder to unpack FMUs in, or to hold folders that will, and the
+    descriptor that holds it (``sysdesc.files.held_folder``; ``release_folder`` removes it):
+    under ``workdir``, unless PythonFMU cannot load from its path (:func:`_uri_plain`); then
+    under the temporary folder, /tmp or /var/tmp, the first it can load from.
+
+    Raises
+    ------
+    InputError
+        When there is no such folder to write in."""
     if workdir is not None and _uri_plain(workdir):
-        return tempfile.mkdtemp(prefix="teleop_cosim_", dir=workdir)
+        return held_folder(prefix, workdir)
     for place in (tempfile.gettempdir(), "/tmp", "/var/tmp"):
         if _uri_plain(place) and os.path.isdir(place) and os.access(place, os.W_OK | os.X_OK):
-            return tempfile.mkdtemp(prefix="teleop_cosim_", dir=place)
+            return held_folder(prefix, place)
     first = tempfile.gettempdir() if workdir is None else os.fspath(workdir)
     raise InputError(f"no folder to unpack the FMUs in that PythonFMU 0.7 can load from: the path of "
                      f"{shown(first)} has characters that a file URI escapes (only ASCII letters, digits, "
@@ -626,7 +632,7 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
     stop = system.stop_time if stop_time is None else stop_time
     names = ("time",) + tuple(system.outputs)
     logs = _Logs()
-    work = _work_folder(workdir)
+    work, work_lock = work_folder(workdir)
     instances, held = [], []
     try:
         with DeferredSignals() as signals, RunScaffold(
@@ -658,4 +664,4 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         for fd in held:
             os.close(fd)
         logs.close()
-        shutil.rmtree(work, ignore_errors=True)
+        release_folder(work, work_lock)

@@ -39,12 +39,12 @@ import json
 import math
 import numbers
 import os
-import shutil
 import tempfile
 import textwrap
 import time
 import tomllib
-from contextlib import contextmanager
+from concurrent.futures import CancelledError
+from contextlib import contextmanager, suppress
 from pathlib import Path
 
 import numpy as np
@@ -54,8 +54,10 @@ from fmus.parameters import SAME_DELAY
 from ..description.scenarios import SCENARIOS
 from ..description.system import (COLUMNS, DEFAULT_STEP_SIZE, check_parameter_name, check_start_value,
                                   teleop_system)
-from ..errors import InputError, NotBatchable, ParameterError, SpecError, restore_signals, take_signals
-from ..files import atomic_files, ensure_open_files, input_file, strict_json, writable_target
+from ..errors import (InputError, NotBatchable, ParameterError, SpecError, first_line, restore_signals, say,
+                      take_signals)
+from ..files import (atomic_files, ensure_open_files, held_folder, input_file, release_folder, strict_json,
+                     writable_target)
 
 ENGINES = ("fmu", "python", "batch")
 DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one Dask task)
@@ -87,6 +89,8 @@ METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_th
 # what a run over the packet network and with drift compensation adds to its metrics
 NETWORK_COUNTS = ("lost", "late", "held")
 RESERVED = {"id", "error", "engine", "scenario", *METRICS}
+WORKER_FAILED = "worker failed"        # the start of the error of a run whose worker died
+WORKERS_WAIT = 5.0                      # s a --scheduler may have no workers before the sweep says so
 TEXT_COLUMNS = ("id", "error", "engine", "scenario")
 TRUTH_METRICS = ("passive", "bounded")         # True, False, or empty for a failed run
 TRUTH_TEXTS = {"True": True, "False": False, "1.0": True, "0.0": False, "1": True, "0": False}
@@ -489,8 +493,11 @@ def run_case(case: dict) -> dict:
     row = {"id": case["id"], **case["values"], "error": "", "engine": engine, "scenario": case["scenario"]}
     start = time.perf_counter()
     try:
-        with tempfile.TemporaryDirectory(prefix="teleop_run_") as work:
+        work, lock = held_folder("teleop_run_")
+        try:
             result = _simulate_case(case, work)
+        finally:
+            release_folder(work, lock)
         row.update(metrics(result))
     except Exception as e:      # recorded, not raised: one failing run must not stop a sweep
         row.update({m: None for m in METRICS})
@@ -594,9 +601,16 @@ def _simulate_case(case, work):
 
 # -- the table ----------------------------------------------------------------------------------
 
+def table_file(out: str | os.PathLike) -> Path:
+    """The table a sweep's ``out`` names: ``out``, or what its symbolic links name, so that
+    two sweeps on one table by two names share its lock, its runs and its record."""
+    return Path(os.path.realpath(out)) if os.path.islink(out) else Path(out)
+
+
 def parts_folder(out: str | os.PathLike) -> Path:
-    """The folder beside ``out`` that holds a sweep's finished runs until the table is written."""
-    out = Path(out)
+    """The folder beside the table ``out`` that holds a sweep's finished runs until the table
+    is written."""
+    out = table_file(out)
     return out.with_name(out.name + ".parts")
 
 
@@ -715,7 +729,7 @@ def _check_out(out: Path) -> None:
 def record_path(out) -> Path:
     """The JSON beside a sweep's table that says what every run shared: ``OUT.json`` after
     the table's whole name (``r.parquet.json``), so that no run's ``r.json`` is taken."""
-    out = Path(out)
+    out = table_file(out)
     return out.with_name(out.name + ".json")
 
 
@@ -785,7 +799,7 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     if not isinstance(out, (str, os.PathLike)):
         raise SpecError(f"out must be a path, not {type(out).__name__}")
     spec = load_spec(spec_path)
-    out = Path(out)
+    out = table_file(out)
     folder = out.parent if str(out.parent) else Path(".")
     if not folder.is_dir():
         raise SpecError(f"--out: folder {str(folder)!r} does not exist")
@@ -811,8 +825,10 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
                     p.unlink()
     finally:
         # the finished runs stay for the next attempt to resume from; an empty folder goes
-        if not any(parts.iterdir()):
-            parts.rmdir()
+        # (a sweep on the same table that finished meanwhile may have removed it already)
+        with suppress(FileNotFoundError):
+            if not any(parts.iterdir()):
+                parts.rmdir()
     failed = table[table["error"] != ""] if "error" in table else table.iloc[:0]
     return {"runs": len(spec["runs"]), "ran": len(todo), "skipped": len(spec["runs"]) - len(todo),
             "failed": len(failed), "failures": [{n: row[n] for n in spec["names"] if n in row} for _, row
@@ -825,7 +841,11 @@ def _locked(parts: Path, out: Path):
     """Hold the sweep's ``.parts`` folder for this process: a second sweep on the same
     ``out`` is refused at once instead of writing the same rows."""
     lock = parts / ".lock"
-    fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+    try:
+        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+    except FileNotFoundError:           # a sweep on the same table finished and removed it
+        parts.mkdir(exist_ok=True)
+        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
     try:
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
@@ -858,6 +878,10 @@ def _todo(spec: dict, out: Path, parts: Path):
     if foreign:
         raise SpecError(f"--out {out}: holds {len(foreign)} runs this specification does not have (of an earlier "
                         "version of it?); choose another --out, or remove it and its .parts folder")
+    if have:
+        # a run whose worker died (killed for its memory, say) failed for the cluster, not for
+        # what it runs: it is run again, and its new row replaces the old
+        have -= set(done["id"][done["error"].str.startswith(WORKER_FAILED)])
     return [c for c in spec["runs"] if c["id"] not in have], [p.stem for p in unreadable]
 
 
@@ -884,7 +908,19 @@ def _client(scheduler, workers: int):
     """A Dask client, and the LocalCluster it owns (None for a --scheduler)."""
     from dask.distributed import Client
     if scheduler:
-        return _connect(Client, scheduler), None
+        client = _connect(Client, scheduler)
+        # as a LocalCluster's are silenced: a lost scheduler is the sweep's one line, not the
+        # client's traceback of each attempt to reconnect
+        _quiet_dask()
+        try:
+            client.wait_for_workers(1, timeout=WORKERS_WAIT)
+        except TimeoutError:            # the sweep waits for them: a word, not a silence
+            say(f"teleop: warning: the scheduler at {scheduler} has no workers; the sweep waits for one "
+                "(Ctrl-C ends it, keeping the runs finished)")
+        except BaseException:
+            client.close()
+            raise
+        return client, None
     cluster = client = None
     try:
         with _signals_held():
@@ -895,8 +931,7 @@ def _client(scheduler, workers: int):
         if client is not None:
             client.close()
         if cluster is not None:
-            cluster.close()
-            shutil.rmtree(cluster.teleop_scratch, ignore_errors=True)
+            _close_cluster(cluster)
         raise
     return client, cluster
 
@@ -936,8 +971,14 @@ def _local_cluster(workers: int):
     with warnings.catch_warnings():
         warnings.filterwarnings("ignore", message="Port .* is already in use", category=UserWarning)
         # the workers' scratch space in a folder of the sweep's own, removed with the cluster
-        # (Dask's default, $TMPDIR/dask-scratch-space, keeps its lock files for good)
-        scratch = tempfile.mkdtemp(prefix="teleop_dask_")
+        # (Dask's default, $TMPDIR/dask-scratch-space, keeps its lock files for good), where
+        # PythonFMU can load from, so that the FMU runs' folders are in it too (elsewhere they
+        # went to /tmp, which a SIGTERM to the sweep's process group left them in)
+        from ..run.orchestrator import work_folder
+        try:
+            scratch, lock = work_folder(prefix="teleop_dask_")
+        except InputError:              # no such folder: only an FMU run needs one, and says so
+            scratch, lock = held_folder("teleop_dask_")
         import dask
         try:
             # the nannies take theirs from the configuration, the workers from the argument
@@ -946,10 +987,18 @@ def _local_cluster(workers: int):
                                        dashboard_address=None, silence_logs=logging.CRITICAL,
                                        local_directory=scratch)
         except BaseException:
-            shutil.rmtree(scratch, ignore_errors=True)
+            release_folder(scratch, lock)
             raise
-    cluster.teleop_scratch = scratch
+    cluster.teleop_scratch, cluster.teleop_scratch_lock = scratch, lock
     return cluster
+
+
+def _close_cluster(cluster) -> None:
+    """Close a cluster of :func:`_local_cluster` and remove its scratch space."""
+    try:
+        cluster.close()
+    finally:
+        release_folder(cluster.teleop_scratch, cluster.teleop_scratch_lock)
 
 
 def _connect(Client, scheduler: str):
@@ -1007,6 +1056,11 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
         for fut in done:
             try:
                 rows = fut.result()
+            except CancelledError as e:
+                # the scheduler, or the connection to it, is gone: no run in flight will
+                # finish, and none of them failed; what Dask logs of it from here on is no news
+                _quiet_dask()
+                raise ClusterLost(f"the Dask cluster cancelled the runs ({first_line(e)})") from None
             except Exception as e:       # the worker itself died
                 rows = [_worker_failed(c, e) for c in _cases_of(by_future[fut])]
             del by_future[fut]
@@ -1019,10 +1073,7 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
             if task is not None:
                 submit(task)
     except KeyboardInterrupt:
-        # the runs finished are kept; what Dask logs of the tasks cut short is no news
-        import logging
-        for name in ("distributed", "tornado"):
-            logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+        _quiet_dask()           # the runs finished are kept; what Dask logs of the tasks cut short is no news
         raise
     finally:
         bar.close()
@@ -1031,8 +1082,20 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
         with _signals_held():
             client.close()
             if cluster is not None:
-                cluster.close()
-                shutil.rmtree(cluster.teleop_scratch, ignore_errors=True)
+                _close_cluster(cluster)
+
+
+class ClusterLost(RuntimeError):
+    """The Dask scheduler, or this process's connection to it, was lost during a sweep."""
+
+
+def _quiet_dask() -> None:
+    """No more of Dask's logging in this process. Its configuration gives some loggers levels
+    of their own (distributed.client: warning), which their parent's does not override."""
+    import logging
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] in ("distributed", "tornado")]
+    for name in ["distributed", "tornado", *names]:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _with_temporary_folder(folder: str, fn, arg):
@@ -1047,8 +1110,10 @@ def _cases_of(task) -> list:
 
 
 def _worker_failed(case: dict, error) -> dict:
+    """The row of a run whose worker died; :func:`_todo` runs it again on a resume."""
     return {"id": case["id"], **case["values"], **{m: None for m in METRICS}, "engine": case["engine"],
-            "error": f"worker failed: {error}"}
+            "scenario": case["scenario"],
+            "error": f"{WORKER_FAILED} ({type(error).__name__}: {first_line(error)}); the same command runs it again"}
 
 
 # -- the picture --------------------------------------------------------------------------------
