@@ -310,6 +310,7 @@ def test_a_table_named_through_a_symbolic_link_is_the_table_it_names(tmp_path, m
 
 
 @pytest.mark.slow
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")      # the test's own cluster's HTTP server
 def test_a_scheduler_without_workers_is_said_and_waited_for(tmp_path):
     """Runs submitted to a scheduler that has no worker wait for one: the sweep says so within
     seconds, then runs them when a worker comes (it used to wait without a word)."""
@@ -382,3 +383,37 @@ def test_a_scheduler_killed_under_a_sweep_is_one_line_and_the_sweep_resumes(tmp_
                             "sweep", "s.toml", "--out", "r.csv", "--workers", "1"], cwd=tmp_path,
                            capture_output=True, text=True, timeout=300)
     assert again.returncode == 0 and f"30 runs, {30 - kept} ran (0 failed), {kept} already done" in again.stdout
+
+
+def test_a_table_of_before_the_zeroed_count_resumes_and_the_new_rows_count_it(tmp_path):
+    """``zeroed`` came after tables were written: one of before (no such column) resumes, its
+    rows without a value, the new rows with their count, which is the zeroed steps at the end
+    of each way's column of the same run (``teleop run``'s CSV)."""
+    from channel import NetworkConfig
+    from sysdesc import run_python
+    spec = """scenario = "free_space"
+engine = "python"
+stop_time = 0.3
+[set]
+"channel.network" = 1
+"channel.loss_model" = 1
+"channel.loss_probability" = 0.2
+"channel.missing" = 1
+[parameters]
+T = ["channel.delay"]
+[grid]
+T = GRID
+"""
+    (tmp_path / "s.toml").write_text(spec.replace("GRID", "[0.02, 0.03]"))
+    run_sweep(tmp_path / "s.toml", tmp_path / "r.csv", workers=1, progress=False)
+    old = pd.read_csv(tmp_path / "r.csv")
+    assert (old["zeroed"] > 0).all() and (old["held"] == 0).all()
+    old.drop(columns="zeroed").to_csv(tmp_path / "r.csv", index=False)
+    (tmp_path / "s.toml").write_text(spec.replace("GRID", "[0.02, 0.03, 0.04]"))
+    done = run_sweep(tmp_path / "s.toml", tmp_path / "r.csv", workers=1, progress=False)
+    assert (done["ran"], done["skipped"]) == (1, 2)
+    table = pd.read_csv(tmp_path / "r.csv")
+    assert table["zeroed"].isna().tolist() == [True, True, False]
+    r = run_python("free_space", stop_time=0.3, network=NetworkConfig(delay=0.04, loss="bernoulli",
+                                                                      loss_probability=0.2, missing="zero"))
+    assert table["zeroed"][2] == r["channel.zeroed_to_slave"][-1] + r["channel.zeroed_to_master"][-1] > 0

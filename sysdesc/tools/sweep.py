@@ -85,9 +85,9 @@ MAX_SPEC_BYTES = 16 * 2**20         # a specification's size: 10⁵ values take 
 METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_theta", "peak_force",
            "channel_energy_min", "energy_created", "energy_dissipated", "passive", "bounded", "delay_used",
            "delay_back_used",
-           "lost", "late", "held", "tank_min", "wall_time")
+           "lost", "late", "held", "zeroed", "tank_min", "wall_time")
 # what a run over the packet network and with drift compensation adds to its metrics
-NETWORK_COUNTS = ("lost", "late", "held")
+NETWORK_COUNTS = ("lost", "late", "held", "zeroed")
 RESERVED = {"id", "error", "engine", "scenario", *METRICS}
 WORKER_FAILED = "worker failed"        # the start of the error of a run whose worker died
 WORKERS_WAIT = 5.0                      # s a --scheduler may have no workers before the sweep says so
@@ -474,7 +474,7 @@ def _delay_used(delays) -> float:
 
 
 def _network_metrics(r) -> dict:
-    """Packets lost and late, and steps held, both directions, at the end (the packet
+    """Packets lost and late, and steps held or zeroed, both directions, at the end (the packet
     network); the least energy in the slave's tank [J] (drift compensation); None without."""
     out = {}
     for count in NETWORK_COUNTS:
@@ -1127,7 +1127,7 @@ UNITS = {"T": "s", "delay": "s", "channel.delay": "s", "delay_back": "s", "chann
          "energy_dissipated": "J",
          "delay_used": "s", "delay_back_used": "s", "wall_time": "s",
          "passive": "1 = passive", "bounded": "1 = bounded",
-         "lost": "packets", "late": "packets", "held": "steps", "tank_min": "J", "channel.jitter_std": "s",
+         "lost": "packets", "late": "packets", "held": "steps", "zeroed": "steps", "tank_min": "J", "channel.jitter_std": "s",
          "loss": "1", "channel.loss_probability": "1",
          # the other built-in names of the network and what they set
          "jitter_std": "s", "correlation_time": "s", "channel.correlation_time": "s", "playout": "s",
@@ -1153,6 +1153,7 @@ DESCRIPTIONS = {
     "lost": "packets lost, both directions",
     "late": "packets late (or overtaken), both directions",
     "held": "steps a sample was held, both directions",
+    "zeroed": "steps a missing sample was zero, both directions",
     "tank_min": "least energy in the drift compensation's tank",
 }
 # a swept delay, and the metric that says what its runs had
