@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 import sysdesc
+from channel import NetworkConfig
 
 matplotlib.use("Agg")
 
@@ -276,9 +277,53 @@ def test_under_power_coupling_the_channel_line_is_what_the_ports_put_in_on_the_f
     in-process engine, whose ``channel.energy`` column is that sum."""
     system = sysdesc.teleop_system("free_space", fmus, coupling="power")
     r = sysdesc.simulate(system, stop_time=1.5, output_interval=0.01)
-    drawn = lines_by_label(panel(sysdesc.plot_result(r), "energy balance"))["in the channel"].get_ydata()
+    label = "in the channel: ∫(P_master + P_slave) dt (< 0: it gave energy)"
+    drawn = lines_by_label(panel(sysdesc.plot_result(r), "energy balance"))[label].get_ydata()
     ports = r["master.energy_port"] + r["slave.energy_port"]
     np.testing.assert_array_equal(drawn, ports)
     assert r["channel.energy"].min() >= 0 > ports.min()     # without scattering energy is drawn from the line
     ref = sysdesc.run_python("free_space", stop_time=1.5, output_interval=0.01, coupling="power")
     np.testing.assert_array_equal(ref["channel.energy"], ports)
+
+
+def test_a_step_that_got_zero_draws_no_delay_and_a_constant_link_no_delay_panel():
+    """Under missing = zero a step without a fresh sample delivers zero, and its delay column
+    holds the last sample's age: a constant 0.1 s link drew as varying, with spikes where no
+    wave came. Those steps are gaps; over a profile the panel is drawn, with them."""
+    net = NetworkConfig(delay=0.1, loss="bernoulli", loss_probability=0.2, missing="zero", seed=2)
+    r = sysdesc.run_python("obstacle", stop_time=0.6, network=net)
+    assert np.ptp(r["channel.delay_to_slave"][1:]) > 0          # the ages: the column is not constant
+    fig = sysdesc.plot_result(r)
+    assert not [t for t in titles(fig) if "delay" in t], titles(fig)
+    varying = NetworkConfig(profile=((0.0, 0.05), (0.6, 0.15)), loss="bernoulli", loss_probability=0.2,
+                                    missing="zero", seed=2)
+    r = sysdesc.run_python("obstacle", stop_time=0.6, network=varying)
+    drawn = lines_by_label(panel(sysdesc.plot_result(r), "end-to-end delay"))["to the slave"].get_ydata()
+    got_zero = np.diff(r["channel.zeroed_to_slave"]) > 0
+    assert got_zero.sum() > 20 and np.isnan(drawn[got_zero]).all() and not np.isnan(drawn[~got_zero]).any()
+
+
+def test_the_packets_panel_keeps_a_colour_a_kind_and_a_line_style_a_direction():
+    hold = sysdesc.run_python("obstacle", stop_time=0.6, network=NetworkConfig(
+        delay=0.05, loss="bernoulli", loss_probability=0.2, seed=1))
+    zero = sysdesc.run_python("obstacle", stop_time=0.6, network=NetworkConfig(
+        delay=0.05, loss="bernoulli", loss_probability=0.2, missing="zero", seed=1))
+    drawn = [lines_by_label(panel(sysdesc.plot_result(r), "packets lost")) for r in (hold, zero)]
+    assert set(drawn[0]) == {f"{k} to the {d}" for k in ("lost", "held") for d in ("master", "slave")}
+    assert set(drawn[1]) == {f"{k} to the {d}" for k in ("lost", "zeroed") for d in ("master", "slave")}
+    for lines in drawn:
+        for (label, line) in lines.items():
+            kind, way = label.split(" to the ")
+            assert line.get_color() == lines[f"lost to the {way}"].get_color() or kind != "lost"
+            assert line.get_linestyle() == {"master": "-", "slave": "--"}[way]
+        colours = {label.split(" to the ")[0]: line.get_color() for label, line in lines.items()}
+        assert len(set(colours.values())) == len(colours)
+    assert drawn[0]["lost to the slave"].get_color() == drawn[1]["lost to the slave"].get_color()
+
+
+def test_the_orientation_is_drawn_against_the_master_delayed_and_the_tank_is_named(runs):
+    theta = lines_by_label(panel(sysdesc.plot_result(runs["bolt"]), "orientation"))
+    t = theta["master, 0.2 s later"].get_xdata()
+    np.testing.assert_array_equal(t, runs["bolt"]["time"][:len(t)] + 0.2)
+    r = sysdesc.run_python("free_space", stop_time=0.3, drift_compensation=True, wave_sampling="average")
+    assert "slave: stored − stored(0) (tank included)" in lines_by_label(panel(sysdesc.plot_result(r), "energy balance"))

@@ -354,18 +354,32 @@ def _delay_varies(r: Result) -> bool:
     if (r.meta.get("channel") or {}).get("kind") in ("profile", "jitter"):
         return True
     # from the first step on: at t0 no wave has been delivered yet, and the delay reads 0
-    return any(c in r and len(r[c]) > 2 and np.ptp(r[c][1:]) > 0
-               for c in ("channel.delay_to_slave", "channel.delay_to_master"))
+    return any(len(values) > 2 and np.nanmax(values[1:]) > np.nanmin(values[1:])
+               for values in (_delivered_delay(r, d) for d in ("slave", "master")) if values is not None)
 
 
-def _finish(a, xlabel, ylabel, title):
+def _delivered_delay(r: Result, way: str):
+    """The delay column toward ``way`` [s], NaN at the rows where the side got zero for want
+    of a fresh sample (``missing = zero``): the column holds the last sample's age there, and
+    no wave was delivered; None without the column."""
+    name = f"channel.delay_to_{way}"
+    if name not in r:
+        return None
+    values = np.array(r[name], dtype=float)
+    zeroed = r[f"channel.zeroed_to_{way}"] if f"channel.zeroed_to_{way}" in r else None
+    if zeroed is not None and len(values) > 1:
+        values[1:][np.diff(zeroed) > 0] = np.nan
+    return values
+
+
+def _finish(a, xlabel, ylabel, title, legend=None):
     a.set(xlabel=xlabel, ylabel=ylabel, title=title)
     a.grid(alpha=0.3)
     # a short run moves little: "1e-5+1.047" above an axis reads as nothing, the values do
     a.ticklabel_format(useOffset=False)
     # a panel whose columns the result lacks is left empty, and an empty legend is a warning
     if a.get_legend_handles_labels()[0]:
-        a.legend(fontsize=8)
+        a.legend(fontsize=8, **(legend or {}))
 
 
 def _pair(a, r: Result, var: str, ylabel: str, title: str, delayed: bool = False):
@@ -447,7 +461,7 @@ def _wall_force(a, r):
 
 
 def _theta(a, r):
-    _pair(a, r, "ee_theta", "end-effector orientation θ [rad]", "orientation (Fig. 6)")
+    _pair(a, r, "ee_theta", "end-effector orientation θ [rad]", "orientation (Fig. 6)", delayed=True)
 
 
 def _moments(a, r):
@@ -483,7 +497,7 @@ def _force_magnitudes(a, r):
 
 def _radius_error(a, r):
     (cx, cy), rad = _handle(r)
-    _columns(a, r, "radius error |p − c| − r", "[m]",
+    _columns(a, r, "radius error |p − c| − r", "radius error [m]",
              [(side, style, np.hypot(r[f"{side}.ee_x"] - cx, r[f"{side}.ee_y"] - cy) - rad) for side, style in SIDES])
 
 
@@ -491,9 +505,11 @@ def _delay(a, r):
     # from the first step: at t0 no wave has been delivered, and the delay reads 0; the
     # columns are the channel's count, to which the exchange adds its latencies end to end
     shift = exchange_seconds(r.meta)
-    _columns(a, r, "end-to-end delay of the wave delivered", "delay [s]",
-             [(f"to the {d}", style, r[f"channel.delay_to_{d}"] + shift.get(d, 0.0))
-              for d, style in (("master", "-"), ("slave", "--")) if f"channel.delay_to_{d}" in r], start=1)
+    lines = [(f"to the {d}", style, _delivered_delay(r, d) + shift.get(d, 0.0))
+             for d, style in (("master", "-"), ("slave", "--")) if f"channel.delay_to_{d}" in r]
+    gaps = any(np.isnan(values[1:]).any() for _, _, values in lines)
+    _columns(a, r, "end-to-end delay of the wave delivered" + (" (gaps: steps that got zero)" if gaps else ""),
+             "delay [s]", lines, start=1)
 
 
 def _tank(a, r):
@@ -501,13 +517,22 @@ def _tank(a, r):
              colours=["C1"])
 
 
+PACKET_KINDS = {"lost": ("lost", "C3"), "late": ("late or overtaken", "C4"), "held": ("held", "C2"),
+                "zeroed": ("zeroed", "C5")}
+
+
 def _packets(a, r):
-    # steps zeroed only where a missing sample was (--missing zero): held is 0 there
-    lines = [(f"{what} to the {d}", style, r[f"channel.{what}_to_{d}"])
-             for d, style in (("master", "-"), ("slave", "--")) for what in ("lost", "late", "held", "zeroed")
-             if f"channel.{what}_to_{d}" in r and (what != "zeroed" or r[f"channel.{what}_to_{d}"].any())]
-    zeroed = any(label.startswith("zeroed") for label, _, _ in lines)
-    _columns(a, r, f"packets lost, too late, and steps {'held or zeroed' if zeroed else 'held'} (so far)", "count", lines)
+    # a colour a kind and a line style a direction, as sides are drawn; a count that stays 0
+    # (held under missing = zero, zeroed under hold) is left out, but for the losses
+    lines, colours = [], []
+    for what, (label, colour) in PACKET_KINDS.items():
+        for d, style in SIDES:
+            name = f"channel.{what}_to_{d}"
+            if name in r and (what == "lost" or r[name].any()):
+                lines.append((f"{label} to the {d}", style, r[name]))
+                colours.append(colour)
+    held = " or ".join(k for k in ("held", "zeroed") if any(label.startswith(k) for label, _, _ in lines)) or "held"
+    _columns(a, r, f"packets lost, late, and steps {held} (so far)", "count", lines, colours=colours)
 
 
 def _balance_terms(r, side):
@@ -524,12 +549,18 @@ def _balance(a, r):
     for (side, style), colour in zip(SIDES, ("C0", "C1")):
         if f"{side}.energy_stored" in r:
             stored, supplied = _balance_terms(r, side)
-            a.plot(t, stored, linestyle=style, color=colour, lw=1.4, label=f"{side}: stored − stored(0)")
+            tank = " (tank included)" if side == "slave" and "slave.tank_energy" in r else ""
+            a.plot(t, stored, linestyle=style, color=colour, lw=1.4, label=f"{side}: stored − stored(0){tank}")
             a.plot(t, supplied, linestyle="none", marker="o" if side == "master" else "x", markevery=every,
                    color=colour, ms=4, label=f"{side}: work − port − dissipated")
     if "channel.energy" in r:
-        a.plot(t, _in_transit(r), linestyle=(0, (1, 3)), color="C2", lw=1.4, label="in the channel")
-    _finish(a, "time [s]", "energy [J]", "energy balance of each side (eq. 2)")
+        power = ((r.meta.get("parameters") or {}).get("master") or {}).get("coupling")
+        label = "in the channel: ∫(P_master + P_slave) dt (< 0: it gave energy)" if power else "in the channel"
+        a.plot(t, _in_transit(r), linestyle=(0, (1, 3)), color="C2", lw=1.4, label=label)
+    # five entries: room above the lines for them, rather than on top of them
+    low, high = a.get_ylim()
+    a.set_ylim(low, low + (high - low) / 0.62)
+    _finish(a, "time [s]", "energy [J]", "energy balance of each side (eq. 2)", legend={"loc": "upper left"})
 
 
 def _in_transit(r):

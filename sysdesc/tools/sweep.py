@@ -878,7 +878,7 @@ def _todo(spec: dict, out: Path, parts: Path):
     if foreign:
         raise SpecError(f"--out {out}: holds {len(foreign)} runs this specification does not have (of an earlier "
                         "version of it?); choose another --out, or remove it and its .parts folder")
-    if have:
+    if have and "error" in done:
         # a run whose worker died (killed for its memory, say) failed for the cluster, not for
         # what it runs: it is run again, and its new row replaces the old
         have -= set(done["id"][done["error"].str.startswith(WORKER_FAILED)])
