@@ -603,3 +603,23 @@ def test_teleop_ssp_warns_that_fmpy_and_omsimulator_read_no_string_parameter(tmp
     assert err.count("\n") == 1 and "warning: channel.delay_profile is a String parameter" in err, err
     code, _, err = run(["ssp", "obstacle", "--out", "plain.ssp"], capsys)
     assert code == 0 and err == ""
+
+
+def test_the_delay_figures_leave_out_the_steps_that_got_zero_on_every_engine(fmus, tmp_path):
+    """Under missing = zero a step without a fresh sample delivers zero, and the delay column
+    holds the last sample's age there, longer than any delay the link has: the sidecar's
+    figures are of the waves delivered, a constant 0.05 s, whether the rows were streamed in
+    blocks (5001 rows: two of them), kept in memory, or run by the FMUs or the batch."""
+    import sysdesc
+    from sysdesc.run.batch import run_batch
+    values = {"channel.network": 1, "channel.delay": 0.05, "channel.loss_model": 1,
+              "channel.loss_probability": 0.2, "channel.missing": 1}
+    streamed = sysdesc.run_python("obstacle", stop_time=5.0, start_values=values, out=tmp_path / "s.csv")
+    fmu = sysdesc.simulate(sysdesc.teleop_system("obstacle", fmus), stop_time=5.0, start_values=values)
+    batch = run_batch("obstacle", [values], stop_time=5.0)[0]
+    data = np.genfromtxt(tmp_path / "s.csv", delimiter=",", names=True, deletechars="")
+    for way in ("slave", "master"):
+        assert data[f"channel.delay_to_{way}"].max() > 0.05 + 1e-9       # the ages
+        for result in (streamed, fmu, batch):
+            stats = result.meta["end_to_end_delay"][f"to_{way}_seconds"]
+            assert stats["min"] == pytest.approx(0.05) and stats["max"] == pytest.approx(0.05), (way, stats)

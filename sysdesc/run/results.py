@@ -375,10 +375,24 @@ class ResultFile:
             self.abort()
 
 
-def known(values: np.ndarray) -> np.ndarray:
-    """The values of a delay column that are delays [s]: a 0 is none known, a network's
-    column before its first packet that was not lost (a delay is at least a step)."""
-    return values[values != 0.0]
+def zeroed_rows(zeroed: np.ndarray, before: float) -> np.ndarray:
+    """Whether each row is a step the side got zero at, for want of a fresh sample (missing =
+    zero): where the count ``zeroed`` grew, from ``before``, its value at the row before."""
+    return np.diff(zeroed, prepend=before) > 0
+
+
+def delivered(values: np.ndarray, zeroed: np.ndarray | None = None, before: float = 0.0) -> np.ndarray:
+    """The values of a delay column that are delays of a wave delivered [s]: not a 0, none
+    known (a network's column before its first packet that was not lost; a delay is at least
+    a step), nor one at a row that got zero (:func:`zeroed_rows`), the last sample's age."""
+    keep = values != 0.0
+    if zeroed is not None:
+        keep &= ~zeroed_rows(zeroed, before)
+    return values[keep]
+
+
+def _index(names: list, name: str) -> int | None:
+    return names.index(name) if name in names else None
 
 
 class Recorder:
@@ -389,10 +403,13 @@ class Recorder:
                  summarise=()):
         self.width = len(names)
         self.sink = sink
-        # running min, sum, max and count of some columns, from the second row on, of their
-        # values other than 0: a delay column's 0 is no delay known (no packet on its way yet)
-        self._summarised = [(name, list(names).index(name)) for name in summarise if name in names]
-        self._stats = {name: [math.inf, 0.0, -math.inf, 0] for name, _ in self._summarised}
+        # running min, sum, max and count of delay columns, from the second row on, of the
+        # delays of waves delivered (:func:`delivered`), each gated by its way's zeroed count
+        names = list(names)
+        self._summarised = [(name, names.index(name), _index(names, name.replace("delay_to", "zeroed_to")))
+                            for name in summarise if name in names]
+        self._stats = {name: [math.inf, 0.0, -math.inf, 0] for name, *_ in self._summarised}
+        self._before = {name: 0.0 for name, *_ in self._summarised}    # the gate at the row before
         size = min(rows_hint, block) if sink is not None else rows_hint
         self.block = np.empty((max(1, size), self.width))
         self.n = 0
@@ -410,8 +427,12 @@ class Recorder:
 
     def _flush(self):
         first = 1 if self.rows == self.n else 0         # this block holds the run's first row
-        for name, i in self._summarised:
-            values = known(self.block[first:self.n, i])
+        for name, i, gate in self._summarised:
+            zeroed, before = None, 0.0
+            if gate is not None and self.n:
+                before = self.block[0, gate] if first else self._before[name]
+                zeroed, self._before[name] = self.block[first:self.n, gate], self.block[self.n - 1, gate]
+            values = delivered(self.block[first:self.n, i], zeroed, before)
             if len(values):
                 st = self._stats[name]
                 st[0], st[1] = min(st[0], float(values.min())), st[1] + float(values.sum())
@@ -423,8 +444,8 @@ class Recorder:
         self.n = 0
 
     def summary(self) -> dict:
-        """min, mean and max of each summarised column over the rows after the first, its
-        zeros left out (:func:`known`)."""
+        """min, mean and max of each summarised column over the rows after the first, of the
+        waves delivered (:func:`delivered`)."""
         return {name: {"min": st[0], "mean": st[1] / st[3], "max": st[2]}
                 for name, st in self._stats.items() if st[3]}
 

@@ -45,7 +45,7 @@ from ..description.system import effective_parameters, teleop_system
 from ..errors import InputError
 from ..files import atomic_files, output_path
 from ..run.engine import energy_in_transit
-from ..run.results import Result, register_plotter, sidecar_path, table_result
+from ..run.results import Result, register_plotter, sidecar_path, table_result, zeroed_rows
 from ..run.scaffold import exchange_seconds
 from .compare import read_table
 
@@ -368,7 +368,7 @@ def _delivered_delay(r: Result, way: str):
     values = np.array(r[name], dtype=float)
     zeroed = r[f"channel.zeroed_to_{way}"] if f"channel.zeroed_to_{way}" in r else None
     if zeroed is not None and len(values) > 1:
-        values[1:][np.diff(zeroed) > 0] = np.nan
+        values[1:][zeroed_rows(zeroed[1:], zeroed[0])] = np.nan
     return values
 
 
