@@ -227,27 +227,31 @@ def remove_abandoned(place: str | os.PathLike) -> list[str]:
     """Remove the folders of :data:`TEMPORARY_FOLDERS` in ``place`` that no process holds and
     that are older than :data:`STALE_AFTER`: left by a process killed (SIGKILL, the OOM
     killer) while it ran. A folder this user cannot open is left alone. Returns what it removed."""
-    removed, now = [], time.time()
     try:
-        entries = [e for e in os.scandir(place) if e.name.startswith(TEMPORARY_FOLDERS)]
+        entries = [e.path for e in os.scandir(place) if e.name.startswith(TEMPORARY_FOLDERS)]
     except OSError:
-        return removed
-    for entry in entries:
-        try:
-            fd = os.open(entry.path, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
-        except OSError:
-            continue
-        try:
-            if now - os.fstat(fd).st_mtime < STALE_AFTER:
-                continue            # it may be one its process has made and not yet locked
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)    # refused while its process lives
-            shutil.rmtree(entry.path, ignore_errors=True)
-            removed.append(entry.path)
-        except OSError:
-            continue
-        finally:
-            os.close(fd)
-    return removed
+        return []
+    # a younger one may be one its process has made and not yet locked
+    return [path for path in entries if remove_unheld(path, older_than=STALE_AFTER)]
+
+
+def remove_unheld(folder: str | os.PathLike, older_than: float = 0.0) -> bool:
+    """Remove ``folder`` unless a process holds a lock on it (flock) or it was changed less
+    than ``older_than`` seconds ago; whether it was removed."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:
+        if time.time() - os.fstat(fd).st_mtime < older_than:
+            return False
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)    # refused while a process holds it
+        shutil.rmtree(folder, ignore_errors=True)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
 
 
 def _temporary_stem(target: Path) -> str:

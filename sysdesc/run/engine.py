@@ -44,12 +44,17 @@ def build_physics(system: System, h: float) -> tuple:
             build_side(SLAVE, values[SLAVE], h, t0))
 
 
+def power_coupled(result: Result) -> bool:
+    """Whether a result ran under power coupling, as its metadata records the parameters."""
+    params = (getattr(result, "meta", None) or {}).get("parameters") or {}
+    return bool((params.get(MASTER) or {}).get("coupling"))
+
+
 def energy_in_transit(result: Result) -> np.ndarray:
     """The energy in the channel [J] at every row: its own account of the waves, or under
     power coupling (no waves to account for) what the two ports put in, ∫(P_master +
     P_slave) dt, which the Channel FMU cannot see: the same on every engine."""
-    params = (getattr(result, "meta", None) or {}).get("parameters") or {}
-    if (params.get(MASTER) or {}).get("coupling"):
+    if power_coupled(result):
         return result[f"{MASTER}.energy_port"] + result[f"{SLAVE}.energy_port"]
     return result[f"{CHANNEL}.energy"]
 

@@ -40,7 +40,7 @@ from channel.delay import shown
 
 from ..description.system import DEFAULT_STEP_SIZE, System, check_system, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
-from ..files import as_path, current_folder, held_folder, release_folder, strict_json
+from ..files import as_path, current_folder, held_folder, release_folder, remove_unheld, strict_json
 from .results import Result, sidecar_path
 from .engine import ALGORITHMS
 from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_work, run_record
@@ -307,19 +307,8 @@ def _remove_stale(cache: Path, stem: str, keep: Path) -> None:
     """Remove the copies of earlier builds of this FMU that no run holds: a cache keeps one
     per FMU."""
     for old in cache.glob(f"{stem}-*"):
-        if old == keep or len(old.name) != len(keep.name):
-            continue
-        try:
-            fd = os.open(old, os.O_RDONLY | os.O_DIRECTORY)
-        except OSError:
-            continue
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)      # refused while a run holds it
-            shutil.rmtree(old, ignore_errors=True)
-        except OSError:
-            pass
-        finally:
-            os.close(fd)
+        if old != keep and len(old.name) == len(keep.name):
+            remove_unheld(old)              # not while a run holds it (_hold)
 
 
 def _digest(path) -> str:

@@ -375,6 +375,11 @@ class ResultFile:
             self.abort()
 
 
+def zeroed_column(delay_column: str) -> str:
+    """The count of steps that got zero on the way of ``delay_column`` (channel.delay_to_X)."""
+    return delay_column.replace("delay_to", "zeroed_to")
+
+
 def zeroed_rows(zeroed: np.ndarray, before: float) -> np.ndarray:
     """Whether each row is a step the side got zero at, for want of a fresh sample (missing =
     zero): where the count ``zeroed`` grew, from ``before``, its value at the row before."""
@@ -406,7 +411,7 @@ class Recorder:
         # running min, sum, max and count of delay columns, from the second row on, of the
         # delays of waves delivered (:func:`delivered`), each gated by its way's zeroed count
         names = list(names)
-        self._summarised = [(name, names.index(name), _index(names, name.replace("delay_to", "zeroed_to")))
+        self._summarised = [(name, names.index(name), _index(names, zeroed_column(name)))
                             for name in summarise if name in names]
         self._stats = {name: [math.inf, 0.0, -math.inf, 0] for name, *_ in self._summarised}
         self._before = {name: 0.0 for name, *_ in self._summarised}    # the gate at the row before

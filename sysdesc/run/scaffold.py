@@ -20,7 +20,7 @@ from channel.delay import shown
 from ..description.system import check_sides, check_step
 from ..errors import InputError, Interrupted, TeleopError, restore_signals, take_signals
 from ..files import output_path
-from .results import Recorder, Result, ResultFile, check_columns, delivered
+from .results import Recorder, Result, ResultFile, check_columns, delivered, zeroed_column
 
 if TYPE_CHECKING:
     from ..description.system import System
@@ -222,7 +222,7 @@ def summary_of(names, data) -> dict:
     out = {}
     if len(data) > 1:
         for name in DELAY_COLUMNS:
-            gate = name.replace("delay_to", "zeroed_to")
+            gate = zeroed_column(name)
             zeroed = data[1:, list(names).index(gate)] if gate in names else None
             before = data[0, list(names).index(gate)] if gate in names else 0.0
             values = delivered(data[1:, list(names).index(name)], zeroed, before) if name in names else ()

@@ -44,8 +44,8 @@ from ..description.scenarios import SCENARIOS
 from ..description.system import effective_parameters, teleop_system
 from ..errors import InputError
 from ..files import atomic_files, output_path
-from ..run.engine import energy_in_transit
-from ..run.results import Result, register_plotter, sidecar_path, table_result, zeroed_rows
+from ..run.engine import energy_in_transit, power_coupled
+from ..run.results import Result, register_plotter, sidecar_path, table_result, zeroed_column, zeroed_rows
 from ..run.scaffold import exchange_seconds
 from .compare import read_table
 
@@ -366,7 +366,7 @@ def _delivered_delay(r: Result, way: str):
     if name not in r:
         return None
     values = np.array(r[name], dtype=float)
-    zeroed = r[f"channel.zeroed_to_{way}"] if f"channel.zeroed_to_{way}" in r else None
+    zeroed = r[zeroed_column(name)] if zeroed_column(name) in r else None
     if zeroed is not None and len(values) > 1:
         values[1:][zeroed_rows(zeroed[1:], zeroed[0])] = np.nan
     return values
@@ -554,8 +554,7 @@ def _balance(a, r):
             a.plot(t, supplied, linestyle="none", marker="o" if side == "master" else "x", markevery=every,
                    color=colour, ms=4, label=f"{side}: work − port − dissipated")
     if "channel.energy" in r:
-        power = ((r.meta.get("parameters") or {}).get("master") or {}).get("coupling")
-        label = "in the channel: ∫(P_master + P_slave) dt (< 0: it gave energy)" if power else "in the channel"
+        label = "in the channel: ∫(P_master + P_slave) dt (< 0: it gave energy)" if power_coupled(r) else "in the channel"
         a.plot(t, _in_transit(r), linestyle=(0, (1, 3)), color="C2", lw=1.4, label=label)
     # five entries: room above the lines for them, rather than on top of them
     low, high = a.get_ylim()
