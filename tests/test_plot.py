@@ -327,3 +327,21 @@ def test_the_orientation_is_drawn_against_the_master_delayed_and_the_tank_is_nam
     np.testing.assert_array_equal(t, runs["bolt"]["time"][:len(t)] + 0.2)
     r = sysdesc.run_python("free_space", stop_time=0.3, drift_compensation=True, wave_sampling="average")
     assert "slave: stored − stored(0) (tank included)" in lines_by_label(panel(sysdesc.plot_result(r), "energy balance"))
+
+
+def test_a_force_component_keeps_its_sides_hue(runs):
+    """The master is blue and the slave orange in every panel; x and y of one force are two
+    shades of its side's hue, so the operator's fy is not drawn in the slave's colour."""
+    from colorsys import rgb_to_hsv
+    from matplotlib.colors import to_rgb
+
+    def hue(colour):
+        return rgb_to_hsv(*to_rgb(colour))[0]
+
+    side_hue = {"operator": hue("C0"), "bolt": hue("C1")}
+    for name, title in (("free_space", "operator's force"), ("bolt", "force the bolt holds")):
+        lines = lines_by_label(panel(sysdesc.plot_result(runs[name]), title))
+        assert len(lines) == {"free_space": 2, "bolt": 4}[name]
+        for label, line in lines.items():
+            assert hue(line.get_color()) == pytest.approx(side_hue[label.split()[0]], abs=1e-9), label
+        assert len({(to_rgb(line.get_color()), line.get_linestyle()) for line in lines.values()}) == len(lines)

@@ -443,15 +443,25 @@ def _bolt_position(a, r):
     a.legend(fontsize=8)
 
 
+def _component_colour(side: str, component: str):
+    """A side's colour for x, a darker shade of it for y: the hue still tells the side."""
+    from matplotlib.colors import to_rgb
+    base = to_rgb("C0" if side == "master" else "C1")
+    return base if component == "fx" else tuple(0.55 * c for c in base)
+
+
 def _bolt_force(a, r):
-    _columns(a, r, "force the bolt holds the slave with (env), and the operator's", "force [N]",
-             [(f"operator {c}", "-", r[f"master.op_{c}"]) for c in ("fx", "fy")]
-             + [(f"bolt {c}", "--", r[f"slave.env_{c}"]) for c in ("fx", "fy")])
+    lines = [(f"operator {c}", "-", r[f"master.op_{c}"]) for c in ("fx", "fy")] \
+        + [(f"bolt {c}", "--", r[f"slave.env_{c}"]) for c in ("fx", "fy")]
+    _columns(a, r, "force the bolt holds the slave with (env), and the operator's", "force [N]", lines,
+             colours=[_component_colour(side, c) for side in ("master", "slave") for c in ("fx", "fy")])
 
 
 def _operator_force(a, r):
+    drawn = [c for c in ("fx", "fy") if f"master.op_{c}" in r]
     _columns(a, r, "operator's force on the master", "force [N]",
-             [(f"operator {c[-2:]}", "-", r[f"master.op_{c}"]) for c in ("fx", "fy") if f"master.op_{c}" in r])
+             [(f"operator {c}", "-", r[f"master.op_{c}"]) for c in drawn],
+             colours=[_component_colour("master", c) for c in drawn])
 
 
 def _wall_force(a, r):
