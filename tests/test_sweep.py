@@ -506,6 +506,39 @@ def test_a_true_false_cell_over_runs_that_disagree_says_how_many_hold(tmp_path):
     assert [t.get_text() for t in ax.get_xticklabels()] == ["0 (used 0.001–0.003)", "0.2"]
 
 
+def test_a_cell_with_failed_runs_says_so_and_counts_them_as_not_holding(tmp_path):
+    """A cell of T × b over k where one of two runs stopped (its state not finite) drew
+    "true" for passive, the other run's number for pos_rmse and "1 of 2" for bounded: the
+    failed row has no passive and no pos_rmse, and pandas' mean and count skip it. By hand:
+    passive holds in 1 of the 2 runs of (0.2, 10), its pos_rmse is the one run's 0.3, and
+    the cell with no finished run is blank but for its count."""
+    from sysdesc.tools.sweep import heat_map
+    rows = []
+    for T in (0.0, 0.2):
+        for b in (1.0, 10.0):
+            for k in (1.0, 3.0):
+                fails = (T, b) == (0.0, 1.0) or (T, b, k) == (0.2, 10.0, 3.0)
+                rows.append({"id": f"{T}-{b}-{k}", "T": T, "b": b, "k": k, "delay_used": max(T, 1e-3),
+                             "passive": None if fails else True, "bounded": not fails,
+                             "pos_rmse": None if fails else T + b / 100,
+                             "error": "the slave side's state is no longer finite at t = 0.85 s" if fails else ""})
+    path = tmp_path / "t.csv"
+    pd.DataFrame(rows).to_csv(path, index=False)
+
+    def cells(metric):
+        ax = heat_map(path, "T", "b", metric).axes[0]
+        return {(round(t.get_position()[0]), round(t.get_position()[1])): t.get_text() for t in ax.texts}, ax
+
+    for metric in ("passive", "bounded"):
+        drawn, ax = cells(metric)
+        assert drawn == {(0, 0): "2 failed" if metric == "passive" else "false\n2 failed", (1, 0): "true",
+                         (0, 1): "true", (1, 1): "1 of 2\n1 failed"}, metric
+        shade = ax.images[0].get_array()
+        assert shade[1, 1] == 1.0 and shade[1, 0] == 2.0                       # "some runs", "true"
+    drawn, _ = cells("pos_rmse")
+    assert drawn == {(0, 0): "2 failed", (1, 0): "0.21", (0, 1): "0.1", (1, 1): "0.3\n1 failed"}
+
+
 def test_a_heat_map_says_what_it_averages_over_and_refuses_an_empty_metric(tmp_path, capsys):
     """A cell over T and b of a T × b × k sweep is the mean over k: the title says so. A
     metric no run has (a network's count, without a network) is refused, not drawn blank."""

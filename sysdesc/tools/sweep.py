@@ -406,7 +406,7 @@ def _check_steps(spec: dict) -> None:
 def metrics(r) -> dict:
     """The metrics teleoperation papers report, from a result with the columns of docs/model.md §11.
 
-    With T the end-to-end delay the run had to the slave (T₁, the median of channel.delay_to_slave,
+    With T the end-to-end delay the run had to the slave (T₁, the median of channel.delay_to_slave past its first zeros,
     plus what the connections add: an archive's transport delays, and under Gauss–Seidel a step
     less on each connection run after its source):
     pos_rmse / pos_max: |p_slave(t) − p_master(t − T)| in the plane [m], RMS and maximum over
@@ -1144,7 +1144,7 @@ DESCRIPTIONS = {
     "peak_force": "largest environment force |F_env|",
     "channel_energy_min": "least energy in transit in the channel",
     "energy_created": "energy created: max of stored + in transit + dissipated − work done",
-    "energy_dissipated": "energy dissipated in both sides' dampers by the end",
+    "energy_dissipated": "energy dissipated in both sides' dampers by the end (and, with averaged waves, not sent)",
     "passive": "passive: no energy in transit below zero, none created (to 1 % of 1 J + the work)",
     "bounded": "bounded: finite, stored energy within 1000 × (1 J + work)",
     "delay_used": "the delay the run had to the slave",
@@ -1214,7 +1214,7 @@ def _shared_settings(results) -> str:
 
 def sweep_plot(results, x, y, metric, out) -> Path:
     """A heat map of ``metric`` over the parameters ``x`` and ``y`` (the mean over any other
-    parameter) written to ``out``; failed runs are blank (see :func:`heat_map`).
+    parameter) written to ``out``; a cell says how many of its runs failed (see :func:`heat_map`).
 
     Raises
     ------
@@ -1236,7 +1236,8 @@ def heat_map(results, x, y, metric):
 
     The title is the scenario and the metric's description; a true/false metric is drawn in
     three colours with a legend: true where every run of the cell holds it, false where none
-    does, and "k of n" between; each cell is annotated in black or white, whichever reads on
+    does, and "k of n" between; a cell with failed runs says how many (a failed run does not
+    hold a true/false metric, and a mean is over the others); each cell is annotated in black or white, whichever reads on
     its colour (by its luminance); a delay of 0 is labelled with the delay the runs really had.
     """
     import matplotlib
@@ -1248,17 +1249,12 @@ def heat_map(results, x, y, metric):
     data[metric] = data[metric].astype(float)
     grid = data.pivot_table(index=y, columns=x, values=metric, aggfunc="mean", dropna=False)
     values = grid.values
+    failed, unvalued = (_failed_runs(data, x, y, grid, metric, only_unvalued) for only_unvalued in (False, True))
     _check_values(results, metric, values)
     fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
     if boolean:
-        # a cell over runs that disagree is neither: it says how many of them hold
         counts = data.pivot_table(index=y, columns=x, values=metric, aggfunc="count", dropna=False)
-        counts = counts.reindex(index=grid.index, columns=grid.columns).values
-        held = np.round(values * counts)
-        shade = np.where(held == counts, 2.0, np.where(held == 0, 0.0, 1.0))
-        shade[~np.isfinite(values)] = np.nan
-        texts = np.where(shade == 2.0, "true", np.where(shade == 0.0, "false", np.char.add(
-            np.char.add(np.char.mod("%.0f", held), " of "), np.char.mod("%.0f", counts))))
+        values, shade, texts = _truth_cells(values, counts.reindex(index=grid.index, columns=grid.columns), unvalued)
         cmap = matplotlib.colors.ListedColormap(["#d62728", "#ff7f0e", "#2ca02c"])
         im = ax.imshow(shade, origin="lower", aspect="auto", cmap=cmap, vmin=0, vmax=2)
         from matplotlib.patches import Patch
@@ -1269,15 +1265,19 @@ def heat_map(results, x, y, metric):
         shade, texts = values, np.char.mod("%.3g", values.astype(float))
         im = ax.imshow(values, origin="lower", aspect="auto", cmap="viridis")
         fig.colorbar(im, ax=ax, label=_label(metric))
+    # a cell's failed runs are named in it: a mean of the rest, or a count, would pass for the cell's
+    texts = np.where(failed > 0, np.char.add(np.char.add(np.where(np.isfinite(values.astype(float)), np.char.add(
+        texts, "\n"), ""), np.char.mod("%.0f", failed)), " failed"), texts)
     ax.set_xticks(range(len(grid.columns)), _tick_labels(grid.columns, x, data))
     if sum(len(t.get_text()) for t in ax.get_xticklabels()) > 60:    # they would run into each other
         ax.tick_params(axis="x", labelrotation=30)
         plt.setp(ax.get_xticklabels(), ha="right", rotation_mode="anchor")
     ax.set_yticks(range(len(grid.index)), _tick_labels(grid.index, y, data))
     ax.set(xlabel=_label(x), ylabel=_label(y))
-    for i, j in zip(*np.nonzero(np.isfinite(values.astype(float)))):
+    for i, j in zip(*np.nonzero(np.isfinite(values.astype(float)) | (failed > 0))):
+        blank = not np.isfinite(shade[i, j])
         ax.text(j, i, texts[i, j], ha="center", va="center", fontsize=8,
-                color=_text_colour(im.cmap(im.norm(shade[i, j]))))
+                color="black" if blank else _text_colour(im.cmap(im.norm(shade[i, j]))))
     ax.set_title(_map_title(results, data, x, y, metric), fontsize=9)
     return fig
 
@@ -1314,6 +1314,34 @@ def _map_table(results, x, y, metric):
             raise SpecError(f"{results}: {option} {name!r} has {distinct} distinct values; a heat map draws at "
                             f"most {MAX_MAP_SIDE} a side (draw a part of the table, or round the values)")
     return table.copy()
+
+
+def _truth_cells(means, counts, unvalued):
+    """The fraction of each cell's runs that hold a true/false metric, its shade (0 none,
+    1 some, 2 all) and its text: a cell over runs that disagree is neither, and says how
+    many hold; a failed run with no value is one that did not show it."""
+    counts = counts.fillna(0).values
+    held = np.round(np.nan_to_num(means) * counts)
+    runs = counts + unvalued
+    values = np.where(counts > 0, held / np.maximum(runs, 1), np.nan)
+    shade = np.where(held == runs, 2.0, np.where(held == 0, 0.0, 1.0))
+    shade[~np.isfinite(values)] = np.nan
+    texts = np.where(shade == 2.0, "true", np.where(shade == 0.0, "false", np.char.add(
+        np.char.add(np.char.mod("%.0f", held), " of "), np.char.mod("%.0f", runs))))
+    return values, shade, texts
+
+
+def _failed_runs(data, x, y, grid, metric, only_unvalued) -> np.ndarray:
+    """How many runs of each cell of ``grid`` failed (a non-empty error), as floats; with
+    ``only_unvalued``, those that left ``metric`` without a value (a run whose state stopped
+    being finite was not bounded: its row says False)."""
+    if "error" not in data:
+        return np.zeros(grid.shape)
+    error = data["error"].fillna("").astype(str) != ""
+    if only_unvalued:
+        error &= data[metric].isna()
+    counts = data.assign(failed=error).pivot_table(index=y, columns=x, values="failed", aggfunc="sum", dropna=False)
+    return counts.reindex(index=grid.index, columns=grid.columns).fillna(0).values.astype(float)
 
 
 def _check_values(results, metric, values) -> None:
