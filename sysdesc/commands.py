@@ -69,6 +69,7 @@ def _number(text: str) -> float:
         raise argparse.ArgumentTypeError(f"{text!r} is not a number") from None
 
 
+HANDED_TO = {"fmu": "handed to the FMU engine", "python": "run one by one in process (batches too small)"}
 MAX_WHOLE = 2**63 - 1        # past every whole option's own bound, and what a C int64 holds
 
 
@@ -735,7 +736,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if done["redone"]:
         say(f"teleop: warning: {len(done['redone'])} unreadable rows in {out}.parts were run again: "
              + ", ".join(done["redone"]))
-    handed = f"; {done['handed_over']} handed to the FMU engine" if done.get("handed_over") else ""
+    handed = "".join(f"; {n} {HANDED_TO[engine]}" for engine, n in sorted(done.get("handed_over", {}).items()))
     _report(f"{spec.name}: {done['runs']} runs, {done['ran']} ran ({done['failed']} failed), "
             f"{done['skipped']} already done{handed}; wrote {done['table']}")
     if done["failed"]:

@@ -337,6 +337,7 @@ def test_batch_sweep_rows_in_grid_order_failures_named_and_equal_to_single_runs(
     text = """
 scenario = "obstacle"
 engine = "batch"
+min_batch_size = 1
 stop_time = 0.4
 output_interval = 0.005
 [parameters]
@@ -376,12 +377,48 @@ def test_a_case_the_batch_cannot_run_goes_to_the_fmu_engine_and_says_so(monkeypa
              for i, p in enumerate([{"channel.delay": 0.1}, {"slave.environment_model": 2}, {"channel.delay": 0.2},
                                     {"channel.network": 1, "channel.loss_model": 1, "master.wave_sampling": 1,
                                      "slave.wave_sampling": 1}])]
-    tasks = plan_tasks(cases, batch_size=10, workers=1)
+    tasks = plan_tasks(cases, batch_size=10, workers=1, min_batch_size=1)
     assert [fn for fn, _ in tasks] == [run_case, run_batch_cases, run_batch_cases]
     handed = tasks[0][1]
     assert handed["ran_on"] == "fmu" and "cannot run the slave side's Bolt" in handed["handed_over"]
     # a batch is cases that run as one: the network case with averaged waves is a batch of its own
     assert [[c["id"] for c in arg] for _, arg in tasks[1:]] == [["0", "2"], ["3"]]
+
+
+def test_a_batch_too_small_to_pay_runs_in_process_and_says_so(tmp_path, capsys):
+    """30 cases of random kinds made as many batches of one or two, each 10 times slower than
+    the in-process engine (a batch's numpy calls cost the same for 1 case as for 16): a sweep
+    on the batched engine took 3 min 26 s against 32 s. A batch under min_batch_size now runs
+    its cases one by one in process; their rows say so, and their metrics are run_python's."""
+    import sysdesc
+    import sysdesc.tools.sweep as sweep
+    from sysdesc.tools.sweep import DEFAULT_MIN_BATCH_SIZE, plan_tasks, run_batch_cases, run_case
+    common = {"scenario": "free_space", "engine": "batch", "step": 1e-3, "stop_time": 0.1, "output_interval": None}
+    plain = [{**common, "id": f"p{i}", "values": {"i": i}, "parameters": {"channel.delay": 0.01 * (i + 1)}}
+             for i in range(DEFAULT_MIN_BATCH_SIZE)]
+    averaged = [{**common, "id": f"a{i}", "values": {"i": i}, "parameters": {
+        "channel.delay": 0.01 * (i + 1), "master.wave_sampling": 1, "slave.wave_sampling": 1}} for i in range(3)]
+    tasks = plan_tasks(plain + averaged, batch_size=250, workers=1, min_batch_size=DEFAULT_MIN_BATCH_SIZE)
+    assert [fn for fn, _ in tasks] == [run_batch_cases] + [run_case] * 3
+    assert len(tasks[0][1]) == DEFAULT_MIN_BATCH_SIZE
+    assert all(c["ran_on"] == "python" and "a batch of 3, under min_batch_size = 16, runs faster" in c["handed_over"] for _, c in tasks[1:])
+    # two workers halve the group: two batches of 8, under the least, run in process too
+    halves = plan_tasks(plain, batch_size=250, workers=2, min_batch_size=DEFAULT_MIN_BATCH_SIZE)
+    assert [fn for fn, _ in halves] == [run_case] * DEFAULT_MIN_BATCH_SIZE
+
+    path = spec(tmp_path, 'scenario = "free_space"\nengine = "batch"\nstop_time = 0.2\n'
+                          '[parameters]\nT = ["channel.delay"]\n[grid]\nT = [0.05, 0.1, 0.15]\n')
+    assert main(["sweep", str(path), "--out", str(tmp_path / "r.csv"), "--workers", "1"]) == 0
+    assert "3 run one by one in process (batches too small)" in capsys.readouterr().out
+    table = pd.read_csv(tmp_path / "r.csv", keep_default_na=False, na_values=[""])
+    assert table["engine"].str.startswith("python (handed over: a batch of 3, under min_batch_size = 16, runs faster").all()
+    for T, rmse in zip(table["T"], table["pos_rmse"]):
+        alone = sysdesc.metrics(sysdesc.run_python("free_space", stop_time=0.2, output_interval=sweep.DEFAULT_OUTPUT_INTERVAL,
+                                                   start_values={"channel.delay": T}))
+        assert rmse == alone["pos_rmse"]
+    for bad in ("0", "2.5", "true"):
+        with pytest.raises(SpecError, match=f"min_batch_size must be a positive whole number, not {bad.title() if bad == 'true' else bad}"):
+            load_spec(spec(tmp_path, f'scenario = "free_space"\nmin_batch_size = {bad}\n[grid]\nstep = [0.001]\n', "bad.toml"))
 
 
 def test_a_case_no_engine_runs_fails_its_row_on_the_batch_engine_not_handed_over():
@@ -393,7 +430,7 @@ def test_a_case_no_engine_runs_fails_its_row_on_the_batch_engine_not_handed_over
     common = {"scenario": "obstacle", "engine": "batch", "step": 1e-3, "stop_time": 0.05, "output_interval": None}
     bad = {"slave.drift_compensation": 1, "master.coupling": 1, "slave.coupling": 1}
     case = {**common, "id": "x", "values": {"i": 0}, "parameters": bad}
-    (fn, arg), = plan_tasks([case], batch_size=10, workers=1)
+    (fn, arg), = plan_tasks([case], batch_size=10, workers=1, min_batch_size=1)
     assert fn is run_case and "handed_over" not in arg and "ran_on" not in arg
     row = run_case(arg)
     with pytest.raises(sysdesc.TeleopError) as scalar:

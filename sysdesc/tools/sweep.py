@@ -6,6 +6,7 @@ A sweep specification (TOML) names a scenario and the values to vary::
     engine = "fmu"                 # "python" (in process, any parameter of the FMUs), or
                                    # "batch": many runs at once as arrays (sysdesc.run.batch)
     batch_size = 250               # batch engine: runs in one batch (one Dask task)
+    min_batch_size = 16            # batch engine: fewer run one by one, in process
     stop_time = 6.0                # optional: the scenario's own
     output_interval = 0.002        # the resolution the metrics are computed at [s]
     mode = "grid"                  # every combination; "list": the i-th values of all together
@@ -43,6 +44,7 @@ import tempfile
 import textwrap
 import time
 import tomllib
+from collections import Counter
 from concurrent.futures import CancelledError
 from contextlib import contextmanager, suppress
 from pathlib import Path
@@ -61,6 +63,10 @@ from ..files import (atomic_files, ensure_open_files, held_folder, input_file, r
 
 ENGINES = ("fmu", "python", "batch")
 DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one Dask task)
+# fewer runs than this go one by one to the in-process engine, which is faster for them:
+# measured, a batch of 8 took twice the in-process engine's time, one of 16 0.9 times
+# (free_space, with and without the packet network)
+DEFAULT_MIN_BATCH_SIZE = 16
 SCHEDULER_TIMEOUT = 5.0             # to reach a --scheduler before giving up [s]
 IN_FLIGHT_PER_THREAD = 16           # tasks submitted ahead of the results, per worker thread
 DEFAULT_OUTPUT_INTERVAL = 0.002     # the resolution the metrics are computed at [s]
@@ -94,7 +100,8 @@ WORKERS_WAIT = 5.0                      # s a --scheduler may have no workers be
 TEXT_COLUMNS = ("id", "error", "engine", "scenario")
 TRUTH_METRICS = ("passive", "bounded")         # True, False, or empty for a failed run
 TRUTH_TEXTS = {"True": True, "False": False, "1.0": True, "0.0": False, "1": True, "0": False}
-SPEC_KEYS = {"scenario", "engine", "mode", "parameters", "set", "grid", "stop_time", "output_interval", "batch_size"}
+SPEC_KEYS = {"scenario", "engine", "mode", "parameters", "set", "grid", "stop_time", "output_interval", "batch_size",
+             "min_batch_size"}
 
 
 # -- the specification --------------------------------------------------------------------------
@@ -321,17 +328,23 @@ def load_spec(path) -> dict:
     for label, v in (("stop_time", stop), ("output_interval", interval)):
         if v is not None and not (_is_number(v) and math.isfinite(v) and v > 0):
             raise SpecError(f"{where}: {label} must be a positive number, not {v!r}")
-    batch_size = spec.get("batch_size", DEFAULT_BATCH_SIZE)
-    if isinstance(batch_size, bool) or not isinstance(batch_size, int) or batch_size < 1:
-        raise SpecError(f"{where}: batch_size must be a positive whole number, not {batch_size!r}")
+    sizes = {key: _positive_whole(spec, key, default, where) for key, default in
+             (("batch_size", DEFAULT_BATCH_SIZE), ("min_batch_size", DEFAULT_MIN_BATCH_SIZE))}
     common = {"scenario": scenario, "engine": engine, "stop_time": stop, "output_interval": interval}
     runs = [_case(dict(zip(axes, combo)), fixed, aliases, common, where)
             for combo in _combinations(axes, mode, where, aliases)]
     unused = sorted({t for name, targets in aliases.items() if name not in axes and name not in BUILT_IN
                      for t in targets})
     return {"path": where, "scenario": scenario, "engine": engine, "names": list(axes), "runs": runs,
-            "batch_size": batch_size, "unused_targets": unused, "set": fixed, "stop_time": stop,
+            **sizes, "unused_targets": unused, "set": fixed, "stop_time": stop,
             "output_interval": interval, "targets": {name: aliases.get(name, [name]) for name in axes}}
+
+
+def _positive_whole(spec: dict, key: str, default: int, where) -> int:
+    value = spec.get(key, default)
+    if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+        raise SpecError(f"{where}: {key} must be a positive whole number, not {value!r}")
+    return value
 
 
 def check_spec(spec: dict, fmus: dict | None = None) -> None:
@@ -550,13 +563,14 @@ def _batch_outcomes(cases: list) -> list:
         return _batch_outcomes(cases[:half]) + _batch_outcomes(cases[half:])
 
 
-def plan_tasks(cases: list, batch_size: int, workers: int) -> list:
+def plan_tasks(cases: list, batch_size: int, workers: int, min_batch_size: int) -> list:
     """The Dask tasks of a sweep: ``(function, argument)`` pairs. Batch-engine cases go in
     batches that run as one (the same step, stop time and output interval, substeps, kinds
     of model and remedies), of at most ``batch_size`` and of no more than an equal share of
-    the batched cases per worker; a case the batched engine cannot run is handed to the FMU
-    engine, alone, and its row says so; a case no engine can run fails its row on the
-    batch engine, saying why."""
+    the batched cases per worker; the cases of a batch smaller than ``min_batch_size`` run
+    one by one on the in-process engine, the same numbers sooner, and their rows say so; a
+    case the batched engine cannot run is handed to the FMU engine, alone, and its row says
+    so; a case no engine can run fails its row on the batch engine, saying why."""
     from ..run.batch import batch_key, case_physics
     tasks, groups = [], {}
     for case in cases:
@@ -580,7 +594,12 @@ def plan_tasks(cases: list, batch_size: int, workers: int) -> list:
     batched = sum(len(g) for g in groups.values())
     size = max(1, min(batch_size, math.ceil(batched / max(1, workers))))
     for group in groups.values():
-        tasks += [(run_batch_cases, group[i:i + size]) for i in range(0, len(group), size)]
+        for part in (group[i:i + size] for i in range(0, len(group), size)):
+            if len(part) >= min_batch_size:
+                tasks.append((run_batch_cases, part))
+                continue
+            why = f"a batch of {len(part)}, under min_batch_size = {min_batch_size}, runs faster one by one in process"
+            tasks += [(run_case, {**case, "ran_on": "python", "handed_over": why}) for case in part]
     return tasks
 
 
@@ -780,8 +799,8 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     -------
     dict
         ``runs``, ``ran``, ``skipped``, ``failed`` (how many rows of the table hold an
-        error), ``failures`` (the swept values of each), ``handed_over`` (batch-engine
-        runs the FMU engine ran instead) and the ``table`` written, its rows in the order
+        error), ``failures`` (the swept values of each), ``handed_over`` (how many
+        batch-engine runs each other engine ran instead, ``{"fmu": 1, "python": 12}``) and the ``table`` written, its rows in the order
         of the grid.
 
     Raises
@@ -813,7 +832,7 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     try:
         with _locked(parts, out):
             todo, redone = _todo(spec, out, parts)
-            tasks = plan_tasks(todo, spec["batch_size"], workers)
+            tasks = plan_tasks(todo, spec["batch_size"], workers, spec["min_batch_size"])
             if any(fn is run_case and c.get("ran_on", c["engine"]) == "fmu" for fn, c in tasks):
                 from fmus.build import build_fmus, fmu_dir
                 build_fmus(fmu_dir())           # once, before the workers look for them
@@ -833,7 +852,8 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     return {"runs": len(spec["runs"]), "ran": len(todo), "skipped": len(spec["runs"]) - len(todo),
             "failed": len(failed), "failures": [{n: row[n] for n in spec["names"] if n in row} for _, row
                                                  in failed.iterrows()],
-            "handed_over": sum(1 for fn, c in tasks if "handed_over" in c), "table": str(out), "redone": redone}
+            "handed_over": dict(Counter(c["ran_on"] for fn, c in tasks if "handed_over" in c)), "table": str(out),
+            "redone": redone}
 
 
 @contextmanager
