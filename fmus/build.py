@@ -24,6 +24,8 @@ from pathlib import Path
 
 from importlib.metadata import distribution, version
 
+from .folders import held_folder, release_folder
+
 HERE = Path(__file__).resolve().parent
 SCRIPTS = {"MasterSide": "teleop_master_side.py", "SlaveSide": "teleop_slave_side.py",
            "Channel": "teleop_channel.py"}
@@ -174,33 +176,44 @@ def build(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> bool
 def _build_into(out: Path, paths: dict[str, Path]) -> None:
     digest = source_digest()
     bundle = f"teleop_physics_{digest[:16]}"
-    with _builder_imports(bundle, digest), tempfile.TemporaryDirectory(prefix="teleop_build_") as tmp:
-        from pythonfmu import FmuBuilder
-        src = Path(tmp) / "src"
-        pkg = src / bundle
-        pkg.mkdir(parents=True)
-        for d in _physics_dirs():
-            shutil.copytree(d, pkg / d.name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
-        for name in BUNDLED:
-            shutil.copy2(HERE / name, pkg / name)
-        (pkg / "__init__.py").write_text(
-            f'"""Physics of ipc-teleop bundled into an FMU (sources {digest[:16]})."""\n'
-            "from . import channel, master_slave, parameters, pythonfmu07, support\n")
-        staged = Path(tmp) / "fmus"
-        staged.mkdir()
-        for name, script in SCRIPTS.items():
-            text = (HERE / script).read_text()
-            if text.count("\nBUNDLE = None\n") != 1:
-                raise RuntimeError(f"{script} must set BUNDLE = None exactly once")
-            staged_script = src / script_module(script, digest)
-            staged_script.write_text(text.replace("\nBUNDLE = None\n", f"\nBUNDLE = {bundle!r}\n"))
-            FmuBuilder.build_FMU(staged_script, dest=staged / f"{name}.fmu", project_files=[pkg], **OPTIONS)
-        _replace_all({path: (staged / f"{name}.fmu").read_bytes() for name, path in paths.items()})
+    # a held folder: one an interrupt leaves half removed, the next build or run removes
+    tmp, hold = held_folder("teleop_build_")
+    try:
+        with _builder_imports(bundle, digest):
+            _build_in(Path(tmp), paths, digest, bundle)
+    finally:
+        release_folder(tmp, hold)
     info = {"digest": digest, "pythonfmu": _pythonfmu_version(), "bundle": bundle,
             "fmus": {name: p.name for name, p in paths.items()},
             "sha256": {name: _file_digest(p) for name, p in paths.items()}}
     # written last: a build another process interrupts is never taken for current
     _replace_all({out / INFO: (json.dumps(info, indent=2) + "\n").encode()})
+
+
+def _build_in(tmp: Path, paths: dict[str, Path], digest: str, bundle: str) -> None:
+    """Stage the bundle and the scripts in ``tmp``, build the FMUs there, and replace those at
+    ``paths`` with them, all together."""
+    from pythonfmu import FmuBuilder
+    src = tmp / "src"
+    pkg = src / bundle
+    pkg.mkdir(parents=True)
+    for d in _physics_dirs():
+        shutil.copytree(d, pkg / d.name, ignore=shutil.ignore_patterns("__pycache__", "*.pyc"))
+    for name in BUNDLED:
+        shutil.copy2(HERE / name, pkg / name)
+    (pkg / "__init__.py").write_text(
+        f'"""Physics of ipc-teleop bundled into an FMU (sources {digest[:16]})."""\n'
+        "from . import channel, master_slave, parameters, pythonfmu07, support\n")
+    staged = tmp / "fmus"
+    staged.mkdir()
+    for name, script in SCRIPTS.items():
+        text = (HERE / script).read_text()
+        if text.count("\nBUNDLE = None\n") != 1:
+            raise RuntimeError(f"{script} must set BUNDLE = None exactly once")
+        staged_script = src / script_module(script, digest)
+        staged_script.write_text(text.replace("\nBUNDLE = None\n", f"\nBUNDLE = {bundle!r}\n"))
+        FmuBuilder.build_FMU(staged_script, dest=staged / f"{name}.fmu", project_files=[pkg], **OPTIONS)
+    _replace_all({path: (staged / f"{name}.fmu").read_bytes() for name, path in paths.items()})
 
 
 @contextmanager

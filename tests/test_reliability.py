@@ -101,6 +101,30 @@ def test_what_a_killed_run_left_in_the_temporary_folder_the_next_run_removes(tmp
     assert sorted(p.name for p in tmp.iterdir()) == ["teleop_cosim_young", "teleop_notes"]
 
 
+@pytest.mark.slow
+def test_a_build_cut_short_leaves_a_folder_the_next_build_removes(tmp_path):
+    """A build interrupted while it cleaned up its TemporaryDirectory left it half removed
+    (2–3 MB of staged physics and FMUs), and nothing removed a teleop_build_ folder, ever.
+    Killed outright in the middle of its work, a build leaves its folder unheld: a minute
+    later, the next build removes it."""
+    work, tmp = tmp_path / "work", tmp_path / "tmp"
+    work.mkdir()
+    tmp.mkdir()
+    proc = start_teleop(["build", "--out", "first"], work, tmp)
+    start = time.monotonic()
+    while not any(p.name.startswith("teleop_build_") for p in tmp.iterdir()) and time.monotonic() - start < 60:
+        time.sleep(0.01)
+    proc.kill()
+    proc.communicate(timeout=60)
+    left = [p for p in tmp.iterdir() if p.name.startswith("teleop_build_")]
+    assert len(left) == 1, list(tmp.iterdir())
+    an_hour_ago = time.time() - 3600
+    os.utime(left[0], (an_hour_ago, an_hour_ago))
+    proc = start_teleop(["build", "--out", "second"], work, tmp)
+    assert proc.wait(timeout=300) == 0, proc.stderr.read()
+    assert list(tmp.iterdir()) == [] and (work / "second" / "Channel.fmu").is_file()
+
+
 def test_a_temporary_folder_a_process_holds_is_never_taken_for_abandoned(tmp_path):
     from sysdesc.files import held_folder, release_folder, remove_abandoned
     folder, fd = held_folder("teleop_cosim_", tmp_path)

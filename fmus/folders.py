@@ -1,0 +1,80 @@
+"""Temporary folders a killed process cannot remove: each is held by a lock (flock) on the
+folder while it is in use, and the next one made beside it removes those no process holds.
+
+Here, below the FMUs' build (which makes one) and sysdesc.files (which gives them to runs,
+archives and sweeps), so that both use one rule.
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+import tempfile
+import time
+
+
+# a temporary file or folder younger than this may be one a writer has made and not yet locked
+STALE_AFTER = 60.0                      # s
+
+# the temporary folders of builds, runs, archives and sweeps
+TEMPORARY_FOLDERS = ("teleop_build_", "teleop_cosim_", "teleop_ssp_", "teleop_dask_", "teleop_run_")
+
+
+def held_folder(prefix: str, dir: str | os.PathLike | None = None) -> tuple[str, int]:
+    """A new temporary folder (``tempfile.mkdtemp``) and a descriptor that holds it until
+    :func:`release_folder`. First, the folders of :data:`TEMPORARY_FOLDERS` beside it that
+    no process holds are removed (:func:`remove_abandoned`)."""
+    if not prefix.startswith(TEMPORARY_FOLDERS):
+        raise ValueError(f"{prefix!r} is no prefix of TEMPORARY_FOLDERS")
+    folder = tempfile.mkdtemp(prefix=prefix, dir=dir)
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY)
+    except BaseException:
+        os.rmdir(folder)
+        raise
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        pass                # a file system without locks: nor can any folder there be found abandoned
+    remove_abandoned(os.path.dirname(folder))
+    return folder, fd
+
+
+def release_folder(folder: str | os.PathLike, fd: int) -> None:
+    """Remove a folder of :func:`held_folder`, then let it go."""
+    try:
+        shutil.rmtree(folder, ignore_errors=True)
+    finally:
+        os.close(fd)
+
+
+def remove_abandoned(place: str | os.PathLike) -> list[str]:
+    """Remove the folders of :data:`TEMPORARY_FOLDERS` in ``place`` that no process holds and
+    that are older than :data:`STALE_AFTER`: left by a process killed (SIGKILL, the OOM
+    killer) while it ran. A folder this user cannot open is left alone. Returns what it removed."""
+    try:
+        entries = [e.path for e in os.scandir(place) if e.name.startswith(TEMPORARY_FOLDERS)]
+    except OSError:
+        return []
+    # a younger one may be one its process has made and not yet locked
+    return [path for path in entries if remove_unheld(path, older_than=STALE_AFTER)]
+
+
+def remove_unheld(folder: str | os.PathLike, older_than: float = 0.0) -> bool:
+    """Remove ``folder`` unless a process holds a lock on it (flock) or it was changed less
+    than ``older_than`` seconds ago; whether it was removed."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:
+        if time.time() - os.fstat(fd).st_mtime < older_than:
+            return False
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)    # refused while a process holds it
+        shutil.rmtree(folder, ignore_errors=True)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
