@@ -396,3 +396,33 @@ def test_read_result_refuses_a_sidecar_of_another_row_count(tmp_path):
     side.write_text(side.read_text().replace('"rows": 51', '"rows": 101'))
     with pytest.raises(sysdesc.InputError, match="r.json says 101 rows and .* has 51: it is not this result's"):
         sysdesc.read_result(out)
+
+
+def test_a_result_with_no_sample_inside_the_references_span_is_refused_not_passed(tmp_path, capsys):
+    """The band counts the result's samples strictly inside the reference's span (fmpy's
+    rule): a result sampled only at the span's two ends had none, and x = t passed against
+    x = 1 − t, 0 % outside."""
+    res = write_csv(tmp_path / "res.csv", [(0.0, 0.0), (1.0, 1.0)])
+    ref = write_csv(tmp_path / "ref.csv", [(0.0, 1.0), (1.0, 0.0)])
+    with pytest.raises(sysdesc.CompareError, match="no time of .*res.csv lies strictly within"):
+        sysdesc.compare(res, ref)
+    code, out, err = run(["compare", res, ref], capsys)
+    assert code == 2 and out == "" and "the band has no sample to test" in one_error_line(err)
+
+
+def test_values_whose_range_overflows_a_double_still_get_a_band(tmp_path, capsys):
+    """A reference from +1e308 to −1e308: its range, 2e308, is no double, so the band's
+    height was infinite and every result passed, with overflow warnings. The height is a
+    tenth of the range, taken as a tenth of each end: the reference negated is far outside
+    it (by hand: it is inside only where cos t is near 0), and a file passes against itself."""
+    t = np.linspace(0.0, 10.0, 101)
+    ref = write_csv(tmp_path / "ref.csv", [(float(a), float(1e308 * np.cos(a))) for a in t])
+    res = write_csv(tmp_path / "res.csv", [(float(a), float(-1e308 * np.cos(a))) for a in t])
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        worse = sysdesc.compare(res, ref)
+        same = sysdesc.compare(ref, ref)
+    assert not worse.passed and worse.columns[0].outside_band > 0.5
+    assert same.passed and same.columns[0].max_error == 0.0
+    code, out, err = run(["compare", res, ref], capsys)
+    assert code == 1 and "FAIL (band)" in out and err == ""

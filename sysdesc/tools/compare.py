@@ -121,7 +121,8 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     Like fmpy's band, the comparison is over the time the two files share: the band counts
     the result's samples inside the reference's span, the error the reference's samples
     inside the result's. Files whose time ranges do not overlap (by more than an instant),
-    or a reference without a sample in the result's span, have nothing to compare, and are
+    a reference without a sample in the result's span, or a result without one strictly
+    inside the reference's (only its first and last times), have nothing to compare, and are
     refused rather than passed. A result that overlaps the reference but does not cover its
     span (to within half its sample spacing), or lacks some of its columns (unless
     ``columns`` chooses), is compared on what it has and fails.
@@ -160,6 +161,10 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     if not inside.any():
         raise CompareError(f"no time of {reference_path} lies within {result_path}'s {t[0]:g} to {t[-1]:g} s: "
                            "the largest error has nowhere to be measured")
+    if not np.any((t > t_ref[0]) & (t < t_ref[-1])):
+        # the band counts only those (as fmpy does): with none, it passed whatever the values
+        raise CompareError(f"no time of {result_path} lies strictly within {reference_path}'s {t_ref[0]:g} to "
+                           f"{t_ref[-1]:g} s: the band has no sample to test")
     rows = []
     per_column = tolerance if isinstance(tolerance, dict) else {None: tolerance}
     for key, tol in per_column.items():
@@ -220,8 +225,13 @@ def band(t_ref, y_ref) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     starts = np.searchsorted(t_all, t_band)
     piece_max, piece_min = np.maximum.reduceat(y_all, starts), np.minimum.reduceat(y_all, starts)
     low, high = y_ref.min(), y_ref.max()
-    w = (high - low) * BAND_HEIGHT if high > low else (0.5 if low == 0 else abs(low) * BAND_HEIGHT)
-    return t_band, _running(np.min, piece_min) - w, _running(np.max, piece_max) + w
+    with np.errstate(over="ignore"):
+        w = (high - low) * BAND_HEIGHT if high > low else (0.5 if low == 0 else abs(low) * BAND_HEIGHT)
+        if not np.isfinite(w):
+            # a span beyond a double made the band infinite, and everything passed inside it
+            w = high * BAND_HEIGHT - low * BAND_HEIGHT
+        # a limit past the largest double is infinite, which bounds nothing on that side
+        return t_band, _running(np.min, piece_min) - w, _running(np.max, piece_max) + w
 
 
 def _running(reduce, x):
@@ -242,7 +252,8 @@ def _compare_column(name, t, y, t_ref, y_ref, inside, tolerance) -> ColumnCompar
     # as fmpy counts them: the result's samples strictly inside the reference's span
     within = (t > t_band[0]) & (t < t_band[-1])
     outside = within & ((y < np.interp(t, t_band, y_min)) | (y > np.interp(t, t_band, y_max)))
-    err = np.abs(np.interp(t_ref[inside], t, y) - y_ref[inside]).max()
+    with np.errstate(over="ignore"):            # an error beyond a double is inf, and fails
+        err = np.abs(np.interp(t_ref[inside], t, y) - y_ref[inside]).max()
     fraction = float(np.sum(outside)) / len(outside)
     failed = [test for test, bad in (("band", fraction > 0.0),
                                      ("tolerance", tolerance is not None and not err <= tolerance)) if bad]
