@@ -426,3 +426,22 @@ def test_values_whose_range_overflows_a_double_still_get_a_band(tmp_path, capsys
     assert same.passed and same.columns[0].max_error == 0.0
     code, out, err = run(["compare", res, ref], capsys)
     assert code == 1 and "FAIL (band)" in out and err == ""
+
+
+def test_plot_refuses_a_column_beyond_an_axis_and_draws_an_overflowing_sum_quietly(tmp_path, capsys):
+    """An edited result with master.ee_x at +1e308 and −1e308 stopped in matplotlib's ticks
+    ("arange: cannot compute length", exit 1); work_op and energy_port at ±1.7e308 in one
+    row made work − port overflow, with a RuntimeWarning on stderr."""
+    r = sysdesc.run_python("obstacle", stop_time=0.05)
+    table = pd.DataFrame({name: r[name] for name in r.names})
+    edited = table.copy()
+    edited.loc[5, "master.ee_x"], edited.loc[6, "master.ee_x"] = 1e308, -1e308
+    edited.to_csv(tmp_path / "span.csv", index=False)
+    code, _, err = run(["plot", tmp_path / "span.csv"], capsys)
+    assert code == 2 and "column 'master.ee_x' spans -1e+308 to 1e+308" in one_error_line(err)
+    assert not (tmp_path / "span.png").exists()
+    edited = table.copy()
+    edited.loc[5, "master.work_op"], edited.loc[5, "master.energy_port"] = 1.7e308, -1.7e308
+    edited.to_csv(tmp_path / "sum.csv", index=False)
+    code, out, err = run(["plot", tmp_path / "sum.csv"], capsys)
+    assert code == 0 and "Warning" not in err and "overflow" not in err and (tmp_path / "sum.png").is_file()

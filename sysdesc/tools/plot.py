@@ -102,15 +102,19 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
     if missing:
         raise InputError(f"{r.path or 'the result'} is not a teleoperation result: it has no column {missing[0]!r}")
     _check(r)
+    _check_spans(r)
     task = task_of(r)
     panels = (PANELS[task] + ([_delay] if _delay_varies(r) else []) + [p for c, p in OPTIONAL if c in r]
               + [_balance, _residual])
     rows = 2
     cols = -(-len(panels) // rows)
     fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 8.5), constrained_layout=True, squeeze=False)
-    for a, panel in zip(axes.flat, panels):
-        panel(a, r)
-        a.title.set_wrap(True)          # a long title in the last column was cut at the figure's edge
+    # a line derived from values near the largest double (work − port) may overflow: its
+    # infinite points are not drawn, and no warning is printed
+    with np.errstate(over="ignore", invalid="ignore"):
+        for a, panel in zip(axes.flat, panels):
+            panel(a, r)
+            a.title.set_wrap(True)      # a long title in the last column was cut at the figure's edge
     for a in list(axes.flat)[len(panels):]:
         a.set_visible(False)
     label = r.meta.get("scenario") or r.meta.get("system") or (r.path.stem if r.path else "result")
@@ -194,6 +198,20 @@ def _check(r: Result) -> None:
                 if c not in r:
                     raise InputError(f"{r.path or 'the result'} has {side}.energy_stored but no column {c!r}, "
                                      "which the energy balance needs")
+
+
+def _check_spans(r: Result) -> None:
+    """Refuse a column whose values span more than a double: no axis can be drawn over it
+    (matplotlib stopped on its ticks, "arange: cannot compute length")."""
+    for name in r.names:
+        values = np.asarray(r[name], dtype=float)
+        values = values[np.isfinite(values)]
+        if values.size:
+            with np.errstate(over="ignore"):
+                span = values.max() - values.min()
+            if not np.isfinite(span):
+                raise InputError(f"{r.path or 'the result'}: column {name!r} spans {values.min():g} to "
+                                 f"{values.max():g}, more than an axis can be drawn over (the span overflows a double)")
 
 
 def _check_origin(r: Result, where, model, refuse) -> None:
