@@ -14,6 +14,7 @@ import dataclasses
 import decimal
 import math
 import os
+import re
 import sys
 from pathlib import Path
 
@@ -754,7 +755,9 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     results = input_file(args.results)
     if args.x == args.y:
         raise UsageError(f"--x and --y are both {args.x!r}: a heat map needs two different parameters")
-    out = _check_out(args.out, results.with_name(f"{results.stem}-{args.metric}.png"), (".png",),
+    # the metric may be any column's name, "a/b" too: the default file name keeps it to one name
+    safe = re.sub(r"[^\w.+=-]", "_", args.metric)
+    out = _check_out(args.out, results.with_name(f"{results.stem}-{safe}.png"), (".png",),
                      inputs=(("the results", results),))
     sweep_plot(results, args.x, args.y, args.metric, out)
     _report(f"wrote {out}")

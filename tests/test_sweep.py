@@ -733,3 +733,13 @@ def test_a_sweep_resumed_under_other_names_takes_them(tmp_path):
     table = pd.read_csv(out)
     assert "T" not in table and list(table["delay"]) == [0.01, 0.02]
     assert list(table["delay_used"]) == pytest.approx([0.01, 0.02])
+
+
+def test_a_metric_named_with_a_slash_gets_a_figure_of_one_file_name(tmp_path, capsys):
+    """A sweep takes the name "a/b" for a parameter; sweep-plot made its default figure's
+    name of it, 'r-a/b.png', and failed (exit 1) naming a file the user never typed."""
+    rows = [{"id": f"{T}-{b}", "T": T, "b": b, "a/b": T * b, "error": ""} for T in (0.1, 0.2) for b in (1.0, 2.0)]
+    pd.DataFrame(rows).to_csv(tmp_path / "r.csv", index=False)
+    assert main(["sweep-plot", str(tmp_path / "r.csv"), "--x", "T", "--y", "b", "--metric", "a/b"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["r-a_b.png", "r.csv"]
+    assert capsys.readouterr().out == f"wrote {tmp_path / 'r-a_b.png'}\n"
