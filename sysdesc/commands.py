@@ -570,10 +570,10 @@ def cmd_run(args: argparse.Namespace) -> int:
                 result = simulate(pkg.system, step_size=args.step or pkg.step or DEFAULT_STEP,
                                   meta={"source": str(ssp_path)}, **options)
             except errors.InputError as e:
-                # what the archive describes (its experiment's times and step too): the line
-                # names it, as its reading's errors do
+                # what the archive describes (its experiment's times and step too), or what
+                # the options asked of it: the line names the archive, and the options given
                 text = str(e)
-                raise type(e)(text if text.startswith(str(ssp_path)) else f"{ssp_path}: {text}") from None
+                raise type(e)(text if text.startswith(str(ssp_path)) else f"{_on_archive(ssp_path, args)}: {text}") from None
         label = ssp_path.name
     else:
         from . import teleop_system
@@ -584,6 +584,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         label = scenario.name
     _report(_summary(result, out, label))
     return 0
+
+
+def _on_archive(ssp_path, args) -> str:
+    """``o.ssp``, or ``o.ssp with --step 0.0015 --output-interval 0.002``: an error of a run
+    of the archive may be the options' as well as its own."""
+    given = [f"--{name.replace('_', '-')} {getattr(args, name):g}" for name in
+             ("step", "stop_time", "output_interval", "max_steps") if getattr(args, name) is not None]
+    given += [f"--set {cut(text, 40)}" for text in args.set[:3]] + (["…"] if len(args.set) > 3 else [])
+    return f"{ssp_path} with {' '.join(given)}" if given else str(ssp_path)
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:
@@ -717,7 +726,7 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(f"--workers must be at least 1, not {args.workers}")
     if not args.spec:
         raise UsageError("the specification '' names no file")
-    spec = Path(args.spec)
+    spec = input_file(args.spec)        # before the table's default name is made of it ('.')
     _check_out_text(args.out)
     out = Path(args.out) if args.out is not None else Path(f"{spec.stem}.parquet")
     if out.suffix not in (".parquet", ".csv"):

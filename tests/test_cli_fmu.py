@@ -293,3 +293,15 @@ def test_component_failing_in_a_step_says_which_and_when(tmp_path, monkeypatch, 
     assert code == 1 and err.count("\n") == 1
     assert "component 'master' failed in doStep at t = " in err and "no longer finite" in err
     assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("options, words", [
+    (["--step", "0.0015", "--output-interval", "0.002"], "with --step 0.0015 --output-interval 0.002: output interval"),
+    (["--set", "master.b=nan"], "with --set master.b=nan: master.b is a finite Real"),
+    (["--stop-time", "1", "--max-steps", "10"], "with --stop-time 1 --max-steps 10: 1e+03 steps"),
+])
+def test_an_error_of_the_options_on_an_archive_names_them_with_it(obstacle_ssp, capsys, options, words):
+    """On an archive every error read "o.ssp: …", also one of --output-interval, --set or
+    --max-steps, which on a scenario give the same words with no file named."""
+    code, out, err = run(["run", str(obstacle_ssp), *options, "--out", "x.csv"], capsys)
+    assert code == 2 and out == "" and err.startswith(f"teleop: error: {obstacle_ssp} {words}") and err.count("\n") == 1, err

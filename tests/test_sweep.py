@@ -743,3 +743,12 @@ def test_a_metric_named_with_a_slash_gets_a_figure_of_one_file_name(tmp_path, ca
     assert main(["sweep-plot", str(tmp_path / "r.csv"), "--x", "T", "--y", "b", "--metric", "a/b"]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r-a_b.png", "r.csv"]
     assert capsys.readouterr().out == f"wrote {tmp_path / 'r-a_b.png'}\n"
+
+
+def test_a_specification_that_is_a_folder_is_named_before_the_tables_default(tmp_path, monkeypatch, capsys):
+    """`teleop sweep .` said "--out: '.parquet' must end in .parquet or .csv": the default
+    table's name was made of the folder's, and --out, which was not given, took the blame."""
+    monkeypatch.chdir(tmp_path)
+    assert main(["sweep", "."]) == 2
+    assert capsys.readouterr().err == "teleop: error: '.' is a folder, not a file\n"
+    assert list(tmp_path.iterdir()) == []
