@@ -19,6 +19,8 @@ DEFAULT_DELAY = 0.2   # one-way delay of the paper's experiments [s] (docs/model
 # a larger table would take minutes to check and copy into every result's metadata
 MAX_TABLE_ROWS = 200_000
 MAX_LINE = 4096        # characters of a line of a delay table: a row is two numbers, a comment
+# lines of a delay table, blank and comment lines too: 20 million newlines took a minute to skip
+MAX_TABLE_LINES = 4 * MAX_TABLE_ROWS
 
 
 def check_table_rows(n: int, what: str) -> None:
@@ -29,11 +31,15 @@ def check_table_rows(n: int, what: str) -> None:
 
 def bounded_lines(f, most: int = MAX_LINE):
     """The lines of text file ``f``, each read at most ``most`` characters at a time:
-    csv.Error for a longer one (a line of 10⁸ commas took 9 times its size as cells)."""
+    csv.Error for a longer one (a line of 10⁸ commas took 9 times its size as cells), and
+    past MAX_TABLE_LINES lines."""
     for n in itertools.count(1):
         line = f.readline(most + 1)
         if not line:
             return
+        if n > MAX_TABLE_LINES:
+            raise csv.Error(f"more than {MAX_TABLE_LINES} lines, blank and comment lines included; a table "
+                            f"holds at most {MAX_TABLE_ROWS} rows")
         if len(line) > most:
             raise csv.Error(f"line {n} has more than {most} characters; a row is two numbers")
         yield line

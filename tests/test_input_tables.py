@@ -46,6 +46,20 @@ def test_a_table_longer_than_the_limit_is_refused(tmp_path, monkeypatch):
         channel.delay.ProfileDelay(range(4), [0.1] * 4)
 
 
+def test_a_table_of_more_lines_than_the_limit_is_refused_blank_lines_too(tmp_path, monkeypatch):
+    """Blank lines counted toward no limit: a trace of 20 million newlines and one row took
+    65 s to read, a profile of 100 million 63 s. Every line counts now, up to MAX_TABLE_LINES."""
+    monkeypatch.setattr(channel.delay, "MAX_TABLE_LINES", 10)
+    path = tmp_path / "p.csv"
+    path.write_text("\n" * 8 + "0,0.1\n1,0.1\n")            # 10 lines: read
+    assert len(read_delay_profile(path)) == 2 and len(read_delay_trace(path).times) == 2
+    path.write_text("\n" * 9 + "0,0.1\n1,0.1\n")            # 11
+    with pytest.raises(InputError, match="more than 10 lines, blank and comment lines included"):
+        read_delay_profile(path)
+    with pytest.raises(ValueError, match="more than 10 lines, blank and comment lines included"):
+        read_delay_trace(path)
+
+
 @pytest.mark.parametrize("argv", [["run", "free_space", "--engine", "python", "--delay-profile", "{p}"],
                                   ["run", "free_space", "--engine", "python", "--trace", "{p}"],
                                   ["compare", "{p}", "{p}"], ["plot", "{p}"],
