@@ -61,6 +61,9 @@ def check_output_name(path, what: str = "") -> None:
         raise InputError(f"{prefix}'' names no file")
     if isinstance(path, str) and path.endswith(("/", os.sep)):
         raise InputError(f"{prefix}{cut(repr(path))} ends in '/', as a folder does: it names no file")
+    if isinstance(path, (str, os.PathLike)) and os.path.basename(os.fspath(path)) in ("", ".", ".."):
+        # a Path of '.' has no name: the sidecar's name made of it raised a bare ValueError
+        raise InputError(f"{prefix}{cut(repr(os.fspath(path)))} names a folder, not a file")
 
 
 def output_path(path, what: str) -> Path:

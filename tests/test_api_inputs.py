@@ -72,6 +72,11 @@ CALLS = {
     "out of ''": (lambda: sysdesc.run_python("bolt", stop_time=0.01, out=""), sysdesc.InputError, "out '' names no file"),
     "out ending in /": (lambda: sysdesc.run_python("bolt", stop_time=0.01, out="x.csv/"), sysdesc.InputError,
                         "out 'x.csv/' ends in '/'"),
+    # '.' as a Path has no name: making its sidecar's raised a bare ValueError
+    "out of '.'": (lambda: sysdesc.run_python("bolt", stop_time=0.01, out="."), sysdesc.InputError,
+                   "out '.' names a folder, not a file"),
+    "a result to '.'": (lambda: sysdesc.write_result(".", sysdesc.Result(("time", "x"), [[0.0, 1.0]])),
+                        sysdesc.InputError, "path '.' names a folder, not a file"),
     "out with a NUL": (lambda: sysdesc.run_python("bolt", stop_time=0.01, out="a\0.csv"), sysdesc.InputError,
                        "holds a NUL character"),
     "an archive of ''": (lambda: sysdesc.write_ssp(sysdesc.teleop_system("bolt"), ""), sysdesc.SSPError,
