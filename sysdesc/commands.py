@@ -726,8 +726,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         raise UsageError(f"--workers must be at least 1, not {args.workers}")
     if not args.spec:
         raise UsageError("the specification '' names no file")
-    spec = input_file(args.spec)        # before the table's default name is made of it ('.')
     _check_out_text(args.out)
+    spec = input_file(args.spec)        # before the table's default name is made of it ('.')
     out = Path(args.out) if args.out is not None else Path(f"{spec.stem}.parquet")
     if out.suffix not in (".parquet", ".csv"):
         raise UsageError(f"--out: {str(out)!r} must end in .parquet or .csv")
