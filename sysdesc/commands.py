@@ -12,6 +12,7 @@ import argparse
 import contextlib
 import dataclasses
 import decimal
+import errno
 import math
 import os
 import re
@@ -671,7 +672,10 @@ def cmd_build(args: argparse.Namespace) -> int:
             with contextlib.suppress(OSError):
                 out.rmdir()         # the folder it made, empty: a full disk left it behind
         where = e.filename if isinstance(e, IsADirectoryError) and e.filename else str(out)
-        raise UsageError(f"--out: {cut(where, 240)!r} cannot be written ({e.strerror or e})") from None
+        line = f"--out: {cut(where, 240)!r} cannot be written ({e.strerror or e})"
+        if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+            raise RuntimeError(line) from None      # a full disk fails the work (exit 1), as a run's write does
+        raise UsageError(line) from None
     _report(("built: " if built else "up to date: ") + ", ".join(str(p) for p in fmu_paths(out).values()))
     return 0
 

@@ -2,6 +2,7 @@
 are not plain files, options that demand unbounded resources."""
 
 import json
+import errno
 import os
 import signal
 import stat
@@ -921,3 +922,18 @@ def test_a_run_whose_csv_could_not_fit_on_its_disk_is_refused_before_it_starts(t
     monkeypatch.setattr(shutil, "disk_usage", lambda p: usage(10**12, 0, rows * columns * 10))
     sysdesc.run_python("free_space", out=tmp_path / "r.csv")                      # room: it runs
     assert (tmp_path / "r.csv").stat().st_size >= rows * columns * 10          # 10 bytes a value: a lower bound
+
+
+@pytest.mark.parametrize("code, status", [(errno.ENOSPC, 1), (errno.EDQUOT, 1), (errno.EROFS, 2)])
+def test_a_build_on_a_full_disk_fails_as_a_runs_write_does(tmp_path, monkeypatch, capsys, code, status):
+    """The README puts a full disk under exit 1 (the work failed), a folder that cannot be
+    written under exit 2 (bad input): `teleop build` gave 2 for both."""
+    import fmus.build
+
+    def full(out, force=False):
+        raise OSError(code, os.strerror(code))
+    monkeypatch.setattr(fmus.build, "build", full)
+    assert main(["build", "--out", str(tmp_path / "b")]) == status
+    err = capsys.readouterr().err
+    assert err == f"teleop: error: --out: {str(tmp_path / 'b')!r} cannot be written ({os.strerror(code)})\n", err
+    assert not (tmp_path / "b").exists()
