@@ -134,7 +134,8 @@ def test_the_limit_on_steps_bounds_the_substeps_too(fmus):
         with pytest.raises(sysdesc.InputError) as e:
             run(999)
         assert str(e.value) == ("master: 10 steps of 100 RK4 substeps each: 1e+03 substeps, more than the limit of 999 "
-                                "(raise it with max_steps, or --max-steps; or raise max_internal_step)"), name
+                                "(raise max_internal_step; or the limit: max_steps in the API, --max-steps of "
+                                "`teleop run`)"), name
         assert run(1000).meta["steps"] == 10, name
 
 

@@ -95,9 +95,10 @@ def check_substeps(side: str, steps: int, substeps: int, max_steps: int) -> None
         Naming the side (``side``, its component's name), the count and the limit.
     """
     if steps * substeps > max_steps:
+        # a sweep's row says it too, and a sweep has no option of the limit: say where it is one
         raise InputError(f"{side}: {steps} steps of {substeps} RK4 substeps each: {steps * substeps:.3g} substeps, more "
-                         f"than the limit of {max_steps:.3g} (raise it with max_steps, or --max-steps; or raise "
-                         "max_internal_step)")
+                         f"than the limit of {max_steps:.3g} (raise max_internal_step; or the limit: max_steps in the "
+                         "API, --max-steps of `teleop run`)")
 
 
 def check_work(system: System, h: float, steps: int, max_steps: int) -> None:
