@@ -15,7 +15,7 @@ def main(argv: list[str] | None = None) -> int:
     import is done), 1 when the library cannot be imported."""
     import signal
 
-    from .errors import Interrupted, first_line, restore_signals, say, take_signals
+    from .errors import Interrupted, first_line, interruption, restore_signals, say, take_signals
     came = []
 
     # noted while the library is imported, and raised once it is: raised inside an
@@ -32,9 +32,9 @@ def main(argv: list[str] | None = None) -> int:
         if came:
             raise KeyboardInterrupt if came[0] == signal.SIGINT else Interrupted(came[0])
     except KeyboardInterrupt as e:
-        interrupted = isinstance(e, Interrupted)
-        say("teleop: interrupted" + (f" ({e})" if interrupted else ""))
-        return 128 + (e.signum if interrupted else signal.SIGINT)
+        line, status = interruption(e)
+        say(line)
+        return status
     except Exception as e:
         # an install that cannot load (a missing extension, no memory left to map one)
         say(f"teleop: error: the library could not be loaded: {type(e).__name__}: {first_line(e)}")

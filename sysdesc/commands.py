@@ -821,8 +821,9 @@ def main(argv: list[str] | None = None) -> int:
             return EXIT_USAGE
         return COMMANDS[args.command](args)
     except KeyboardInterrupt as e:
-        say("teleop: interrupted" + (f" ({e})" if isinstance(e, errors.Interrupted) else ""))
-        return 128 + (e.signum if isinstance(e, errors.Interrupted) else signal.SIGINT)
+        line, status = errors.interruption(e)
+        say(line)
+        return status
     except errors.InputError as e:
         say(f"teleop: error: {first_line(e)}")
         return EXIT_USAGE

@@ -81,6 +81,14 @@ class Interrupted(KeyboardInterrupt):
         super().__init__(f"interrupted by {signal.Signals(self.signum).name}")
 
 
+def interruption(e: KeyboardInterrupt) -> tuple[str, int]:
+    """The command line's line and exit status for an interrupt: "teleop: interrupted by
+    SIGTERM" and 128 + its number; a plain KeyboardInterrupt is Python's SIGINT."""
+    import signal
+    signum = e.signum if isinstance(e, Interrupted) else signal.SIGINT
+    return f"teleop: interrupted by {signal.Signals(signum).name}", 128 + signum
+
+
 def take_signals(signals, handler) -> dict:
     """Install ``handler`` for each of ``signals`` that the process does not ignore, in the
     main thread only (elsewhere Python cannot); return the handlers it replaced, for

@@ -68,7 +68,7 @@ def test_a_signal_stops_the_fmu_engine_cleanly(tmp_path, sig, target, fmus):
     proc.send_signal(sig)
     out, err = proc.communicate(timeout=60)
     assert proc.returncode == 128 + sig, err
-    assert err.startswith("teleop: interrupted") and err.count("\n") == 1 and "failed" not in err, err
+    assert err == f"teleop: interrupted by {signal.Signals(sig).name}\n", err   # one shape, whichever signal
     assert list(work.iterdir()) == []               # neither the result nor a temporary file
     assert list(tmp.iterdir()) == []                # no extracted archive, no co-simulation folder
 
@@ -165,7 +165,7 @@ def test_ctrl_c_on_a_sweep_is_one_line_and_it_resumes(tmp_path):
     kept = len(list((tmp_path / "r.parquet.parts").glob("*.json")))
     assert 0 < kept < 40
     assert proc.returncode == 130 and err == (f"teleop: {kept} finished runs kept in r.parquet.parts; the same "
-                                              "command resumes\nteleop: interrupted\n"), err
+                                              "command resumes\nteleop: interrupted by SIGINT\n"), err
     done = subprocess.run([sys.executable, "-m", "sysdesc.cli", "sweep", "s.toml", "--workers", "2", "--out",
                            "r.parquet"], cwd=tmp_path, capture_output=True, text=True)
     assert done.returncode == 0 and f"{40 - kept} ran" in done.stdout, done.stderr
@@ -204,7 +204,7 @@ sys.exit(main(["run", "free_space", "--out", "r.csv"]))
 def test_ctrl_c_while_the_library_is_imported_is_one_line(tmp_path):
     proc = subprocess.run([sys.executable, "-c", INTERRUPTED_IMPORT], cwd=tmp_path, capture_output=True,
                           text=True, timeout=120)
-    assert (proc.returncode, proc.stderr, proc.stdout) == (130, "teleop: interrupted\n", "")
+    assert (proc.returncode, proc.stderr, proc.stdout) == (130, "teleop: interrupted by SIGINT\n", "")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -236,7 +236,7 @@ def test_ctrl_c_inside_an_extensions_import_is_not_lost(tmp_path, turned):
     initialisation, which dropped its KeyboardInterrupt: the run went on and exited 0."""
     proc = subprocess.run([sys.executable, "-c", SIGNAL_IN_AN_IMPORT.format(turned=turned)], cwd=tmp_path,
                           capture_output=True, text=True, timeout=120)
-    assert (proc.returncode, proc.stderr, proc.stdout) == (130, "teleop: interrupted\n", "")
+    assert (proc.returncode, proc.stderr, proc.stdout) == (130, "teleop: interrupted by SIGINT\n", "")
     assert list(tmp_path.iterdir()) == []
 
 
@@ -263,7 +263,7 @@ def test_a_terminating_signal_during_the_import_is_reported(tmp_path, sig):
     script = WHILE_IMPORTING.format(happens=f"signal.raise_signal({int(sig)})")
     proc = subprocess.run([sys.executable, "-c", script], cwd=tmp_path, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 128 + sig and proc.stdout == "", proc.stderr
-    assert proc.stderr == f"teleop: interrupted (interrupted by {sig.name})\n"
+    assert proc.stderr == f"teleop: interrupted by {sig.name}\n"
     assert list(tmp_path.iterdir()) == []
 
 
@@ -348,7 +348,7 @@ def test_ctrl_c_in_the_first_half_second_prints_no_traceback(tmp_path, tmp_path_
     out, err = proc.communicate(timeout=120)
     assert "Traceback" not in err
     assert proc.returncode in (130, -signal.SIGINT), err       # killed before Python's handler is up
-    assert err in ("", "teleop: interrupted\n")
+    assert err in ("", "teleop: interrupted by SIGINT\n")
     assert list(tmp_path.iterdir()) == []
 
 
