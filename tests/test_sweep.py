@@ -752,3 +752,21 @@ def test_a_specification_that_is_a_folder_is_named_before_the_tables_default(tmp
     assert main(["sweep", "."]) == 2
     assert capsys.readouterr().err == "teleop: error: '.' is a folder, not a file\n"
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_range_whose_span_is_beyond_a_double_has_its_values(tmp_path):
+    """{start = -1e308, stop = 1e308, num = 3} was refused as "nan is not a finite number",
+    a value nobody wrote: the span, 2e308, overflowed in numpy's linspace. By hand its values
+    are -1e308, 0 and 1e308; a range within a double keeps numpy's values, bit for bit (the
+    runs' ids are made of them)."""
+    wide = load_spec(spec(tmp_path, 'scenario = "free_space"\n[grid]\ndelay_back = {start = -1e308, stop = 1e308, num = 3}\n'))
+    assert [r["values"]["delay_back"] for r in wide["runs"]] == [-1e308, 0.0, 1e308]
+    plain = load_spec(spec(tmp_path, 'scenario = "free_space"\n[grid]\ndelay = {start = 0.1, stop = 0.7, num = 7}\n', "p.toml"))
+    assert [r["values"]["delay"] for r in plain["runs"]] == list(np.linspace(0.1, 0.7, 7))
+
+
+def test_one_case_too_big_for_memory_is_one_case():
+    import sysdesc
+    from sysdesc.run.batch import _check_memory
+    with pytest.raises(sysdesc.InputError, match="^1 case of 50000001 rows would not fit in memory"):
+        _check_memory(1, 50_000_001, 40)

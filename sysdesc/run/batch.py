@@ -971,7 +971,7 @@ def _check_memory(cases: int, rows: int, columns: int) -> None:
     """Refuse results of ``columns`` columns over all cases, ``rows`` rows each, that would
     not fit in memory."""
     if rows * columns * 8 > MAX_MEMORY_BYTES:
-        raise InputError(f"{cases} cases of {rows} rows would not fit in memory: run fewer at once "
+        raise InputError(f"{cases} case{'s' if cases != 1 else ''} of {rows} rows would not fit in memory: run fewer at once "
                          "or record less often (output_interval=)")
 
 

@@ -128,8 +128,10 @@ def _values(name, v, where):
                 raise SpecError(f"{where}: grid {name!r}: a log range needs positive ends")
             vals = list(np.geomspace(start, stop, num))
         else:
-            with np.errstate(over="ignore", invalid="ignore"):   # a span beyond a float: found below
-                vals = list(np.linspace(start, stop, num))
+            # a span beyond a double (-1e308 to 1e308) made nan of every inner value: over the
+            # halves instead, doubled back exactly (each other range as numpy has it: run ids)
+            halves = not math.isfinite(stop - start)
+            vals = list(np.linspace(start / 2, stop / 2, num) * 2 if halves else np.linspace(start, stop, num))
     else:
         raise SpecError(f"{where}: grid {name!r}: give a list or a {{start, stop, num}} range")
     if not vals:
