@@ -494,9 +494,13 @@ def _fmus(args) -> tuple[dict, Path]:
                 reason = f"{reason}: {Path(e.filename).name}"
             raise UsageError(f"cannot build the FMUs into {fmu_dir()} ({reason}); set TELEOP_FMU_CACHE "
                              "to a folder that can be written, or give --fmu-dir") from None
+    if args.fmu_dir == "":
+        raise UsageError("--fmu-dir '' names no folder")        # as a Path, '.': as --out '' is refused
     folder = Path(args.fmu_dir)
     paths = fmu_paths(folder)
     try:
+        if folder.is_file():
+            raise UsageError(f"--fmu-dir: {cut(str(folder))!r} is a file, not the folder `teleop build --out` writes")
         missing = [str(p) for p in paths.values() if not p.is_file()]
     except OSError as e:            # a folder on the way that cannot be entered, a name too long
         raise UsageError(f"--fmu-dir: {cut(str(folder))!r} cannot be read ({e.strerror})") from None

@@ -115,3 +115,16 @@ def test_streamed_rows_equal_the_rows_in_memory(tmp_path):
     assert rec.finish() is None
     sink.commit({})
     assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "s.csv").read_bytes()
+
+
+@pytest.mark.parametrize("value, words", [("", "--fmu-dir '' names no folder"),
+                                          ("f.csv", "--fmu-dir: 'f.csv' is a file, not the folder")])
+def test_an_fmu_dir_that_names_no_folder_says_so(tmp_path, monkeypatch, capsys, value, words):
+    """--fmu-dir '' meant the current folder (--out '' is refused), and a file advised
+    `teleop build --out f.csv`, which cannot write a folder there."""
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "f.csv").write_text("time\n")
+    for argv in (["run", "free_space", "--fmu-dir", value], ["params", "--fmu-dir", value]):
+        assert main(argv) == 2
+        err = capsys.readouterr().err
+        assert err.startswith(f"teleop: error: {words}") and err.count("\n") == 1, err
