@@ -571,14 +571,15 @@ def cmd_run(args: argparse.Namespace) -> int:
         from . import Package
         with Package(ssp_path) as pkg:
             options["start_values"] = {**_replaced_on_archive(pkg.system, args), **start_values}
+            step = args.step or pkg.step or DEFAULT_STEP
+            _check_options_on_archive(pkg.system, args, step, options, start_values)
             try:
-                result = simulate(pkg.system, step_size=args.step or pkg.step or DEFAULT_STEP,
-                                  meta={"source": str(ssp_path)}, **options)
+                result = simulate(pkg.system, step_size=step, meta={"source": str(ssp_path)}, **options)
             except errors.InputError as e:
-                # what the archive describes (its experiment's times and step too), or what
-                # the options asked of it: the line names the archive, and the options given
+                # what the archive describes (its experiment's times and step too): the line
+                # names it, as its reading's errors do
                 text = str(e)
-                raise type(e)(text if text.startswith(str(ssp_path)) else f"{_on_archive(ssp_path, args)}: {text}") from None
+                raise type(e)(text if text.startswith(str(ssp_path)) else f"{ssp_path}: {text}") from None
         label = ssp_path.name
     else:
         from . import teleop_system
@@ -591,13 +592,17 @@ def cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _on_archive(ssp_path, args) -> str:
-    """``o.ssp``, or ``o.ssp with --step 0.0015 --output-interval 0.002``: an error of a run
-    of the archive may be the options' as well as its own."""
-    given = [f"--{name.replace('_', '-')} {getattr(args, name):g}" for name in
-             ("step", "stop_time", "output_interval", "max_steps") if getattr(args, name) is not None]
-    given += [f"--set {cut(text, 40)}" for text in args.set[:3]] + (["…"] if len(args.set) > 3 else [])
-    return f"{ssp_path} with {' '.join(given)}" if given else str(ssp_path)
+def _check_options_on_archive(system, args, step: float, options: dict, start_values: dict) -> None:
+    """What the options given ask of an archive, checked before its run in the words they
+    have on a scenario (a run's errors are the archive's, and name it): each value of --set
+    alone, --output-interval in whole steps, and with --step, --stop-time or --max-steps the
+    steps against the limit."""
+    from .run.scaffold import recording_stride, steps_within
+    system.with_start_values(start_values)
+    recording_stride(options["output_interval"], step)
+    stop = system.stop_time if options["stop_time"] is None else options["stop_time"]
+    if stop is not None and (args.step, args.stop_time, args.max_steps) != (None, None, None):
+        steps_within(system.start_time, stop, step, options["max_steps"])
 
 
 def cmd_scenarios(args: argparse.Namespace) -> int:

@@ -295,13 +295,13 @@ def test_component_failing_in_a_step_says_which_and_when(tmp_path, monkeypatch, 
     assert list(tmp_path.iterdir()) == []
 
 
-@pytest.mark.parametrize("options, words", [
-    (["--step", "0.0015", "--output-interval", "0.002"], "with --step 0.0015 --output-interval 0.002: output interval"),
-    (["--set", "master.b=nan"], "with --set master.b=nan: master.b is a finite Real"),
-    (["--stop-time", "1", "--max-steps", "10"], "with --stop-time 1 --max-steps 10: 1e+03 steps"),
-])
-def test_an_error_of_the_options_on_an_archive_names_them_with_it(obstacle_ssp, capsys, options, words):
+@pytest.mark.parametrize("options", [["--step", "0.0015", "--output-interval", "0.002"], ["--set", "master.b=nan"],
+                                     ["--stop-time", "1", "--max-steps", "10"]])
+def test_an_error_of_the_options_on_an_archive_reads_as_on_a_scenario(obstacle_ssp, capsys, options):
     """On an archive every error read "o.ssp: …", also one of --output-interval, --set or
-    --max-steps, which on a scenario give the same words with no file named."""
+    --max-steps, which on a scenario give the same words with no file named: the archive
+    took the blame for the options. They are checked before its run now, as on a scenario."""
     code, out, err = run(["run", str(obstacle_ssp), *options, "--out", "x.csv"], capsys)
-    assert code == 2 and out == "" and err.startswith(f"teleop: error: {obstacle_ssp} {words}") and err.count("\n") == 1, err
+    assert code == 2 and out == ""
+    assert run(["run", "obstacle", *options, "--engine", "python", "--out", "x.csv"], capsys) == (2, "", err), err
+    assert err.count("\n") == 1 and str(obstacle_ssp) not in err

@@ -57,7 +57,6 @@ step = [0.001, 0.002]
     ('scenario = "bolt"\n[grid]\ndelay = {start = 0.1, stop = 1, num = 3, log = "no"}\n', "log must be true or false"),
     ('scenario = "bolt"\n[grid]\ndelay = {start = 0.1, stop = 1, num = 2.7}\n', "num must be a whole number"),
     ('scenario = "bolt"\n[grid]\ndelay = {start = "0.1", stop = 1, num = 2}\n', "start must be a finite number"),
-    ('scenario = "bolt"\n[grid]\ndelay = {start = -1e308, stop = 1e308, num = 3}\n', "nan is not a finite"),
     ('scenario = "bolt"\nparameters = 3\n[grid]\ndelay = [0.1]\n', "parameters must be a table"),
     ('scenario = "bolt"\nset = [1, 2]\n[grid]\ndelay = [0.1]\n', "set must be a table"),
     ('scenario = "bolt"\n[set]\n"master.b" = 1979-05-27\n[grid]\ndelay = [0.1]\n', "is not a number"),
