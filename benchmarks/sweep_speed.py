@@ -149,6 +149,17 @@ def feature_rates(stop, n, runs, extra):
     return scalar, n * round(stop / H) / (time.perf_counter() - start)
 
 
+SMALL_BATCHES = (8, 16, 32)
+
+
+def small_batches(stop, runs):
+    """{(label, n): batch × scalar} for batches of SMALL_BATCHES cases, plain and over the
+    packet network: where a batch starts to pay, which the sweep's min_batch_size rests on."""
+    return {(label, n): (lambda scalar, batch: batch / scalar)(*feature_rates(stop, n, runs, extra))
+            for label, extra in (("plain", {}), ("network", FEATURES["network, AR(1) jitter, playout"]))
+            for n in SMALL_BATCHES}
+
+
 def numpy_floor(n, repeat=2000):
     """A lower bound on the batch's time per run-step [µs] at n cases: only the sin and cos
     calls and the arithmetic operations of the generated step (one substep, as free_space
@@ -238,6 +249,12 @@ def main():
     for name, extra in FEATURES.items():
         scalar, steps = feature_rates(0.5, 1000, args.runs, extra)
         print(f"    {name:36s} {1e6 / scalar:12.1f}   {1e6 / steps:19.2f}   {steps / scalar:8.1f}")
+    from sysdesc.tools.sweep import DEFAULT_MIN_BATCH_SIZE
+    small = small_batches(0.5, args.runs)
+    print(f"  small batches, × scalar (0.5 s runs; a sweep runs a batch under min_batch_size = "
+          f"{DEFAULT_MIN_BATCH_SIZE} one by one in process):")
+    for label in ("plain", "network"):
+        print(f"    {label:8s}" + "".join(f"   N = {n}: {small[label, n]:4.2f}" for n in SMALL_BATCHES))
     print("  memory per case with the network:",
           ", ".join(f"N = {n}: {memory_per_case(0.5, n, FEATURES['network, 10 % loss, compensation']) / 1024:.0f} KiB"
                     for n in (10, 100, 1000)))

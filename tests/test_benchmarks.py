@@ -52,6 +52,9 @@ def test_the_sweep_benchmark_runs_its_engines():
         scalar, batch = sweep.feature_rates(0.01, 2, 1, extra)
         assert scalar > 0 and batch > 0
     assert sweep.memory_per_case(0.01, 2, sweep.FEATURES["network, 10 % loss, compensation"]) > 0
+    small = sweep.small_batches(0.005, 1)
+    assert set(small) == {(label, n) for label in ("plain", "network") for n in sweep.SMALL_BATCHES}
+    assert all(ratio > 0 for ratio in small.values())
 
 
 def test_the_engine_benchmark_times_both_sides_and_the_channel():
