@@ -64,8 +64,8 @@ from ..files import (atomic_files, ensure_open_files, held_folder, input_file, r
 ENGINES = ("fmu", "python", "batch")
 DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one Dask task)
 # fewer runs than this go one by one to the in-process engine, which is faster for them:
-# measured, a batch of 8 took twice the in-process engine's time, one of 16 0.9 times
-# (free_space, with and without the packet network)
+# benchmarks/sweep_speed.py's small batches ran at 0.44–0.55 times its throughput at N = 8,
+# 0.93–1.26 at 16 (free_space, with and without the packet network)
 DEFAULT_MIN_BATCH_SIZE = 16
 SCHEDULER_TIMEOUT = 5.0             # to reach a --scheduler before giving up [s]
 IN_FLIGHT_PER_THREAD = 16           # tasks submitted ahead of the results, per worker thread
@@ -421,9 +421,10 @@ def _check_steps(spec: dict) -> None:
 def metrics(r) -> dict:
     """The metrics teleoperation papers report, from a result with the columns of docs/model.md §11.
 
-    With T the end-to-end delay the run had to the slave (T₁, the median of channel.delay_to_slave past its first zeros,
-    plus what the connections add: an archive's transport delays, and under Gauss–Seidel a step
-    less on each connection run after its source):
+    With T the end-to-end delay the run had to the slave (T₁, the median of
+    channel.delay_to_slave past its first zeros, plus what the connections add: an archive's
+    transport delays, and under Gauss–Seidel a step less on each connection run after its
+    source):
     pos_rmse / pos_max: |p_slave(t) − p_master(t − T)| in the plane [m], RMS and maximum over
     t ≥ T; theta_rmse: the same for the orientation [rad]; force_rmse: RMS of
     |F_env(t) + F_op(t − T)| [N], the environment's force against the operator's, delayed;
@@ -802,8 +803,8 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     dict
         ``runs``, ``ran``, ``skipped``, ``failed`` (how many rows of the table hold an
         error), ``failures`` (the swept values of each), ``handed_over`` (how many
-        batch-engine runs each other engine ran instead, ``{"fmu": 1, "python": 12}``) and the ``table`` written, its rows in the order
-        of the grid.
+        batch-engine runs each other engine ran instead, ``{"fmu": 1, "python": 12}``) and
+        the ``table`` written, its rows in the order of the grid.
 
     Raises
     ------
@@ -1259,8 +1260,9 @@ def heat_map(results, x, y, metric):
     The title is the scenario and the metric's description; a true/false metric is drawn in
     three colours with a legend: true where every run of the cell holds it, false where none
     does, and "k of n" between; a cell with failed runs says how many (a failed run does not
-    hold a true/false metric, and a mean is over the others); each cell is annotated in black or white, whichever reads on
-    its colour (by its luminance); a delay of 0 is labelled with the delay the runs really had.
+    hold a true/false metric, and a mean is over the others); each cell is annotated in black
+    or white, whichever reads on its colour (by its luminance); a delay of 0 is labelled with
+    the delay the runs really had.
     """
     import matplotlib
     matplotlib.use("Agg")
