@@ -345,3 +345,13 @@ def test_a_force_component_keeps_its_sides_hue(runs):
         for label, line in lines.items():
             assert hue(line.get_color()) == pytest.approx(side_hue[label.split()[0]], abs=1e-9), label
         assert len({(to_rgb(line.get_color()), line.get_linestyle()) for line in lines.values()}) == len(lines)
+
+
+def test_a_sidecars_unknown_task_is_drawn_as_free_space_and_the_title_says_so(runs):
+    """A sidecar naming a task that is none of the four was drawn as free_space in silence,
+    unlike a CSV without one."""
+    r = runs["free_space"]
+    moon = sysdesc.Result(r.names, np.column_stack([r[n] for n in r.names]), meta={"scenario": "moon"})
+    fig = sysdesc.plot_result(moon)
+    assert fig._suptitle.get_text().startswith("moon (no such task: drawn as free_space)")
+    assert titles(fig)[:3] == titles(sysdesc.plot_result(r))[:3]

@@ -122,6 +122,9 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
         label += f" (no {sidecar_path(r.path).name if r.path else 'metadata'}: drawn as {task})"
     elif r.meta.get("scenario") in PANELS and r.meta["scenario"] != task:
         label += f" with the slave's environment_model {r.meta['parameters']['slave']['environment_model']} ({task})"
+    elif r.meta.get("scenario") not in (None, *PANELS) and task == "free_space" and not _slave_parameter(
+            r, "environment_model", None):
+        label += f" (no such task: drawn as {task})"      # a sidecar written by hand, say
     step = r.meta.get("step")
     h = f", h = {step:g} s" if isinstance(step, numbers.Real) and not isinstance(step, bool) else ""
     title = (f"{label}{_delay_label(r.meta)}{_remedies_label(r.meta)} (engine {r.meta.get('engine', '?')}{h}): "
