@@ -155,9 +155,12 @@ SMALL_BATCHES = (8, 16, 32)
 def small_batches(stop, runs):
     """{(label, n): batch × scalar} for batches of SMALL_BATCHES cases, plain and over the
     packet network: where a batch starts to pay, which the sweep's min_batch_size rests on."""
-    return {(label, n): (lambda scalar, batch: batch / scalar)(*feature_rates(stop, n, runs, extra))
-            for label, extra in (("plain", {}), ("network", FEATURES["network, AR(1) jitter, playout"]))
-            for n in SMALL_BATCHES}
+    out = {}
+    for label, extra in (("plain", {}), ("network", FEATURES["network, AR(1) jitter, playout"])):
+        for n in SMALL_BATCHES:
+            scalar, batch = feature_rates(stop, n, runs, extra)
+            out[label, n] = batch / scalar
+    return out
 
 
 def numpy_floor(n, repeat=2000):

@@ -19,7 +19,6 @@ import fcntl
 import math
 import os
 import re
-import shutil
 import stat
 import time
 import tempfile

@@ -16,6 +16,7 @@ from typing import TYPE_CHECKING
 
 from channel import STEP_TOLERANCE, delay_steps, whole_steps
 from channel.delay import shown
+from fmus.parameters import CHANNEL_COUNTS
 
 from ..description.system import check_sides, check_step
 from ..errors import InputError, Interrupted, TeleopError, restore_signals, take_signals
@@ -220,20 +221,19 @@ def exchange_seconds(meta: dict) -> dict:
 def summary_of(names, data) -> dict:
     """min, mean and max [s] of the delay columns of rows ``data`` after the first, as
     :meth:`Recorder.summary` keeps them for a run recorded in memory."""
-    out = {}
+    out, names = {}, list(names)
     if len(data) > 1:
-        for name in DELAY_COLUMNS:
+        for name in (n for n in DELAY_COLUMNS if n in names):
             gate = zeroed_column(name)
-            zeroed = data[1:, list(names).index(gate)] if gate in names else None
-            before = data[0, list(names).index(gate)] if gate in names else 0.0
-            values = delivered(data[1:, list(names).index(name)], zeroed, before) if name in names else ()
+            zeroed, before = (data[1:, names.index(gate)], data[0, names.index(gate)]) if gate in names else (None, 0.0)
+            values = delivered(data[1:, names.index(name)], zeroed, before)
             if len(values):
                 out[name] = {"min": float(values.min()), "mean": float(values.sum()) / len(values),
                              "max": float(values.max())}
     return out
 
 
-PACKET_COUNTS = ("sent", "lost", "late", "held", "zeroed")
+PACKET_COUNTS = CHANNEL_COUNTS             # the Channel FMU's, recorded alike by every engine
 DELAY_COLUMNS = ("channel.delay_to_slave", "channel.delay_to_master")
 CAUGHT_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 

@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from fmus.parameters import SAME_DELAY
+from fmus.parameters import CHANNEL_COUNTS, SAME_DELAY
 
 from ..description.scenarios import SCENARIOS
 from ..description.system import (COLUMNS, DEFAULT_STEP_SIZE, check_parameter_name, check_start_value,
@@ -93,7 +93,7 @@ METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_th
            "delay_back_used",
            "lost", "late", "held", "zeroed", "tank_min", "wall_time")
 # what a run over the packet network and with drift compensation adds to its metrics
-NETWORK_COUNTS = ("lost", "late", "held", "zeroed")
+NETWORK_COUNTS = tuple(c for c in CHANNEL_COUNTS if c != "sent")     # ("lost", "late", "held", "zeroed")
 RESERVED = {"id", "error", "engine", "scenario", *METRICS}
 WORKER_FAILED = "worker failed"        # the start of the error of a run whose worker died
 WORKERS_WAIT = 5.0                      # s a --scheduler may have no workers before the sweep says so
