@@ -742,8 +742,6 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     _check_out_text(args.out)
     spec = input_file(args.spec)        # before the table's default name is made of it ('.')
     out = Path(args.out) if args.out is not None else Path(f"{spec.stem}.parquet")
-    if out.suffix not in (".parquet", ".csv"):
-        raise UsageError(f"--out: {str(out)!r} must end in .parquet or .csv")
     from .tools.sweep import ClusterLost
     try:
         done = run_sweep(spec, out, scheduler=args.scheduler, workers=args.workers)

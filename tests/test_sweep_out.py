@@ -417,3 +417,20 @@ T = GRID
     r = run_python("free_space", stop_time=0.3, network=NetworkConfig(delay=0.04, loss="bernoulli",
                                                                       loss_probability=0.2, missing="zero"))
     assert table["zeroed"][2] == r["channel.zeroed_to_slave"][-1] + r["channel.zeroed_to_master"][-1] > 0
+
+
+def test_a_tables_suffix_is_read_in_any_case_and_another_is_refused(tmp_path, no_runs):
+    """`teleop run --out x.CSV` writes a CSV; `teleop sweep --out x.CSV` was refused while the
+    API wrote x.CSV and x.txt as Parquet. The format follows the suffix in any case; the API
+    refuses what the command line does. A CSV table is text that pandas reads back as one, a
+    Parquet table starts with the format's magic bytes, b'PAR1'."""
+    (tmp_path / "s.toml").write_text(SPEC)
+    with pytest.raises(SpecError, match=r"^--out: '.*r\.txt' must end in \.parquet or \.csv$"):
+        run_sweep(tmp_path / "s.toml", tmp_path / "r.txt", workers=1, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["s.toml"]
+    rows = pd.DataFrame([{"id": "a", "T": 0.01, "error": ""}, {"id": "b", "T": 0.02, "error": ""}])
+    record = {"scenario": "free_space"}
+    for name, is_csv in (("r.CSV", True), ("r.Parquet", False)):
+        sweep._write_table(tmp_path / name, rows, record)
+        assert ((tmp_path / name).read_bytes()[:4] == b"PAR1") is not is_csv
+        assert list(sweep._read_table(tmp_path / name, "")["id"]) == ["a", "b"]

@@ -62,6 +62,7 @@ from ..files import (atomic_files, ensure_open_files, held_folder, input_file, r
                      writable_target)
 
 ENGINES = ("fmu", "python", "batch")
+TABLE_SUFFIXES = (".parquet", ".csv")  # a sweep's table, in any case (.CSV)
 DEFAULT_BATCH_SIZE = 250            # runs in one batch of the batch engine (one Dask task)
 # fewer runs than this go one by one to the in-process engine, which is faster for them:
 # benchmarks/sweep_speed.py's small batches ran at 0.44–0.55 times its throughput at N = 8,
@@ -623,6 +624,11 @@ def _simulate_case(case, work):
 
 # -- the table ----------------------------------------------------------------------------------
 
+def is_csv(out: Path) -> bool:
+    """Whether a sweep's table ``out`` is a CSV (``.csv``, in any case) rather than Parquet."""
+    return out.suffix.lower() == ".csv"
+
+
 def table_file(out: str | os.PathLike) -> Path:
     """The table a sweep's ``out`` names: ``out``, or what its symbolic links name, so that
     two sweeps on one table by two names share its lock, its runs and its record."""
@@ -718,7 +724,7 @@ def _read_table(out: Path, advice: str):
     file without the column 'id' is no sweep's, even with no rows: it is not replaced)."""
     import pandas as pd
     try:
-        if out.suffix != ".csv":
+        if not is_csv(out):
             table = pd.read_parquet(out)
         else:
             # the text and true/false columns as written: inferred, ids of digits and an 'e' were
@@ -775,7 +781,7 @@ def _write_part(parts: Path, row: dict):
 def _write_table(out: Path, table, record: dict):
     with atomic_files(record_path(out), out) as (meta, tmp):
         Path(meta).write_text(json.dumps(strict_json(record), indent=1, allow_nan=False) + "\n")
-        if out.suffix == ".csv":
+        if is_csv(out):
             table.to_csv(tmp, index=False)
         else:
             table.to_parquet(tmp, index=False)
@@ -820,6 +826,8 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
         raise SpecError(f"--scheduler {scheduler!r} names no scheduler (leave it out for a LocalCluster)")
     if not isinstance(out, (str, os.PathLike)):
         raise SpecError(f"out must be a path, not {type(out).__name__}")
+    if Path(out).suffix.lower() not in TABLE_SUFFIXES:
+        raise SpecError(f"--out: {str(out)!r} must end in .parquet or .csv")
     spec = load_spec(spec_path)
     out = table_file(out)
     folder = out.parent if str(out.parent) else Path(".")
