@@ -595,6 +595,8 @@ def parse_profile(text: str):
                 raise ValueError(f"row {part.strip()!r} needs a time and a delay")
             t, d = (float(v) for v in items)
             rows.append((t, d))
+    if not rows and text.strip():
+        raise ValueError("no (time, delay) rows")     # ";;" says a profile and gives none
     return rows
 
 

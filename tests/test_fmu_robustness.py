@@ -242,10 +242,13 @@ def test_integers_beyond_32_bits_are_refused(fmu, name, value):
 def test_check_parameter_refuses_wrong_types_and_bad_profiles():
     for fmu, name, value in [("MasterSide", "kc_t", "soft"), ("MasterSide", "operator_model", 1.5),
                              ("Channel", "delay_profile", 3.0), ("Channel", "delay_profile", "0 0.1; 0 0.2"),
-                             ("Channel", "delay_profile", "0 0.1 5"), ("MasterSide", "kc_t", True)]:
+                             ("Channel", "delay_profile", "0 0.1 5"), ("MasterSide", "kc_t", True),
+                             # separators of rows and no row: it said a constant delay
+                             ("Channel", "delay_profile", ";;;;"), ("Channel", "delay_profile", " ; ,")]:
         with pytest.raises(ValueError, match=name):
             P.check_parameter(fmu, name, value)
     assert P.check_parameter("Channel", "delay_profile", "0 0.1; 1 0.2") == "0 0.1; 1 0.2"
+    assert P.check_parameter("Channel", "delay_profile", " ") == " "        # blank: no profile
     assert P.check_parameter("MasterSide", "operator_model", 2.0) == 2
 
 
@@ -263,9 +266,10 @@ def test_bad_parameter_is_refused_at_initialization_and_says_why(make, fmu, name
     assert "failed before" in inst.errors[-1]
 
 
-def test_bad_delay_profile_is_refused_at_initialization(make):
+@pytest.mark.parametrize("profile", ["0 0.1; 0 0.2", ";;"])
+def test_bad_delay_profile_is_refused_at_initialization(make, profile):
     inst = make("Channel")
-    inst.set("delay_profile", "0 0.1; 0 0.2")
+    inst.set("delay_profile", profile)
     inst.fmu.enterInitializationMode()
     _refused(inst.fmu.exitInitializationMode)
     assert "delay_profile" in inst.errors[0]
