@@ -241,3 +241,18 @@ def test_comments_in_the_description_are_only_comments(obstacle_ssp, tmp_path, c
         assert code == 0, err
     a, b = sysdesc.read_result(tmp_path / "a.csv"), sysdesc.read_result(tmp_path / "b.csv")
     assert a.names == b.names and all((a[c] == b[c]).all() for c in a.names)
+
+
+def test_a_sides_binding_out_of_range_is_named_with_its_component(obstacle_ssp, tmp_path, capsys, scratch):
+    """An archive's environment_model of 7 (four environments: 0 to 3) was refused as
+    "environment_model = 7 …", the component left out; `--set slave.environment_model=7` names
+    it, and so does the archive now."""
+    import re
+
+    def edit(text):
+        new, n = re.subn(r'(<ssv:Parameter name="environment_model">\s*<ssv:Integer value=")1(")', r"\g<1>7\2", text)
+        assert n == 1
+        return new
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=edit, drop=(SSV,))
+    err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+    assert err.startswith(f"teleop: error: {p}: slave.environment_model = 7 is out of range [0, 3]"), err

@@ -587,7 +587,9 @@ def check_sides(system: System, h: float) -> None:
             try:
                 build_side(SIDE_MODELS[model], effective_parameters(comp), h * comp.step_multiple, system.start_time)
             except ValueError as e:
-                raise ParameterError(str(e)) from None
+                # "operator_model = 3 …" of an archive's binding: named as a --set names it
+                reason, first = str(e), str(e).split(" ", 1)[0]
+                raise ParameterError(f"{comp.name}.{reason}" if first in _parameters_of(comp)[0] else reason) from None
 
 
 SIDE_MODELS = {"MasterSide": MASTER, "SlaveSide": SLAVE}       # a side FMU's model → its role
