@@ -373,3 +373,20 @@ def test_compare_takes_one_columns_name_as_that_column(tmp_path):
     sysdesc.run_python("bolt", stop_time=0.01, out=tmp_path / "r.csv")
     check = sysdesc.compare(tmp_path / "r.csv", tmp_path / "r.csv", columns="master.ee_x")
     assert [c.column for c in check.columns] == ["master.ee_x"] and check.passed
+
+
+@pytest.mark.parametrize("start_values,step,words", [
+    # 1e308 s in RK4 substeps of at most 1 ms: more than a double counts
+    ({}, 1e308, "a step of 1e+308 s needs inf RK4 substeps"),
+    # the wave impedance 1e-320 divides the first waves by a number that is zero in doubles
+    ({"master.b": 1e-320}, 1e-3, "the master side's s_out_x at the start is nan"),
+])
+def test_write_ssp_refuses_an_archive_every_run_would_refuse(fmus, tmp_path, start_values, step, words):
+    """The API wrote these archives, and `teleop run` refused each (the command line's
+    `teleop ssp` checked them first); the run refuses the same system in the same words."""
+    system = sysdesc.teleop_system("free_space", fmus, start_values=start_values)
+    with pytest.raises(sysdesc.SSPError, match=rf"a\.ssp: not written: {re.escape(words)}"):
+        sysdesc.write_ssp(system, tmp_path / "a.ssp", step=step)
+    with pytest.raises(sysdesc.InputError, match=re.escape(words)):
+        sysdesc.simulate(system, step, stop_time=0.01)
+    assert list(tmp_path.iterdir()) == []

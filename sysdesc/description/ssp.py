@@ -28,7 +28,7 @@ from lxml import etree
 
 from ..errors import InputError, SSPError, first_line
 from ..files import as_path, atomic_files, held_folder, input_file, output_path, release_folder
-from .system import DEFAULT_STEP_SIZE, Component, Connection, System, check_system
+from .system import DEFAULT_STEP_SIZE, Component, Connection, System, check_sides, check_step, check_system
 
 NS = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
       "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
@@ -292,6 +292,12 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
         raise SSPError(f"{path}: not written: {e}") from None
     if isinstance(step, bool) or not isinstance(step, numbers.Real) or not (math.isfinite(step) and step > 0):
         raise SSPError(f"{path}: not written: the step must be a positive number of seconds, not {step!r}")
+    try:
+        # what every run of the archive would refuse (1e308 s: inf RK4 substeps; b = 1e-320)
+        check_step(system, step)
+        check_sides(system, step)
+    except InputError as e:
+        raise SSPError(f"{path}: not written: {e}") from None
     sources, seen = {}, {}
     for comp in system.components:
         if comp.fmu is None:
