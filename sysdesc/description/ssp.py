@@ -277,8 +277,9 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
     ------
     SSPError
         For a system that :class:`Package` would refuse to read back (a limit, a result
-        column, an FMU, a step that is not a positive number of seconds) or a component
-        without an FMU; nothing is written.
+        column, an FMU, a step that is not a positive number of seconds), one every run
+        would refuse (a step of too many RK4 substeps, a side with no finite start) or a
+        component without an FMU; nothing is written.
     """
     if not isinstance(system, System):
         raise SSPError(f"write_ssp needs a System (sysdesc.teleop_system), not {type(system).__name__}")
