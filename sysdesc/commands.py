@@ -261,12 +261,13 @@ def _add_compare(sub):
 
 # -- checks --------------------------------------------------------------------------------------
 
-def _check_time(name, value, positive=False):
+def _check_time(name, value, positive=False, signed=False):
     if value is None:
         return None
-    ok = value > 0.0 if positive else value >= 0.0
+    ok = value > 0.0 if positive else signed or value >= 0.0
     if not (ok and math.isfinite(value)):
-        raise UsageError(f"{name} must be a {'positive' if positive else 'non-negative'} number of seconds, not {value}")
+        kind = "positive" if positive else "finite" if signed else "non-negative"
+        raise UsageError(f"{name} must be a {kind} number of seconds, not {value}")
     return value
 
 
@@ -543,7 +544,8 @@ def cmd_run(args: argparse.Namespace) -> int:
     from . import run_python, simulate
     scenario, ssp_path = _scenario_or_ssp(args.target)
     _check_time("--step", args.step, positive=True)
-    _check_time("--stop-time", args.stop_time)
+    # an archive may start before 0 (its stop is checked against its start, below)
+    _check_time("--stop-time", args.stop_time, signed=ssp_path is not None)
     _check_time("--output-interval", args.output_interval, positive=True)
     _check_channel_options(args)
     config = _channel_config(args)
@@ -600,6 +602,9 @@ def _check_options_on_archive(system, args, step: float, options: dict, start_va
     from .run.scaffold import recording_stride, steps_within
     system.with_start_values(start_values)
     recording_stride(options["output_interval"], step)
+    if args.stop_time is not None and args.stop_time < system.start_time:
+        raise UsageError(f"--stop-time {args.stop_time:g} is before {args.target}'s start time, "
+                         f"{system.start_time:g} s")
     stop = system.stop_time if options["stop_time"] is None else options["stop_time"]
     if stop is not None and (args.step, args.stop_time, args.max_steps) != (None, None, None):
         steps_within(system.start_time, stop, step, options["max_steps"])

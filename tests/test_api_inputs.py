@@ -54,7 +54,7 @@ CALLS = {
     "a step of True": (lambda: sysdesc.run_python("bolt", stop_time=0.01, step_size=True), sysdesc.InputError,
                        "step size must be a positive number, not True"),
     "a stop time as text": (lambda: sysdesc.run_python("bolt", stop_time="0.1"), sysdesc.InputError,
-                            "stop time must be a non-negative number, not '0.1'"),
+                            "stop time must be a finite number, not '0.1'"),
     "a stop time of 400 digits": (lambda: sysdesc.run_batch("bolt", [{}], stop_time=10**400), sysdesc.InputError,
                                   "not 10000000000000000000… (401 characters)"),
     # math.isfinite(10**400) raised OverflowError

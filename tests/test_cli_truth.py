@@ -623,3 +623,21 @@ def test_the_delay_figures_leave_out_the_steps_that_got_zero_on_every_engine(fmu
         for result in (streamed, fmu, batch):
             stats = result.meta["end_to_end_delay"][f"to_{way}_seconds"]
             assert stats["min"] == pytest.approx(0.05) and stats["max"] == pytest.approx(0.05), (way, stats)
+
+
+def test_an_archive_starting_before_zero_takes_a_stop_time_before_zero(fmus, tmp_path, capsys):
+    """An archive may start at −5 s; `--stop-time -1` on it was refused as "must be
+    non-negative", though [−5, −1] s is 4 s of run: 4000 steps of 1 ms, 4001 rows. A stop
+    before its start is refused, naming both."""
+    import sysdesc
+    system = sysdesc.teleop_system("free_space", fmus)
+    system.start_time = -5.0
+    archive = sysdesc.write_ssp(system, tmp_path / "early.ssp")
+    out = tmp_path / "r.csv"
+    assert main(["run", str(archive), "--stop-time", "-1", "--out", str(out)]) == 0
+    times = sysdesc.read_result(out)["time"]
+    assert (len(times), times[0], times[-1]) == (4001, -5.0, pytest.approx(-1.0, abs=1e-12))
+    capsys.readouterr()
+    assert main(["run", str(archive), "--stop-time", "-6", "--out", str(tmp_path / "s.csv")]) == 2
+    assert capsys.readouterr().err == f"teleop: error: --stop-time -6 is before {archive}'s start time, -5 s\n"
+    assert not (tmp_path / "s.csv").exists()

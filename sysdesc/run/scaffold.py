@@ -50,6 +50,14 @@ def check_non_negative(name: str, value: object) -> float:
     return v
 
 
+def check_finite(name: str, value: object) -> float:
+    """``value`` as a float, or an InputError naming ``name`` when it is NaN or infinite."""
+    v = _number(name, value, "finite")
+    if not math.isfinite(v):
+        raise InputError(f"{name} must be a finite number, not {shown(value)}")
+    return v
+
+
 def _number(name: str, value: object, kind: str) -> float:
     # a number, not what float() also takes: True ran as 1 s, and "0.001" as a step
     if isinstance(value, bool) or not isinstance(value, numbers.Real):
@@ -359,7 +367,7 @@ class RunScaffold:
     Raises
     ------
     InputError
-        For a step that is not positive, a stop time that is negative or before the start,
+        For a step that is not positive, a stop time that is not finite or before the start,
         more steps than ``max_steps``, or more rows than fit in memory without ``out``.
     """
 
@@ -368,7 +376,7 @@ class RunScaffold:
                  max_steps: int = MAX_STEPS):
         self.h = check_positive("step size", step_size)
         self.t0 = float(start_time)
-        stop = check_non_negative("stop time", stop_time)
+        stop = check_finite("stop time", stop_time)     # an archive may start before 0 s
         if stop < self.t0:
             raise InputError(f"stop time {stop:g} s is before the start time {self.t0:g} s")
         self.n = steps_within(self.t0, stop, self.h, max_steps)
