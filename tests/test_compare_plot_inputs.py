@@ -39,6 +39,10 @@ def one_error_line(err):
     ('"time","x"\n0.0,1.0\n1.0\n', "not a result CSV (line 3 has 1 fields and the header 2)"),
     ('\ufeff"time","x"\n0.0,1.0\n1.0,2.0\n', "(a byte-order mark before it), not time"),
     ('"t","x"\n0.0,1.0\n1.0,2.0\n', "its first column is 't', not time"),
+    # numpy named the nameless column f1, and the comma split "x,y" into x and y, so that the
+    # column z was read as y
+    ('"time","","x"\n0.0,1.0,2.0\n1.0,2.0,3.0\n', "not a result CSV: column 2 of its header has no name"),
+    ('"time","x,y","z"\n0.0,1.0,2.0\n1.0,2.0,3.0\n', "column 2 of its header, 'x,y', holds a comma"),
 ])
 def test_a_csv_that_is_no_table_says_why_not_which_exception(tmp_path, capsys, text, words):
     """An empty file read as 'IndexError: list index out of range', a ragged row as a tuple

@@ -12,6 +12,7 @@ their targets and renamed only when both are complete, so a failed run leaves no
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import os
@@ -234,6 +235,7 @@ def _read_table(path: Path) -> np.ndarray:
         data = read_csv(str(path))
     except Exception as e:
         raise InputError(f"{path}: not a result CSV ({_shape_problem(path) or f'{type(e).__name__}: {e}'})") from None
+    _check_header(path)
     if data.dtype.names is None or data.dtype.names[0] != "time":
         first = repr(data.dtype.names[0]) if data.dtype.names else "none"
         bom = " (a byte-order mark before it)" if data.dtype.names and data.dtype.names[0].startswith("\ufeff") else ""
@@ -245,6 +247,20 @@ def _read_table(path: Path) -> np.ndarray:
     if back.size:
         raise InputError(f"{path}: time goes backwards at row {back[0] + 2} ({t[back[0]]:g} s, then {t[back[0] + 1]:g} s)")
     return np.atleast_1d(data)
+
+
+def _check_header(path) -> None:
+    """Refuse a header whose names fmpy's reader would not keep: an empty one (named ``f1``
+    by numpy) or a quoted one holding a comma (split in two, the columns after it shifted:
+    the CSV of FMI results quotes nothing)."""
+    with open(path, newline="", errors="replace") as f:
+        header = next(csv.reader([f.readline(MAX_HEADER_BYTES + 1)]), [])
+    for i, name in enumerate(header, 1):
+        if not name.strip():
+            raise InputError(f"{path}: not a result CSV: column {i} of its header has no name")
+        if "," in name:
+            raise InputError(f"{path}: not a result CSV: column {i} of its header, {cut(repr(name), 80)}, holds a "
+                             "comma, which the CSV of FMI results cannot quote")
 
 
 def _header_columns(path) -> int:
