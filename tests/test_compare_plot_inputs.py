@@ -133,6 +133,16 @@ def test_time_ranges_that_do_not_overlap_are_refused(tmp_path, capsys, ref_span)
     assert code == 2 and out == "" and "do not overlap" in one_error_line(err)
 
 
+def test_a_file_of_one_instant_is_named_as_one(tmp_path, capsys):
+    """Two rows at t = 0 s against a ramp over [0, 2] s was said "do not overlap", though 0 s
+    is in both: what is wrong is that one file covers no span."""
+    instant, ref = write_csv(tmp_path / "one.csv", [(0.0, 1.0), (0.0, 2.0)]), ramp(tmp_path / "ref.csv", 0.0, 2.0)
+    for pair in ((instant, ref), (ref, instant)):
+        code, out, err = run(["compare", *pair], capsys)
+        assert (code, out) == (2, "")
+        assert one_error_line(err) == f"teleop: error: {instant} covers one instant, 0 s: a comparison is over a span of time"
+
+
 def test_a_reference_with_no_time_inside_the_result_is_refused(tmp_path):
     # the reference spans the result but has no sample within it: no error can be measured
     res, ref = ramp(tmp_path / "res.csv", 1.0, 2.0), ramp(tmp_path / "ref.csv", 0.0, 10.0, n=2)

@@ -154,6 +154,9 @@ def compare(result_path: str | os.PathLike, reference_path: str | os.PathLike, c
     if not shared:
         raise CompareError(f"{result_path} and {reference_path} share no column")
     t, t_ref = np.asarray(res["time"], dtype=float), np.asarray(ref["time"], dtype=float)
+    for path, times in ((result_path, t), (reference_path, t_ref)):
+        if times[0] == times[-1]:
+            raise CompareError(f"{path} covers one instant, {times[0]:g} s: a comparison is over a span of time")
     if not max(t[0], t_ref[0]) < min(t[-1], t_ref[-1]):
         raise CompareError(f"the time ranges do not overlap: {result_path} covers {t[0]:g} to {t[-1]:g} s, "
                            f"{reference_path} {t_ref[0]:g} to {t_ref[-1]:g} s")
