@@ -117,6 +117,21 @@ def test_streamed_rows_equal_the_rows_in_memory(tmp_path):
     assert (tmp_path / "b.csv").read_bytes() == (tmp_path / "s.csv").read_bytes()
 
 
+def test_the_mean_delay_of_equal_delays_is_that_delay():
+    """Three delivered delays of 0.1 s: in doubles 0.1 + 0.1 + 0.1 = 0.30000000000000004, and
+    a third of it is above 0.1, so the sidecar's mean exceeded its max; the mean of equal
+    values is the value, in memory and streamed alike."""
+    from sysdesc.run import results
+    from sysdesc.run.scaffold import summary_of
+    names = ("time", "channel.delay_to_slave")
+    data = np.array([[0.0, 0.1], [1.0, 0.1], [2.0, 0.1], [3.0, 0.1]])
+    rec = results.Recorder(names, len(data), None, summarise=names[1:])
+    for row in data:
+        rec.add(row)
+    rec.finish()
+    assert summary_of(names, data) == rec.summary() == {names[1]: {"min": 0.1, "mean": 0.1, "max": 0.1}}
+
+
 @pytest.mark.parametrize("value, words", [("", "--fmu-dir '' names no folder"),
                                           ("f.csv", "--fmu-dir: 'f.csv' is a file, not the folder")])
 def test_an_fmu_dir_that_names_no_folder_says_so(tmp_path, monkeypatch, capsys, value, words):

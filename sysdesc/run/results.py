@@ -402,6 +402,13 @@ def zeroed_rows(zeroed: np.ndarray, before: float) -> np.ndarray:
     return np.diff(zeroed, prepend=before) > 0
 
 
+def spread(low: float, total: float, high: float, n: int) -> dict:
+    """min, mean and max of ``n`` values of sum ``total`` between ``low`` and ``high``: the
+    mean held within them (a sum of delays near 1e308 overflows, and rounding can pass the
+    largest)."""
+    return {"min": low, "mean": min(max(total / n, low), high), "max": high}
+
+
 def delivered(values: np.ndarray, zeroed: np.ndarray | None = None, before: float = 0.0) -> np.ndarray:
     """The values of a delay column that are delays of a wave delivered [s]: not a 0, none
     known (a network's column before its first packet that was not lost; a delay is at least
@@ -467,8 +474,7 @@ class Recorder:
     def summary(self) -> dict:
         """min, mean and max of each summarised column over the rows after the first, of the
         waves delivered (:func:`delivered`)."""
-        return {name: {"min": st[0], "mean": st[1] / st[3], "max": st[2]}
-                for name, st in self._stats.items() if st[3]}
+        return {name: spread(*st) for name, st in self._stats.items() if st[3]}
 
     def finish(self) -> np.ndarray | None:
         """All rows (in memory) or None (streamed to the sink)."""

@@ -21,7 +21,7 @@ from fmus.parameters import CHANNEL_COUNTS
 from ..description.system import check_sides, check_step
 from ..errors import InputError, Interrupted, TeleopError, restore_signals, take_signals
 from ..files import output_path
-from .results import Recorder, Result, ResultFile, check_columns, delivered, zeroed_column
+from .results import Recorder, Result, ResultFile, check_columns, delivered, spread, zeroed_column
 
 if TYPE_CHECKING:
     from ..description.system import System
@@ -236,8 +236,7 @@ def summary_of(names, data) -> dict:
             zeroed, before = (data[1:, names.index(gate)], data[0, names.index(gate)]) if gate in names else (None, 0.0)
             values = delivered(data[1:, names.index(name)], zeroed, before)
             if len(values):
-                out[name] = {"min": float(values.min()), "mean": float(values.sum()) / len(values),
-                             "max": float(values.max())}
+                out[name] = spread(float(values.min()), float(values.sum()), float(values.max()), len(values))
     return out
 
 
