@@ -23,6 +23,7 @@ import zipfile
 import zlib
 from pathlib import Path, PurePosixPath
 from typing import Iterable
+from urllib.parse import unquote
 
 from lxml import etree
 
@@ -40,6 +41,7 @@ ANNOTATION = "org.ipc-teleop"
 SSD_NAME = "SystemStructure.ssd"
 SSV_NAME = "resources/parameters.ssv"
 FMU_TYPE = "application/x-fmu-sharedlibrary"
+SSV_TYPE = "application/x-ssp-parameter-set"      # a ParameterBinding's default type
 
 
 def _q(prefix, tag):
@@ -253,7 +255,7 @@ def _check_written(system: System, root) -> None:
     check_counts(root)
     _check_tags(root)
     sysel = root.find("ssd:System", NS)
-    got = _read_outputs(sysel, {}, [c.name for c in system.components], SSD_NAME)
+    got = _read_outputs(sysel, None, [c.name for c in system.components], SSD_NAME)
     for column, target in system.outputs.items():
         if got.get(column) != tuple(target):
             raise SSPError(f"result column {column!r} of {'.'.join(target)} would not read back from the results "
@@ -517,7 +519,7 @@ def _referenced(ssd_root) -> set[str]:
     names = set()
     for el in ssd_root.iter(_q("ssd", "Component"), _q("ssd", "ParameterBinding")):
         if el.get("source"):
-            names.add(el.get("source"))
+            names |= {el.get("source"), unquote(el.get("source"))}       # see _inside
     return names
 
 
@@ -536,12 +538,36 @@ def _parse(data: bytes, where: str):
         raise SSPError(f"{where}: not well-formed XML: {e}") from None
 
 
+SETTINGS = {"Component": "stepMultiple", "Connection": "transportDelay", "System": "results",
+            "DefaultExperiment": "step"}      # the one setting of this project's annotation on each element
+
+
 def _settings(element):
     found = element.findall("ssd:Annotations/ssc:Annotation[@type='org.ipc-teleop']/teleop:Settings", NS)
+    named = " ".join(filter(None, (etree.QName(element).localname, element.get("name"))))
     if len(found) > 1:
-        named = " ".join(filter(None, (etree.QName(element).localname, element.get("name"))))
         raise SSPError(f"{SSD_NAME}: {named} has {len(found)} {ANNOTATION} settings; which one would hold?")
-    return dict(found[0].attrib) if found else {}
+    settings = dict(found[0].attrib) if found else {}
+    known = SETTINGS[etree.QName(element).localname]
+    for name in settings:
+        if name != known:
+            # a misspelt stepMultiple ran at a multiple of 1
+            raise SSPError(f"{SSD_NAME}: {named}: the {ANNOTATION} setting {name!r} is not one this project "
+                           f"reads; on a {etree.QName(element).localname} it reads {known!r}")
+    return settings
+
+
+def _check_settings_placed(root) -> None:
+    """SSPError for this project's settings where it does not read them (a stepMultiple on a
+    connection ran at a multiple of 1): each belongs to an element of :data:`SETTINGS`."""
+    for el in root.iter(_q("teleop", "Settings")):
+        annotation = el.getparent()
+        owner = annotation.getparent().getparent() if annotation.getparent() is not None else None
+        where = etree.QName(owner).localname if owner is not None else "the document"
+        if (etree.QName(annotation).localname != "Annotation" or annotation.get("type") != ANNOTATION
+                or owner is None or where not in SETTINGS):
+            raise SSPError(f"{SSD_NAME}: {ANNOTATION} settings on {_article(where)} {where} are not read here; "
+                           f"they go on a {', a '.join(SETTINGS)}")
 
 
 def _read_parameter_set(ps, where, details=None):
@@ -646,8 +672,8 @@ def check_ssv_copy(path: Path, system: System) -> None:
     bindings written for fmpy, :func:`parameters_ssv`) disagrees with the ssd's bindings.
 
     This project and libcosim run the bindings, fmpy the copy: an archive edited in one
-    place only would run differently in each, so it runs nowhere until both agree. String
-    values, which the copy leaves out, are not compared.
+    place only would run differently in each, so it runs nowhere until both agree. A String
+    the copy leaves out (fmpy reads none) is not compared; one it holds is.
 
     Raises
     ------
@@ -659,11 +685,12 @@ def check_ssv_copy(path: Path, system: System) -> None:
         return                                         # not a copy of the bindings: none of ours
     validate(root, "SystemStructureParameterValues.xsd", SSV_NAME)
     copy = _read_parameter_set(root, SSV_NAME)
-    bound = {f"{c.name}.{k}": v for c in system.components for k, v in c.parameters.items()
-             if not isinstance(v, str)}
+    bound = {f"{c.name}.{k}": v for c in system.components for k, v in c.parameters.items()}
     for name in sorted(set(copy) | set(bound)):
         if name in bound and name in copy and _same_value(bound[name], copy[name]):
             continue
+        if name not in copy and isinstance(bound[name], str):
+            continue                                   # left out of the copy: fmpy reads no String
         ssd = repr(bound[name]) if name in bound else "nothing"
         ssv = repr(copy[name]) if name in copy else "nothing"
         raise SSPError(f"{SSV_NAME} sets {name} to {ssv} and {SSD_NAME} binds {ssd}: this project runs "
@@ -711,6 +738,7 @@ def read_ssd(folder: str | os.PathLike, root=None) -> tuple[System, float | None
         validate(root)
     sysel = root.find("ssd:System", NS)
     _check_supported(sysel)
+    _check_settings_placed(root)
     components, connectors, read = [], {}, _Reading(folder)
     for el in sysel.findall("ssd:Elements/ssd:Component", NS):
         comp, declared = _read_component(el, read, SSD_NAME)
@@ -732,6 +760,9 @@ def _check_supported(sysel) -> None:
     """SSPError for what the SSP standard lets a system say and this reader would otherwise
     ignore, running other values than the archive means: elements other than FMU components
     (a nested system, a signal dictionary), a connection's transformation of its value."""
+    if sysel.find("ssd:ParameterBindings/ssd:ParameterBinding", NS) is not None:
+        raise SSPError(f"{SSD_NAME}: the system {sysel.get('name')!r} has parameter bindings of its own, which are "
+                       "not applied here; bind the values on each component")
     for el in sysel.findall("ssd:Elements/*", NS):
         if etree.QName(el).localname != "Component":
             raise SSPError(f"{SSD_NAME}: element {el.get('name')!r} is a {etree.QName(el).localname}; only FMU "
@@ -788,6 +819,9 @@ def _read_component(el, read: _Reading, where: str):
     name, source = el.get("name"), el.get("source")
     if el.get("type", FMU_TYPE) != FMU_TYPE:
         raise SSPError(f"{where}: component {name!r} is of type {el.get('type')!r}; only FMUs run here")
+    if el.get("implementation", "any") not in ("any", "CoSimulation"):
+        raise SSPError(f"{where}: component {name!r} asks for its {el.get('implementation')!r} implementation; "
+                       "the FMUs run here as co-simulation (implementation 'any' or 'CoSimulation')")
     fmu = _inside(read.folder, source, where, f"component {name!r}: {source!r} is not in the archive")
     variables = read.fmu(fmu, source, name)
     params, given = {}, {}
@@ -825,11 +859,16 @@ def _check_typed(variable, kind: str, unit: str | None, what: str) -> None:
 
 
 def _inside(folder: Path, relative: str, where: str, message: str) -> Path:
-    """The file ``relative`` names inside ``folder``; SSPError(message) when it is not there."""
-    path = (folder / (relative or "")).resolve()
-    if folder.resolve() not in path.parents or not path.is_file():
-        raise SSPError(f"{where}: {message}")
-    return path
+    """The file ``relative`` names inside ``folder``; SSPError(message) when it is not there.
+
+    ``relative`` is a URI (SSP's ``source``, RFC 3986): ``Master%20Side.fmu`` names the entry
+    ``Master Side.fmu``. The name as written is tried first, as fmpy, libcosim and
+    OMSimulator take it, so an archive they run is read alike."""
+    for name in dict.fromkeys((relative or "", unquote(relative or ""))):
+        path = (folder / name).resolve()
+        if folder.resolve() in path.parents and path.is_file():
+            return path
+    raise SSPError(f"{where}: {message}")
 
 
 def _read_binding(binding, read: _Reading, component: str, where: str, given: dict) -> dict:
@@ -844,6 +883,12 @@ def _read_binding(binding, read: _Reading, component: str, where: str, given: di
     prefix = binding.get("prefix", "")
     sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
     source = binding.get("source")
+    if source and binding.find("ssd:ParameterValues", NS) is not None:
+        raise SSPError(f"{of}: a parameter binding gives both a source, {source!r}, and values of its own; "
+                       "SSP 1.0 leaves the source empty where the values are inline")
+    if binding.get("type", SSV_TYPE) != SSV_TYPE:
+        raise SSPError(f"{of}: a parameter binding of type {binding.get('type')!r} is not read here; only "
+                       f"{SSV_TYPE!r} (an .ssv) is")
     if source:
         ssv = _inside(read.folder, source, where,
                       f"component {component!r}: parameter file {source!r} is not in the archive")
@@ -853,7 +898,7 @@ def _read_binding(binding, read: _Reading, component: str, where: str, given: di
         read.count_parameters(len(ps.findall("ssv:Parameters/ssv:Parameter", NS)))
         details = {}
         for k, v in _read_parameter_set(ps, where, details).items():
-            name = k[len(prefix):] if prefix and k.startswith(prefix) else k
+            name = prefix + k      # "prepended to all names in the parameter source" (SSP 1.0)
             params[name], given[name] = v, details[k]
     return params
 
@@ -897,12 +942,13 @@ def _article(word) -> str:
 
 
 def _read_outputs(sysel, connectors, names, where: str) -> dict:
-    """Result column → (component, variable): the annotation's list, or every output; each
-    column one the result CSV can hold (:func:`column_problem`), none twice."""
+    """Result column → (component, variable): the annotation's list, each a declared output
+    connector (not checked for ``connectors`` None: the writer's own tree), or every output;
+    each column one the result CSV can hold (:func:`column_problem`), none twice."""
     results = _settings(sysel).get("results")
     outputs = {}
     if not results:
-        for (comp, var), (kind, _) in connectors.items():
+        for (comp, var), (kind, _) in (connectors or {}).items():
             if kind == "output":
                 column = f"{comp}.{var}"
                 problem = column_problem(column) or ("appears twice" if column in outputs else None)
@@ -927,6 +973,10 @@ def _read_outputs(sysel, connectors, names, where: str) -> dict:
             raise SSPError(f"{where}: the results annotation: {item!r} is not COLUMN=COMPONENT.VARIABLE")
         if comp not in names:
             raise SSPError(f"{where}: the results annotation: column {column!r}: no component {comp!r}")
+        if connectors is not None and connectors.get((comp, var), (None,))[0] != "output":
+            # the ssd declares what it records: a connector removed by hand was still a column
+            raise SSPError(f"{where}: the results annotation: column {column!r}: component {comp!r} declares no "
+                           f"output connector {var!r}")
         outputs[column] = (comp, var)
     return outputs
 
