@@ -200,3 +200,46 @@ def test_a_binding_the_standard_does_not_allow_or_this_reader_cannot_read_is_ref
                 edit=on_tree(lambda r: inline_binding(component(r, "slave"), {"wall_x": 1.3}, **attrs)))
     err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
     assert re.search(rf"component 'slave': {re.escape(words)}", err), err
+
+
+def _declared_as(root, name, kind):
+    component(root, "master").find(f"ssd:Connectors/ssd:Connector[@name='{name}']", NS).set("kind", kind)
+
+
+def _extra_output(root):
+    connector = etree.SubElement(component(root, "master").find("ssd:Connectors", NS), q("ssd:Connector"),
+                                 name="ext_fx", kind="output")
+    etree.SubElement(connector, q("ssc:Real"))
+
+
+def _enumeration(root):
+    value = component(root, "master").find(".//ssv:Parameter[@name='operator_model']/ssv:Integer", NS)
+    value.tag = q("ssv:Enumeration")
+    value.set("value", "wrench")
+
+
+@pytest.mark.parametrize("change,words", [
+    # ext_fx is an input of the MasterSide FMU (`teleop params master`); the run said
+    # "master.ext_fx is input, not output", naming neither the ssd nor a connector
+    (_extra_output, "component 'master': connector 'ext_fx' is declared an output here and is an input in its FMU"),
+    (lambda r: _declared_as(r, "s_in_x", "output"),
+     "component 'master': connector 's_in_x' is declared an output here and is an input in its FMU"),
+    # an SSV Enumeration's value is an item's name: "'wrench' is not a Enumeration" said the
+    # wrong thing (and in the wrong grammar); the FMU's variable is an Integer
+    (_enumeration, "component 'master': parameter 'operator_model' is an Enumeration here and an Integer in its FMU"),
+], ids=["undeclared output", "input as output", "enumeration"])
+def test_a_connector_or_value_of_another_kind_than_its_fmus_is_named_as_such(obstacle_ssp, tmp_path, capsys,
+                                                                              scratch, change, words):
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(change), drop=(SSV,))
+    err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+    assert f"{p}: SystemStructure.ssd: {words}" in err, err
+
+
+def test_an_archives_bad_delay_profile_names_the_parameter(obstacle_ssp, tmp_path, capsys, scratch):
+    """It said only "row '6.0' needs a time and a delay"; `--set` names the parameter."""
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", drop=(SSV,), edit=lambda t: t.replace(
+        '<ssv:Parameter name="seed">',
+        '<ssv:Parameter name="delay_profile"><ssv:String value="6.0"/></ssv:Parameter><ssv:Parameter name="seed">', 1))
+    err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+    assert err == (f"teleop: error: {p}: channel.delay_profile = '6.0' is not a delay profile 't0 d0; t1 d1; …' [s]: "
+                   "row '6.0' needs a time and a delay\n")

@@ -583,10 +583,11 @@ def _read_parameter_set(ps, where, details=None):
             raise SSPError(f"{where}: parameter {name!r} is given twice in one parameter set")
         kind, text = etree.QName(value).localname, value.get("value")
         try:
-            out[name] = (_double(text) if kind == "Real" else _int(text) if kind in ("Integer", "Enumeration")
+            # an Enumeration's value is the name of its item (SSV 1.0), not a number
+            out[name] = (_double(text) if kind == "Real" else _int(text) if kind == "Integer"
                          else text.lower() in ("true", "1") if kind == "Boolean" else text)
         except (TypeError, ValueError):
-            raise SSPError(f"{where}: parameter {name!r}: {text!r} is not a {kind}") from None
+            raise SSPError(f"{where}: parameter {name!r}: {text!r} is not {_article(kind)} {kind}") from None
         if details is not None:
             details[name] = (kind, value.get("unit"))
     return out
@@ -838,9 +839,13 @@ def _read_component(el, read: _Reading, where: str):
         t = next(c.iterchildren(etree.Element), None)              # not a comment
         kind = etree.QName(t).localname if t is not None else None
         connectors[(name, c.get("name"))] = (c.get("kind"), kind)
+        what = f"{where}: component {name!r}: connector {c.get('name')!r}"
         if kind is not None:
-            _check_typed(variables.get(c.get("name")), kind, t.get("unit"),
-                         f"{where}: component {name!r}: connector {c.get('name')!r}")
+            _check_typed(variables.get(c.get("name")), kind, t.get("unit"), what)
+        variable = variables.get(c.get("name"))
+        if variable is not None and c.get("kind") in ("input", "output") and variable.causality != c.get("kind"):
+            raise SSPError(f"{what} is declared {_article(c.get('kind'))} {c.get('kind')} here and is "
+                           f"{_article(variable.causality)} {variable.causality} in its FMU")
     return Component(name, fmu, params, int(multiple)), connectors
 
 

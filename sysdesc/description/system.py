@@ -416,6 +416,9 @@ def complete_remedies(system: System) -> System:
     _check_network_only(channel)
     try:
         # the delay lines' settings refused as the Channel would refuse them, at its initialization
+        for name in ("delay_profile", "trace"):      # an archive's, named as a --set's are
+            if isinstance(channel.get(name), str):
+                parameter("Channel", name).check(channel[name], CHANNEL)
         channel_config(channel)
         on = remedies_of(system)
     except ValueError as err:
