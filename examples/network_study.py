@@ -93,6 +93,13 @@ def power_table() -> None:
 
 
 if __name__ == "__main__":
-    energy_table()
-    drift_table()
-    power_table()
+    import argparse
+    import sys
+    argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " ")).parse_args()
+    try:
+        energy_table()
+        drift_table()
+        power_table()
+    except KeyboardInterrupt:
+        print("network_study.py: interrupted", file=sys.stderr)
+        sys.exit(130)

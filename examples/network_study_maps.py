@@ -42,14 +42,13 @@ def maps(table, metric: str, out: Path) -> Path:
                        color="white" if (im.norm(grid.values[i, j]) < 0.6) else "black")
     fig.colorbar(im, ax=axes, label=f"{metric} [{UNITS.get(metric, '')}]")
     fig.suptitle(f"{DESCRIPTIONS.get(metric, metric)} — free_space, 10 s, averaged wave sampling")
-    out.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(out, dpi=100)
     plt.close(fig)
     return out
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0].replace("\n", " "))
     ap.add_argument("results")
     ap.add_argument("folder")
     ap.add_argument("--prefix", default="network_study")
@@ -64,8 +63,13 @@ def main():
     if missing:
         ap.error(f"{args.results}: not the network study's table (no column {missing[0]!r}; "
                  "it is `teleop sweep examples/network_study.toml`'s)")
+    folder = Path(args.folder)
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        ap.error(f"folder {args.folder!r} cannot be made ({e.strerror or e})")
     for metric in ("drift", "pos_rmse", "force_rmse"):
-        print("wrote", maps(table, metric, Path(args.folder) / f"{args.prefix}_{metric}.png"))
+        print("wrote", maps(table, metric, folder / f"{args.prefix}_{metric}.png"))
 
 
 if __name__ == "__main__":

@@ -10,7 +10,9 @@ bindings included; this script only picks the columns, steps and collects the sa
 
 import argparse
 import math
+import os
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -34,6 +36,15 @@ def samples(observer, index, vr, n):
     return values
 
 
+def nanoseconds(h):
+    """The step h [s] in libcosim's whole nanoseconds; TeleopError for one that is not a whole
+    number of them (libcosim would run round(h·1e9) ns and the times k·h would be wrong)."""
+    ns = round(h * 1e9)
+    if ns < 1 or abs(ns / 1e9 - h) > 1e-12 * h:
+        raise TeleopError(f"a step of {h!r} s is not a whole number of nanoseconds, which libcosim steps in")
+    return ns
+
+
 def run(archive, step=None, stop_time=None):
     """Run ``archive`` in libcosim with communication step ``step`` [s] (the archive's by
     default) up to ``stop_time`` [s] (the archive's); return the result as a structured
@@ -47,7 +58,7 @@ def run(archive, step=None, stop_time=None):
         raise TeleopError(f"--stop-time {stop:g} s: libcosim needs at least one step after the start, {start:g} s")
     log_output_level(CosimLogLevel.WARNING)
     # libcosim counts time in nanoseconds, and needs the step given
-    execution = CosimExecution.from_ssp_file(ssp_path=str(archive), step_size=round(h * 1e9))
+    execution = CosimExecution.from_ssp_file(ssp_path=str(archive), step_size=nanoseconds(h))
     # the default buffer keeps the last 10,000 samples only
     observer = CosimObserver.create_time_series(buffer_size=n + 10)
     execution.add_observer(observer=observer)
@@ -80,13 +91,34 @@ def main(argv=None):
     if args.stop_time is not None and not math.isfinite(args.stop_time):
         parser.error(f"--stop-time must be a finite number of seconds, not {args.stop_time!r}")
     out = args.out or Path(f"{args.archive.stem}_libcosim.csv")
+    if out.suffix.lower() != ".csv":
+        parser.error(f"--out {str(out)!r} must end in .csv")
+    if out.exists() and args.archive.exists() and os.path.samefile(out, args.archive):
+        parser.error(f"--out {str(out)!r} is the archive it would run")
+    if not (out.parent if str(out.parent) else Path(".")).is_dir():
+        parser.error(f"--out {str(out)!r}: no folder {str(out.parent)!r}")
     try:
         result = run(args.archive, args.step, args.stop_time)
+        write(out, result)
     except TeleopError as e:
         parser.error(str(e))
-    write_csv(str(out), result)
+    except KeyboardInterrupt:
+        print("run_in_libcosim.py: interrupted; nothing written", file=sys.stderr)
+        return 130
     print(f"{args.archive}: {result['time'][-1]:g} s in libcosim; wrote {out} ({len(result)} rows)")
     return 0
+
+
+def write(out, result):
+    """Write the result to ``out`` whole or not at all: a CSV beside it, renamed onto it."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{out.name}.", dir=out.parent if str(out.parent) else ".")
+    os.close(fd)
+    try:
+        write_csv(tmp, result)
+        os.replace(tmp, out)
+    except BaseException:
+        os.unlink(tmp)
+        raise
 
 
 if __name__ == "__main__":
