@@ -85,9 +85,10 @@ class System:
         raise KeyError(f"no component {name!r} in system {self.name!r}")
 
     def with_start_values(self, start_values: dict | None) -> "System":
-        """This system with ``start_values`` ({"component.parameter": value}) bound, each
-        checked against the component's parameters (see :func:`check_start_value`): all are
-        checked before any is bound, so a refused one leaves the system as it was."""
+        """This system, changed in place, with ``start_values`` ({"component.parameter":
+        value}) bound, each checked against the component's parameters (see
+        :func:`check_start_value`): all are checked before any is bound, so a refused one
+        leaves the system as it was."""
         if start_values is not None and not isinstance(start_values, Mapping):
             raise ParameterError("start values are a mapping of COMPONENT.PARAMETER to value, "
                                  f"not a {type(start_values).__name__}")

@@ -568,7 +568,10 @@ def simulate(system: System, step_size: float = DEFAULT_STEP_SIZE, stop_time: fl
         End of the run [s]; the system's default experiment's by default.
     start_values : dict, optional
         ``{"component.parameter": value}`` bound on top of the system's, checked against
-        each modelDescription (as ``fmpy.simulate_fmu`` takes ``start_values``).
+        each modelDescription (as ``fmpy.simulate_fmu`` takes ``start_values``). Unlike
+        fmpy's, they stay bound in ``system`` (:meth:`System.with_start_values`), so a later
+        run or ``write_ssp`` of it has them; bind them on ``copy.deepcopy(system)`` to keep
+        the system as it was.
     algorithm : {"jacobi", "gauss-seidel"}
         The master algorithm.
     output_interval, progress, out, max_steps
