@@ -117,7 +117,7 @@ class Side:
         self.features = (wave_sampling != "end" or coupling != "wave" or self.compensation is not None
                          or bool(sends_payload))
         if self.features and self.arm._three is None:
-            raise ValueError("wave_sampling, coupling and compensation need the 3R arm")
+            raise ValueError("wave_sampling, coupling, compensation and sends_payload need the 3R arm")
         if self.compensation is not None and coupling != "wave":
             raise ValueError("drift compensation works on the waves: it needs coupling 'wave'")
         if coupling == "power" and min(self.ipc.bv_t, self.ipc.bv_o) <= 0.0:

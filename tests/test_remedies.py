@@ -328,3 +328,13 @@ def test_compensation_alone_removes_the_drift():
                        abs(r["master.ee_theta"][-1] - r["slave.ee_theta"][-1])))
     assert drifts[0][0] > 0.05                      # the profile's drift, uncompensated
     assert drifts[1][0] < 1e-3 and drifts[1][1] < 1e-3
+
+
+@pytest.mark.parametrize("option", [{"wave_sampling": "average"}, {"coupling": "power"}, {"sends_payload": True}])
+def test_a_remedy_on_an_arm_of_two_links_is_refused_naming_the_options(option):
+    """The remedies' step is the 3R arm's; sends_payload needs it too, and the message left
+    it out (naming three options, none of them the one given)."""
+    from master_slave import ArmParameters, PlanarArm
+    arm = PlanarArm(ArmParameters(lengths=(1.2, 0.7), masses=(2.0, 1.5), com=(0.5, 0.3), inertias=(0.2, 0.1)))
+    with pytest.raises(ValueError, match=rf"^wave_sampling, coupling, compensation and sends_payload need the 3R arm$"):
+        Side("master", None, (0.3, 0.4), arm=arm, **option)

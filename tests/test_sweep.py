@@ -769,3 +769,12 @@ def test_one_case_too_big_for_memory_is_one_case():
     from sysdesc.run.batch import _check_memory
     with pytest.raises(sysdesc.InputError, match="^1 case of 50000001 rows would not fit in memory"):
         _check_memory(1, 50_000_001, 40)
+
+
+def test_sweep_plot_of_a_missing_table_is_no_such_file(tmp_path):
+    """Called from Python it said "not a table of sweep results (no column 'id' …)" of a file
+    that is not there; the command line says no such file, and so does the API now."""
+    import sysdesc
+    with pytest.raises(sysdesc.InputError, match=r"^no such file '.*gone\.parquet'$"):
+        sysdesc.sweep_plot(tmp_path / "gone.parquet", "T", "b", "pos_rmse", tmp_path / "m.png")
+    assert list(tmp_path.iterdir()) == []

@@ -187,7 +187,9 @@ class _Instance:
                 self.fmu.setString([v.valueReference], [value])
 
     def failure(self, call: str, t: float, error: Exception) -> ComponentFailure:
-        """What the instance said when ``call`` failed: its last error message, whole."""
+        """What the instance said when ``call`` failed: the first line of its last error
+        message (a traceback's lines follow it), with the exception's own text after it when
+        the failure was not the FMU's returned status (a ctypes or Python error)."""
         status = getattr(error, "status", None)
         # PythonFMU adds its own "Fatal py exception encountered" line, which has no cause in it
         said = [m for s, m in self.logs.of(self.name)

@@ -1323,6 +1323,7 @@ def _map_table(results, x, y, metric):
         # pandas' pivot cannot group by the column it takes the values of
         raise SpecError(f"--metric {metric!r} is also {'--x' if metric == x else '--y'}: a heat map colours a "
                         "third column over the two it is drawn on")
+    input_file(results)        # a missing file is no such file, not a table without a column 'id'
     table = load_results(results, advice="")
     if "id" not in table:
         raise SpecError(f"{results}: not a table of sweep results (no column 'id'; a result of "
