@@ -83,6 +83,7 @@ class ConstantDelay:
         return self.delay
 
     def max_delay(self) -> float:
+        """The largest T(t) [s]: ``delay``."""
         return self.delay
 
 
@@ -119,6 +120,7 @@ class ProfileDelay:
         return ds[i - 1] + w * (ds[i] - ds[i - 1])
 
     def max_delay(self) -> float:
+        """The largest T(t) [s]: the largest delay of the table."""
         return max(self.delays)
 
     def max_rate(self) -> float:
@@ -153,6 +155,8 @@ class JitterDelay:
         return max(0.0, self.base(t) + self.std * self.rng.normalvariate(0.0, 1.0))
 
     def max_delay(self) -> float:
+        """The base's largest delay plus 6·std [s], which a draw exceeds with a probability of
+        about 10⁻⁹."""
         # beyond six standard deviations a sample is as good as lost
         return self.base.max_delay() + 6.0 * self.std
 
@@ -162,6 +166,7 @@ class JitterDelay:
         return [version, list(internal), gauss]
 
     def set_state(self, state):
+        """Restore the generator from a :meth:`get_state` list."""
         version, internal, gauss = state
         self.rng.setstate((version, tuple(internal), gauss))
 
@@ -229,7 +234,9 @@ def make_delay_model(delay: float = DEFAULT_DELAY, profile=None, jitter: float =
     """The delay model of direction ``stream`` of the channel (0 to the slave, 1 to the
     master): a constant delay [s] (:func:`direction_delay`) or a ``profile`` of (time,
     delay) rows, plus Gaussian ``jitter`` [s] drawn from the random stream (seed, stream)
-    when jitter > 0, so the two directions draw independently."""
+    when jitter > 0, so the two directions draw independently. ``delay_back``: T₂ [s], the
+    constant delay of stream 1 when it is not ``delay`` (None: ``delay``); ValueError beside
+    a profile (:func:`check_delay_back`)."""
     check_delay_back(delay_back, profile)
     base = ProfileDelay(*zip(*profile)) if profile else ConstantDelay(direction_delay(delay, delay_back, stream))
     if jitter > 0.0:

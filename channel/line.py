@@ -204,7 +204,21 @@ def restore_delivery(line, state: dict) -> None:
 
 
 class DelayLine:
-    """One direction of the channel: samples in at t_k, delayed samples out at t_{k+1}."""
+    """One direction of the channel: samples in at t_k, delayed samples out at t_{k+1}.
+
+    Parameters
+    ----------
+    delay_model : callable, optional
+        T(t) [s] of the sample received at time t (:mod:`channel.delay`), read once per
+        step at t_{k+1} = t0 + (k+1)·h. Default ``ConstantDelay()``, 0.2 s.
+    h : float
+        Communication step [s], finite and > 0 (ValueError otherwise). Default 1e-3.
+    t0 : float
+        Time of step 0 [s]. Default 0.
+    passive : bool
+        Scale deliveries by √r̂ and pay them from the energy credit (waves); False delivers
+        samples as they are (power coupling). Default True.
+    """
 
     def __init__(self, delay_model=None, h: float = 1e-3, t0: float = 0.0, *, passive: bool = True):
         if not (h > 0.0 and math.isfinite(h)):
@@ -281,6 +295,8 @@ class DelayLine:
         return deliver(self, j)
 
     def get_state(self) -> dict:
+        """The line's state, JSON-ready (with a JitterDelay's generator); :meth:`set_state`
+        restores it bit for bit."""
         state = {"steps": self.steps, "buffer": [[i, *s, e] for i, s, e in self.buffer],
                  "last_index": self.last_index, "current": list(self._current),
                  "out": list(self.out), "credit": self.credit, "energy_in": self.energy_in,
@@ -293,6 +309,7 @@ class DelayLine:
         return state
 
     def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` dict into a line of the same delay model and step."""
         self.steps = int(state["steps"])
         self.buffer = deque((int(r[0]), (float(r[1]), float(r[2]), float(r[3])), float(r[4]))
                             for r in state["buffer"])
@@ -337,8 +354,10 @@ class WaveChannel:
         return self.to_slave.advance(s_master, payload_master), self.to_master.advance(s_slave, payload_slave)
 
     def get_state(self) -> dict:
+        """Both lines' states, JSON-ready, under ``to_slave`` and ``to_master``."""
         return {"to_slave": self.to_slave.get_state(), "to_master": self.to_master.get_state()}
 
     def set_state(self, state: dict) -> None:
+        """Restore both lines from a :meth:`get_state` dict."""
         self.to_slave.set_state(state["to_slave"])
         self.to_master.set_state(state["to_master"])

@@ -145,6 +145,12 @@ class NetworkLine:
     record : bool
         Keep ``packets``, a list of (send step, delay [s] or None, arrival step or None when
         lost) for analysis; not part of the state. Default False.
+    average : bool
+        A packet carries the mean of the samples taken since the previous packet, not the
+        newest one (see the module's docstring). Default False.
+    passive : bool
+        Scale deliveries by √r̂ and pay them from the energy credit (waves); False delivers
+        samples as they are (power coupling). Default True.
 
     Attributes
     ----------
@@ -352,6 +358,8 @@ class NetworkLine:
         return state
 
     def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` dict into a line made with the same settings (its delay
+        and loss models take their generators' states back); ``packets`` is left as it is."""
         self.steps = int(state["steps"])
         # the stored list keeps the heap's order, so it is a heap again
         self.in_flight = [(int(r[0]), int(r[1]), (float(r[2]), float(r[3]), float(r[4])), float(r[5]), float(r[6]))

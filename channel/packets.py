@@ -94,9 +94,11 @@ class ExponentialJitter:
         return self.base(t) - self.mean * math.log(1.0 - u)
 
     def get_state(self):
+        """The generator's state as JSON-ready lists."""
         return rng_state(self.rng)
 
     def set_state(self, state):
+        """Restore the generator from a :meth:`get_state` list."""
         set_rng_state(self.rng, state)
 
 
@@ -142,9 +144,12 @@ class AR1Jitter:
         return max(0.0, self.base(t) + self.e)
 
     def get_state(self):
+        """JSON-ready: the generator's state (``rng``) and the last packet's jitter e [s] (``e``,
+        None before the first)."""
         return {"rng": rng_state(self.rng), "e": self.e}
 
     def set_state(self, state):
+        """Restore the generator and e from a :meth:`get_state` dict."""
         set_rng_state(self.rng, state["rng"])
         self.e = None if state["e"] is None else float(state["e"])
 
@@ -161,6 +166,9 @@ class TraceDelay:
         Send times [s], non-negative, increasing.
     delays : sequence of float or None
         Delays [s], non-negative; None or NaN: the packet was lost.
+    source : str
+        What the errors name the trace by (:func:`read_delay_trace` gives the file's path).
+        Default "trace".
     """
 
     kind = "trace"
@@ -279,15 +287,19 @@ class BernoulliLoss:
         self.rng = random_stream(seed)
 
     def lost(self) -> bool:
+        """Whether the next packet is lost: one draw per packet."""
         return self.rng.random() < self.p
 
     def stationary_loss(self) -> float:
+        """The mean fraction of packets lost: p."""
         return self.p
 
     def get_state(self):
+        """The generator's state, JSON-ready (``rng``)."""
         return {"rng": rng_state(self.rng)}
 
     def set_state(self, state):
+        """Restore the generator from a :meth:`get_state` dict."""
         set_rng_state(self.rng, state["rng"])
 
 
@@ -325,10 +337,12 @@ class GilbertElliottLoss:
         return self.p_good_bad / total if total > 0.0 else 0.0
 
     def stationary_loss(self) -> float:
+        """The mean fraction of packets lost, π_good·loss_good + π_bad·loss_bad."""
         pb = self.stationary_bad()
         return (1.0 - pb) * self.loss_good + pb * self.loss_bad
 
     def lost(self) -> bool:
+        """Whether the next packet is lost, by the state it is sent in; the state then moves."""
         # two draws per packet whatever the state, so the stream stays aligned
         u_loss, u_move = self.rng.random(), self.rng.random()
         lost = u_loss < (self.loss_bad if self.bad else self.loss_good)
@@ -339,8 +353,11 @@ class GilbertElliottLoss:
         return lost
 
     def get_state(self):
+        """JSON-ready: the generator's state (``rng``) and whether the chain is in the bad
+        state (``bad``)."""
         return {"rng": rng_state(self.rng), "bad": self.bad}
 
     def set_state(self, state):
+        """Restore the generator and the chain's state from a :meth:`get_state` dict."""
         set_rng_state(self.rng, state["rng"])
         self.bad = bool(state["bad"])

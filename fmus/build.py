@@ -144,7 +144,21 @@ def _build_lock(out: Path, wait: float = 120.0):
 
 
 def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> dict[str, Path]:
-    """Build the three FMUs into ``out_dir`` unless they are current; return their paths."""
+    """Build the three FMUs into ``out_dir`` unless they are current; return their paths.
+
+    Parameters
+    ----------
+    out_dir : str or os.PathLike
+        The folder for the FMUs. Default ``build/fmus``, relative to the current folder (not
+        the cache ``teleop run`` uses, :func:`fmu_dir`).
+    force : bool
+        Build even when they are current. Default False.
+
+    Returns
+    -------
+    dict of str to Path
+        ``MasterSide``, ``SlaveSide`` and ``Channel`` → ``out_dir/<name>.fmu``.
+    """
     build(out_dir, force)
     return fmu_paths(out_dir)
 

@@ -50,12 +50,16 @@ class NoContact:
     kind = "none"
 
     def wrench(self, t, pose, twist):
+        """W_ext = (0, 0, 0) [N, N, N m] (docs/model.md §7)."""
         return no_wrench(t, pose, twist, self, FLOAT_OPS)
 
 
 @dataclass(frozen=True)
 class ConstantWrench:
-    """Operator wrench profile: a constant wrench for t_on ≤ t < t_off [s] (docs/model.md §7)."""
+    """Operator wrench profile: a constant wrench for t_on ≤ t < t_off [s] (docs/model.md §7).
+
+    fx, fy [N]; m [N m]; t_on, t_off [s].
+    """
 
     # the default is the paper's push (Fig. 4): 10 N along x for 2 s
     fx: float = param(10.0, "N", "operator wrench Fx, applied for t_on <= t < t_off")
@@ -66,6 +70,7 @@ class ConstantWrench:
     kind = "wrench"
 
     def wrench(self, t, pose, twist):
+        """(fx, fy, m) [N, N, N m], world frame, for t_on ≤ t < t_off, else 0 (docs/model.md §7)."""
         return constant_wrench(t, pose, twist, self, FLOAT_OPS)
 
 
@@ -111,6 +116,7 @@ class Hand:
     kind = "hand"
 
     def wrench(self, t, pose, twist):
+        """The hand's impedance wrench toward p_d(t) [N, N, N m], world frame (docs/model.md §7)."""
         return hand_wrench(t, pose, twist, self, FLOAT_OPS)
 
 
@@ -125,6 +131,7 @@ class Wall:
     kind = "wall"
 
     def wrench(self, t, pose, twist):
+        """The wall's push (Fx ≤ 0 beyond x_w, 0, 0) [N, N, N m], world frame (docs/model.md §7)."""
         return wall_wrench(t, pose, twist, self, FLOAT_OPS)
 
 
@@ -140,6 +147,7 @@ class Bolt:
     kind = "bolt"
 
     def wrench(self, t, pose, twist):
+        """(−K_b (p − c) − B_b ṗ, 0) [N, N, N m], world frame (docs/model.md §7)."""
         return bolt_wrench(t, pose, twist, self, FLOAT_OPS)
 
 
@@ -164,6 +172,7 @@ class GripHandle:
     kind = "handle"
 
     def wrench(self, t, pose, twist):
+        """The crank's wrench [N, N, N m], world frame; −B_r ṗ only at the hub (docs/model.md §7)."""
         return handle_wrench(t, pose, twist, self, FLOAT_OPS)
 
     def check_start(self, pose) -> None:

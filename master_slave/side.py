@@ -72,14 +72,19 @@ class Side:
 
     role: "master" (eq. 11, the operator acts on it) or "slave" (eq. 12, the environment);
     model: the operator or environment model giving W_ext; q0: initial joint angles [rad];
-    b: wave impedance of the line [N s/m, same number on every component]; t0: start time.
+    b: wave impedance of the line [N s/m, same number on every component]; t0: start time
+    [s]; arm: a :class:`PlanarArm` (default the 3R arm of Table 1); ipc: the
+    :class:`IPCParameters` (default Table 2); max_internal_step: the longest RK4 step [s]
+    within a communication step (default 1e-3; :func:`substeps_of`).
 
     The remedies of issue 12 (3R arm only; the defaults leave the side as it always was):
     wave_sampling "end" sends the wave at the end of the step, "average" its step average
     s̄ = (1/h)∫s⁺ dt, the Jensen surplus ∫½|s⁺|² dt − h½|s̄|² then counted as dissipated at
     the port; coupling "wave" (eq. 11, 12) or "power" (the master sends its node twist, the
     slave its port force, no transformation); compensation a :class:`DriftCompensation`
-    (or True, or a dict of its fields) for the tank-paid drift correction.
+    (or True, or a dict of its fields) for the tank-paid drift correction; sends_payload
+    integrates ∫f dt and gives :meth:`payload` for the other side's drift compensation even
+    with none of them on this side.
     """
 
     N_ENERGY = 3  # work_ext, energy_port, energy_dissipated
@@ -358,22 +363,27 @@ class Side:
     # -- observations ---------------------------------------------------------------------
     @property
     def q(self):
+        """Joint angles q [rad], a list (a copy)."""
         return self.y[:self._n]
 
     @property
     def qd(self):
+        """Joint rates q̇ [rad/s], a list (a copy)."""
         return self.y[self._n:2 * self._n]
 
     @property
     def mass_pose(self):
+        """Pose p_M of the virtual mass M_c (x [m], y [m], θ [rad]) (docs/model.md §3)."""
         return tuple(self.y[2 * self._n:2 * self._n + 3])
 
     @property
     def mass_twist(self):
+        """Twist v_M of the virtual mass M_c (ẋ [m/s], ẏ [m/s], ω [rad/s])."""
         return tuple(self.y[2 * self._n + 3:2 * self._n + 6])
 
     @property
     def node_pose(self):
+        """Pose p_n of the massless port node n (x [m], y [m], θ [rad]), ṗ_n = v_n (eq. 11/12)."""
         return tuple(self.y[2 * self._n + 6:2 * self._n + 9])
 
     def ee_pose(self):
@@ -381,6 +391,7 @@ class Side:
         return self.arm.forward_kinematics(self.q)
 
     def ee_twist(self):
+        """End-effector twist (ẋ [m/s], ẏ [m/s], ω [rad/s]) = J(q) q̇ now."""
         return self.arm.ee_twist(self.q, self.qd)
 
     def external_wrench(self):
@@ -439,6 +450,9 @@ class Side:
 
     # -- state (for FMU get/set state) ----------------------------------------------------
     def get_state(self) -> dict:
+        """The side's state, JSON-ready: y, the step count, the wave and wrench held, and with the
+        remedies their drift reference, offset, payload delay and sampling loss;
+        :meth:`set_state` restores it bit for bit."""
         state = {"y": list(self.y), "steps": self.steps, "s_in": list(self.s_in), "w_in": list(self.w_in)}
         if self.features:
             state["remedies"] = {"reference": list(self.reference) if self.reference is not None else None,
@@ -447,6 +461,8 @@ class Side:
         return state
 
     def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` dict into a side built with the same settings;
+        ValueError for a state vector of another length."""
         y = [float(v) for v in state["y"]]
         if len(y) != len(self.y):
             raise ValueError("state vector of the wrong length")

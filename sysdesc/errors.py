@@ -63,6 +63,9 @@ class ComponentFailure(RunFailure):
     status : int or None
         The FMI status returned (``fmi2Discard`` = 2, ``fmi2Error`` = 3, ``fmi2Fatal`` = 4),
         None when the call raised before returning one.
+    reason : str
+        Why, in one line: the first line of the last error the component logged (PythonFMU's
+        "Fatal py exception encountered" skipped), or the exception's text when it logged none.
     """
 
     def __init__(self, component: str, call: str, time: float, status: int | None, reason: str):

@@ -622,7 +622,16 @@ def _number(text, what, where):
 
 class Package:
     """An .ssp archive extracted into a temporary folder, removed by :meth:`close` (or, for
-    one never closed, when it is collected or at the interpreter's exit)."""
+    one never closed, when it is collected or at the interpreter's exit).
+
+    Attributes
+    ----------
+    system : System
+        The archive's system as :func:`read_ssd` reads it; its components' FMUs are files
+        in the extracted folder, there until :meth:`close`.
+    step : float or None
+        The base communication step [s] the archive gives, None when it gives none.
+    """
 
     def __init__(self, path: str | os.PathLike):
         self.path = as_path(path, "an archive")

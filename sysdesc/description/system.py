@@ -45,7 +45,9 @@ COLUMNS = (("time",) + tuple(f"{MASTER}.{c}" for c in SIDE_COLUMNS[MASTER])
 @dataclass
 class Component:
     """An FMU instance: its name in the system, the FMU file (None for a component the
-    in-process engine computes) and parameter start values."""
+    in-process engine computes), parameter start values, and ``step_multiple``, a whole
+    number m ≥ 1: the component steps by m·h every m base steps of h and holds its outputs
+    in between (multi-rate; an ssd's stepMultiple annotation)."""
 
     name: str
     fmu: Path | None
@@ -68,7 +70,8 @@ class Connection:
 @dataclass
 class System:
     """Components, connections, the outputs to record (result column → (component,
-    variable)) and the default experiment [s]."""
+    variable)), the default experiment [s], and ``name``, the system's name (the ssd's
+    SystemStructureDescription and System name, and what errors call it)."""
 
     components: list[Component]
     connections: list[Connection]

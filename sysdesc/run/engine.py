@@ -114,8 +114,10 @@ def run_python(scenario: Scenario | str, *, step_size: float = DEFAULT_STEP_SIZE
     Returns
     -------
     Result
-        The columns of docs/model.md §11 (``COLUMNS``) and what ran; a run with remedies adds the
-        columns of :func:`feature_columns`.
+        The columns of docs/model.md §11 (``COLUMNS``) and what ran; a run with remedies adds
+        ``slave.tank_energy`` [J] (drift compensation) and, per direction, the packet network's
+        counts ``channel.sent_to_slave`` … ``channel.zeroed_to_master``
+        (``sysdesc.description.system.feature_columns``).
 
     Raises
     ------

@@ -171,7 +171,9 @@ def read_result(path: str | os.PathLike) -> Result:
     Raises
     ------
     InputError
-        When the file is missing or is not a result CSV (see :func:`checked_table`).
+        When the file is missing or cannot be read, or is not a result CSV (too large to
+        read whole, no table fmpy reads, a first column other than time, or a time that is
+        not finite or goes backwards).
     """
     return table_result(checked_table(path), path)
 

@@ -296,7 +296,10 @@ def load_spec(path) -> dict:
     dict
         ``path``, ``scenario``, ``engine``, the swept ``names`` and their ``targets``, the
         expanded ``runs``, and what every run shares: ``set`` (with the companions a built-in
-        name brings), ``stop_time`` (None: the scenario's), ``output_interval``.
+        name brings), ``stop_time`` (None: the scenario's), ``output_interval``,
+        ``batch_size`` and ``min_batch_size`` (the batch engine's; defaults 250 and 16), and
+        ``unused_targets``, the sorted targets of the ``[parameters]`` names that are neither
+        swept nor built in (still checked by :func:`check_spec`).
 
     Raises
     ------
@@ -437,7 +440,10 @@ def metrics(r) -> dict:
     sides' dampers by the end [J]; passive: the channel never below 0 (−1e-12 × (1 J + the
     work done), rounding) and the energy created within 1 % of (1 J + the work done);
     bounded: everything finite and the stored energy within 1000 × (1 J + the work done);
-    delay_used, delay_back_used: T and the same back to the master (T₂) [s].
+    delay_used, delay_back_used: T and the same back to the master (T₂) [s]; lost, late,
+    held, zeroed: the packet network's counts at the end, both directions summed (None
+    without the network's columns); tank_min: the least energy in the slave's tank [J]
+    (None without drift compensation).
     """
     from ..run.engine import energy_created, energy_in_transit
     from ..run.results import Result
@@ -1247,11 +1253,30 @@ def sweep_plot(results, x, y, metric, out) -> Path:
     """A heat map of ``metric`` over the parameters ``x`` and ``y`` (the mean over any other
     parameter) written to ``out``; a cell says how many of its runs failed (see :func:`heat_map`).
 
+    Parameters
+    ----------
+    results : path-like
+        A sweep's table, ``.parquet`` or ``.csv`` (with the runs finished since it was written).
+    x, y : str
+        The columns along x and y, two different parameters.
+    metric : str
+        The column to colour, a metric of :func:`metrics` or any column of numbers.
+    out : path-like
+        The PNG to write; required here (``teleop sweep-plot`` defaults it to
+        RESULTS-METRIC.png).
+
+    Returns
+    -------
+    Path
+        ``out``, as a Path.
+
     Raises
     ------
     SpecError
         For a file that is not a sweep table, the same parameter for x and y, or a column
         the table does not have or that does not hold numbers (true/false counts as 1/0).
+    InputError
+        For an ``out`` that names no file or does not end in ``.png``.
     """
     from .plot import quiet_drawing, save_figure
     with quiet_drawing():
