@@ -179,7 +179,7 @@ def test_a_string_the_copy_holds_is_compared_with_the_ssd(tmp_path, capsys, scra
     # a results annotation naming a variable the ssd declares no output connector for
     (lambda r: [c.getparent().remove(c) for c in component(r, "master").findall(
         "ssd:Connectors/ssd:Connector[@name='ee_x']", NS)],
-     "the results annotation: column 'master.ee_x': component 'master' declares no output connector 'ee_x'"),
+     "the results annotation: column 'master.ee_x': component 'master' declares no connector 'ee_x'"),
 ], ids=["misspelt", "unknown", "misplaced", "undeclared column"])
 def test_this_projects_settings_are_read_as_written_or_refused(obstacle_ssp, tmp_path, capsys, scratch, change,
                                                                  words):

@@ -173,7 +173,8 @@ def ssd_tree(system: System, sources: dict[str, str], step: float) -> etree._Ele
         inputs.setdefault(c.end, []).append(c.end_var)
         outputs.setdefault(c.start, []).append(c.start_var)
     for comp, var in system.outputs.values():
-        outputs.setdefault(comp, []).append(var)
+        if var not in inputs.get(comp, ()):      # a connected input recorded: declared as the input it is
+            outputs.setdefault(comp, []).append(var)
     for comp in system.components:
         el = etree.SubElement(elements, _q("ssd", "Component"), name=comp.name,
                               source=sources[comp.name], type=FMU_TYPE)
@@ -190,7 +191,8 @@ def ssd_tree(system: System, sources: dict[str, str], step: float) -> etree._Ele
             _parameter_set(values, comp.name, comp.parameters)
         if comp.step_multiple != 1:
             _annotation(el, "ssd", stepMultiple=int(comp.step_multiple))
-    connections = etree.SubElement(sysel, _q("ssd", "Connections"))
+    # SSP 1.0: Connections, when there, holds at least one
+    connections = etree.SubElement(sysel, _q("ssd", "Connections")) if system.connections else None
     for c in system.connections:
         el = etree.SubElement(connections, _q("ssd", "Connection"), startElement=c.start,
                               startConnector=c.start_var, endElement=c.end, endConnector=c.end_var)
@@ -853,8 +855,11 @@ def _read_component(el, read: _Reading, where: str):
             _check_typed(variables.get(c.get("name")), kind, t.get("unit"), what)
         variable = variables.get(c.get("name"))
         if variable is not None and c.get("kind") in ("input", "output") and variable.causality != c.get("kind"):
+            # an input recorded but not connected is declared an output by the writer
+            hint = " (an archive records outputs, and the inputs a connection feeds)" \
+                if (c.get("kind"), variable.causality) == ("output", "input") else ""
             raise SSPError(f"{what} is declared {_article(c.get('kind'))} {c.get('kind')} here and is "
-                           f"{_article(variable.causality)} {variable.causality} in its FMU")
+                           f"{_article(variable.causality)} {variable.causality} in its FMU{hint}")
     return Component(name, fmu, params, int(multiple)), connectors
 
 
@@ -987,10 +992,10 @@ def _read_outputs(sysel, connectors, names, where: str) -> dict:
             raise SSPError(f"{where}: the results annotation: {item!r} is not COLUMN=COMPONENT.VARIABLE")
         if comp not in names:
             raise SSPError(f"{where}: the results annotation: column {column!r}: no component {comp!r}")
-        if connectors is not None and connectors.get((comp, var), (None,))[0] != "output":
+        if connectors is not None and connectors.get((comp, var), (None,))[0] not in ("output", "input"):
             # the ssd declares what it records: a connector removed by hand was still a column
             raise SSPError(f"{where}: the results annotation: column {column!r}: component {comp!r} declares no "
-                           f"output connector {var!r}")
+                           f"connector {var!r}")
         outputs[column] = (comp, var)
     return outputs
 

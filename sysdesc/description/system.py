@@ -122,6 +122,8 @@ def check_system(system: System) -> None:
             refuse(what, getattr(system, what), "a finite number of seconds")
     if not isinstance(system.components, list) or not all(isinstance(c, Component) for c in system.components):
         refuse("components", system.components, "a list of Component")
+    if not system.components:
+        refuse("components", system.components, "a list of at least one Component")
     seen = set()
     for c in system.components:
         if not isinstance(c.name, str) or not c.name or c.name in seen:

@@ -383,6 +383,11 @@ def _wire(system: System, instances: list[_Instance], h: float, n: int):
             raise SystemDescriptionError(f"{where}: {out_var.type} to {in_var.type}")
         if in_var.valueReference in dst.input_vrs:
             raise SystemDescriptionError(f"{where}: {c.end}.{c.end_var} is already fed by another connection")
+        if c.end_var in dst.component.parameters:
+            # the connection sets the input before every step: the bound value never reached it
+            raise SystemDescriptionError(f"{where}: {c.end}.{c.end_var} is also bound, to "
+                                         f"{dst.component.parameters[c.end_var]!r}, which the connection would "
+                                         "replace before the first step; leave one out")
         # a delay longer than the run delivers only the initial zeros: no need to hold more
         d = min(whole_steps(c.delay, h), n + 1)
         held += d
@@ -478,24 +483,25 @@ class _Loop:
         other inputs are copied only when their component steps. In a Jacobi step no output
         array changes before the reads at its end, so copying at each component's turn
         delivers what was read at t_k; in Gauss–Seidel the turn comes after the
-        predecessors' reads, as it should."""
+        predecessors' reads, as it should. A slower component (multiple m) is read, in
+        Gauss–Seidel too, in the last base step of its own, [t_k+m-1, t_k+m): read at once,
+        its outputs of t_k+m reached the others' steps that end before t_k+m."""
         h, t, gauss_seidel = self.run.h, self.t, self.gauss_seidel
         for inst, m, fifos, copies, inputs, set_inputs, do_step, get_all, get_part in self.turns:
             for fifo, src, slot, pos in fifos:
                 fifo.append(src[slot])
                 inputs[pos] = fifo.popleft()
-            if k % m:
-                continue
-            for pos, src, slot in copies:
-                inputs[pos] = src[slot]
-            if set_inputs is not None:
-                status = set_inputs()
+            if k % m == 0:
+                for pos, src, slot in copies:
+                    inputs[pos] = src[slot]
+                if set_inputs is not None:
+                    status = set_inputs()
+                    if status > fmi2Warning:
+                        raise self.failed(inst, "setReal", status)
+                status = do_step(t, m * h, 1)
                 if status > fmi2Warning:
-                    raise self.failed(inst, "setReal", status)
-            status = do_step(t, m * h, 1)
-            if status > fmi2Warning:
-                raise self.failed(inst, "doStep", status)
-            if gauss_seidel:
+                    raise self.failed(inst, "doStep", status)
+            if gauss_seidel and (k + 1) % m == 0:
                 status = (get_all if full else get_part)()
                 if status > fmi2Warning:
                     raise self.failed(inst, "getReal", status)

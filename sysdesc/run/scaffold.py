@@ -209,16 +209,27 @@ def observed(meta: dict, names, last, summary: dict) -> dict:
     return meta
 
 
+def pair_steps(connections) -> dict | None:
+    """(from component, to component) -> the steps its connections take (``total_steps`` of
+    :func:`connection_delays`' rows), or None when two between the same components differ."""
+    steps = {}
+    for c in connections:
+        steps.setdefault((c["from"].split(".")[0], c["to"].split(".")[0]), set()).add(int(c["total_steps"]))
+    if any(len(v) > 1 for v in steps.values()):
+        return None
+    return {pair: v.pop() for pair, v in steps.items()}
+
+
 def exchange_seconds(meta: dict) -> dict:
     """way ("slave", "master") -> what the connections add to the channel's delay column on
     the way there [s]: their own delays and exchange latencies (under Gauss–Seidel a step
     less on each connection run after its source), as :func:`end_to_end_delay` counts them.
-    Empty for metadata that does not say (a sidecar of another make)."""
+    Empty for metadata that does not say (a sidecar of another make), and for connections
+    between the same two components that take unalike steps (:func:`pair_steps`)."""
     h = meta.get("step")
     try:
-        steps = {(c["from"].split(".")[0], c["to"].split(".")[0]): int(c["total_steps"])
-                 for c in meta.get("connections") or ()}
-        if not isinstance(h, float) or not math.isfinite(h):
+        steps = pair_steps(meta.get("connections") or ())
+        if steps is None or not isinstance(h, float) or not math.isfinite(h):
             return {}
         return {"slave": (steps[("master", "channel")] + steps[("channel", "slave")]) * h,
                 "master": (steps[("slave", "channel")] + steps[("channel", "master")]) * h}
@@ -317,8 +328,11 @@ def connection_delays(system: System, h: float, algorithm: str) -> list[dict]:
 
 def end_to_end_delay(system: System, connections: list[dict], h: float) -> dict | None:
     """For a teleoperator with a constant channel delay: the delay each way from a side's
-    output to the other side's input [steps and s], the channel's whole steps plus the
-    connections' delays and latencies. None for other systems and varying delays."""
+    output to the other side's input [steps and s], the channel's whole steps (of its own
+    step, m·h) plus the connections' delays and latencies. None for other systems, varying
+    delays, and connections between the same two components delayed unalike (a transport
+    delay on one wave's axis). The hold of a slower component's outputs between its points
+    (up to m − 1 steps more) is not counted."""
     from ..description.system import channel_config
     try:
         params = system.component("channel").parameters
@@ -327,8 +341,12 @@ def end_to_end_delay(system: System, connections: list[dict], h: float) -> dict 
         return None
     if config.kind != "constant" or params.get("network") or "delay" not in params:
         return None         # a varying delay, or the packets': finish() records what the rows saw
-    lat = {(c["from"].split(".")[0], c["to"].split(".")[0]): c["total_steps"] for c in connections}
-    d, d_back = (delay_steps(config.delay_of(direction), h) for direction in (0, 1))
+    lat = pair_steps(connections)
+    if lat is None:
+        return None         # the waves' axes delayed unalike: no one delay each way
+    # the channel rounds its delay in steps of its own, m·h
+    m = system.component("channel").step_multiple
+    d, d_back = (delay_steps(config.delay_of(direction), m * h) * m for direction in (0, 1))
     try:
         steps = {"to_slave": d + lat[("master", "channel")] + lat[("channel", "slave")],
                  "to_master": d_back + lat[("slave", "channel")] + lat[("channel", "master")]}
