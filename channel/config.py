@@ -4,6 +4,7 @@ FMU's parameters and the command line."""
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass
 
 from .delay import (DEFAULT_DELAY, check_delay_back, checked_seed, direction_delay, finite, make_delay_model, shown,
@@ -12,7 +13,8 @@ from .line import DelayLine, WaveChannel, delay_steps
 
 
 def _non_negative(name: str, value: float) -> None:
-    if isinstance(value, bool) or not (isinstance(value, (int, float)) and finite(value) and value >= 0.0):
+    # numbers.Real: numpy's scalars too (an np.int64 0 was refused as no number)
+    if isinstance(value, bool) or not (isinstance(value, numbers.Real) and finite(value) and value >= 0.0):
         raise ValueError(f"channel {name} must be a non-negative number of seconds, not {shown(value)}")
 
 

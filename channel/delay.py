@@ -220,7 +220,7 @@ def check_delay_back(delay_back, profile) -> None:
     given beside a ``profile`` (whose rows are both directions' delay)."""
     if delay_back is None:
         return
-    if isinstance(delay_back, bool) or not isinstance(delay_back, (int, float)) \
+    if isinstance(delay_back, bool) or not isinstance(delay_back, numbers.Real) \
             or not (finite(delay_back) and delay_back >= 0.0):
         raise ValueError(f"delay_back must be a non-negative number of seconds (or unset), "
                          f"not {delay_back!r}")

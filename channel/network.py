@@ -47,6 +47,7 @@ from __future__ import annotations
 
 import heapq
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 
 from .delay import (DEFAULT_DELAY, ConstantDelay, JitterDelay, ProfileDelay, check_delay_back, checked_seed,
@@ -82,13 +83,13 @@ def _whole(name, value, low):
 
 
 def _non_negative(name, value, unit="s"):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (finite(value) and value >= 0.0):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (finite(value) and value >= 0.0):
         raise ValueError(f"{name} = {shown(value)} is outside its range: finite and ≥ 0 [{unit}]")
     return float(value)
 
 
 def _probability(name, value):
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not (0.0 <= value <= 1.0):
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not (0.0 <= value <= 1.0):
         raise ValueError(f"{name} = {shown(value)} is outside its range [0, 1]")
     return float(value)
 

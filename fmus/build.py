@@ -160,7 +160,8 @@ def build_fmus(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) ->
         ``MasterSide``, ``SlaveSide`` and ``Channel`` → ``out_dir/<name>.fmu``.
     """
     build(out_dir, force)
-    return fmu_paths(out_dir)
+    # absolute: a system made of them still runs after the caller changes folder
+    return {name: path.absolute() for name, path in fmu_paths(out_dir).items()}
 
 
 def build(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> bool:

@@ -199,7 +199,6 @@ def test_write_result_writes_only_what_read_result_reads_back(tmp_path):
         (Result(("x", "time"), t[:, ::-1].copy()), "first column is time, not 'x'"),
         (Result(("time", "a", "a"), np.column_stack([t, t[:, 1]])), "result column 'a' appears twice"),
         (Result(("time", "a,b"), t), "result column 'a,b'"),
-        (Result(("time", "a", "b"), t), "rows of 3 numbers"),
         (Result(("time", "a"), t[::-1].copy()), "never go backwards"),
         (Result(("time", "a"), t, {"rows": 99}), "says 99 rows and its data hold 2"),
         (Result(("time", "a"), t, {"when": object()}), "metadata must be JSON"),
@@ -207,6 +206,8 @@ def test_write_result_writes_only_what_read_result_reads_back(tmp_path):
     for i, (result, words) in enumerate(bad):
         with pytest.raises(sysdesc.InputError, match=re.escape(words)):
             sysdesc.write_result(tmp_path / f"r{i}.csv", result)
+    with pytest.raises(sysdesc.InputError, match="rows of 3 numbers"):      # refused as it is made
+        Result(("time", "a", "b"), t)
     assert list(tmp_path.iterdir()) == []
     path = sysdesc.write_result(tmp_path / "good.csv", Result(("time", "a"), t, {"rows": 2}))
     assert sysdesc.read_result(path).data.tolist() == t.tolist()

@@ -33,6 +33,7 @@ its outcome is the error its FMU reports (``master_slave.side.not_finite``).
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import functools
 import math
@@ -1008,6 +1009,6 @@ def _outcome(batch, i, data, columns, case, system, scenario, h, n, every, wall,
             "start_values": dict(case), "batch_size": batch.n, "step": h, "steps": n, "start_time": 0.0,
             "stop_time": n * h, "output_interval": every * h, "rows": len(data),
             "wall_time": wall / batch.n, "batch_wall_time": wall,
-            "real_time_factor": n * h * batch.n / wall if wall > 0 else None, **common}
+            "real_time_factor": n * h * batch.n / wall if wall > 0 else None, **copy.deepcopy(common)}
     return Result(columns, data, observed(meta, columns, data[-1], summary_of(columns, data)))
 

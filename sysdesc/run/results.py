@@ -77,12 +77,20 @@ class Result:
             raise ValueError("a Result needs its data or the path of the file holding them")
         if data is not None:
             try:
-                data = np.asarray(data)          # rows as lists: every use of .data is numpy's
-            except ValueError as e:              # ragged rows
+                # doubles: integers viewed as such by structured() were other numbers
+                data = np.asarray(data, dtype=np.float64)
+            except (ValueError, TypeError) as e:  # ragged rows, text
                 raise InputError(f"a Result's data are rows of numbers, one a column ({e})") from None
+            if data.size == 0:
+                data = data.reshape(0, len(self.names))
+            if data.ndim != 2 or data.shape[1] != len(self.names):
+                raise InputError(f"a Result's data are rows of {len(self.names)} numbers, one for each of its "
+                                 f"names, not an array of shape {data.shape}")
         self._data = data
+        # the file read back, wherever the process is when it is (a relative out= and a chdir)
+        self._file = self.path.absolute() if self.path is not None else None
         # the file a streamed run wrote, as it was then: another run may write the same path
-        self._written = _identity(self.path) if data is None else None
+        self._written = _identity(self._file) if data is None else None
 
     @property
     def data(self) -> np.ndarray:
@@ -95,10 +103,10 @@ class Result:
             run to the same ``out``, or removed).
         """
         if self._data is None:
-            if _identity(self.path) != self._written:
+            if _identity(self._file) != self._written:
                 raise InputError(f"{self.path} is no longer the file this run wrote (written again since, or "
                                  "removed): its rows are not this result's; give each run its own out=")
-            self._data = read_result(self.path).data
+            self._data = read_result(self._file).data
         return self._data
 
     def __getitem__(self, name: str) -> np.ndarray:

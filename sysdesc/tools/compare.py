@@ -57,6 +57,10 @@ class ColumnComparison:
     failed: str = ""
     tolerance: float | None = None
 
+    def __bool__(self) -> bool:
+        # `assert compare(...)` passed whatever the comparison found
+        return self.passed
+
 
 @dataclass(frozen=True)
 class Comparison:
@@ -73,6 +77,10 @@ class Comparison:
 
     def __str__(self) -> str:
         return format_table(self)
+
+    def __bool__(self) -> bool:
+        """Whether it passed: ``assert compare(a, b)`` asserts it."""
+        return self.passed
 
 
 def read_table(path: str | os.PathLike) -> np.ndarray:

@@ -93,9 +93,9 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
         a CSV that :func:`sysdesc.compare` refuses (a :class:`~sysdesc.CompareError`), or a
         sidecar that cannot be used (see the module's docstring).
     """
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    # a Figure of its own, not pyplot's: pyplot would keep every figure handed back (and warn
+    # past 20), and choosing its backend here would replace a notebook's
+    from matplotlib.figure import Figure
 
     r = result if isinstance(result, Result) else _read(result)
     missing = [c for c in REQUIRED if c not in r]
@@ -108,7 +108,10 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
               + [_balance, _residual])
     rows = 2
     cols = -(-len(panels) // rows)
-    fig, axes = plt.subplots(rows, cols, figsize=(5 * cols, 8.5), constrained_layout=True, squeeze=False)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    fig = Figure(figsize=(5 * cols, 8.5), constrained_layout=True)
+    FigureCanvasAgg(fig)                      # drawn as pyplot's Agg would, fig.canvas.draw() too
+    axes = fig.subplots(rows, cols, squeeze=False)
     # a line derived from values near the largest double (work − port) may overflow: its
     # infinite points are not drawn, and no warning is printed
     with np.errstate(over="ignore", invalid="ignore"):
@@ -643,16 +646,11 @@ def save_figure(fig: object, out_path: str | os.PathLike) -> Path:
     """Write a matplotlib figure as PNG, atomically, and close it; InputError for a path
     that does not end in ``.png`` (PNG bytes under another name, over a result CSV or a
     sweep's table the figure was drawn from, say)."""
-    import matplotlib.pyplot as plt
     out = output_path(out_path, "a figure's path")
     if out.suffix.lower() != ".png":
-        plt.close(fig)
         raise InputError(f"{cut(str(out))}: a figure is written as PNG, and its name must end in .png")
-    try:
-        with atomic_files(out) as (tmp,), quiet_drawing():
-            fig.savefig(tmp, dpi=DPI, format="png")
-    finally:
-        plt.close(fig)
+    with atomic_files(out) as (tmp,), quiet_drawing():
+        fig.savefig(tmp, dpi=DPI, format="png")
     return out
 
 

@@ -38,6 +38,7 @@ import hashlib
 import itertools
 import json
 import math
+import multiprocessing
 import numbers
 import os
 import tempfile
@@ -96,6 +97,8 @@ METRICS = ("pos_rmse", "pos_max", "theta_rmse", "force_rmse", "drift", "drift_th
 # what a run over the packet network and with drift compensation adds to its metrics
 NETWORK_COUNTS = tuple(c for c in CHANNEL_COUNTS if c != "sent")     # ("lost", "late", "held", "zeroed")
 RESERVED = {"id", "error", "engine", "scenario", *METRICS}
+UNGUARDED = ("a script that calls run_sweep must do so under `if __name__ == \"__main__\":` (each worker "
+             "process imports the script)")
 WORKER_FAILED = "worker failed"        # the start of the error of a run whose worker died
 WORKERS_WAIT = 5.0                      # s a --scheduler may have no workers before the sweep says so
 TEXT_COLUMNS = ("id", "error", "engine", "scenario")
@@ -825,6 +828,11 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
         the first run), an output folder that does not exist, an ``out`` another sweep is
         writing, or a scheduler that does not answer.
     """
+    if getattr(multiprocessing.current_process(), "_inheriting", False):
+        # a worker re-importing a script that calls run_sweep at its top level: multiprocessing
+        # marks the process so while it imports the parent's main module (its own check of
+        # this, for Process.start, reads the same mark)
+        raise SpecError(f"run_sweep was called in a process the sweep started; {UNGUARDED}")
     if isinstance(workers, bool) or not isinstance(workers, numbers.Integral) or workers < 1:
         raise SpecError(f"workers must be a positive whole number, not {workers!r}")
     workers = int(workers)
@@ -1023,8 +1031,11 @@ def _local_cluster(workers: int):
                 cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
                                        dashboard_address=None, silence_logs=logging.CRITICAL,
                                        local_directory=scratch)
-        except BaseException:
+        except BaseException as e:
             release_folder(scratch, lock)
+            if isinstance(e, RuntimeError) and "failed to start" in str(e):
+                # a worker that died importing the caller's script (see run_sweep): said there
+                raise SpecError(f"the sweep's workers did not start ({first_line(e)}); {UNGUARDED}") from None
             raise
     cluster.teleop_scratch, cluster.teleop_scratch_lock = scratch, lock
     return cluster
@@ -1298,8 +1309,7 @@ def heat_map(results, x, y, metric):
     the delay the runs really had.
     """
     import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    from matplotlib.figure import Figure        # not pyplot's (see plot_result)
 
     data = _map_table(results, x, y, metric)
     boolean = metric in ("passive", "bounded") or data[metric].dtype == bool
@@ -1308,7 +1318,10 @@ def heat_map(results, x, y, metric):
     values = grid.values
     failed, unvalued = (_failed_runs(data, x, y, grid, metric, only_unvalued) for only_unvalued in (False, True))
     _check_values(results, metric, values)
-    fig, ax = plt.subplots(figsize=(7.5, 5.5), constrained_layout=True)
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    fig = Figure(figsize=(7.5, 5.5), constrained_layout=True)
+    FigureCanvasAgg(fig)
+    ax = fig.subplots()
     if boolean:
         counts = data.pivot_table(index=y, columns=x, values=metric, aggfunc="count", dropna=False)
         values, shade, texts = _truth_cells(values, counts.reindex(index=grid.index, columns=grid.columns), unvalued)
@@ -1328,7 +1341,8 @@ def heat_map(results, x, y, metric):
     ax.set_xticks(range(len(grid.columns)), _tick_labels(grid.columns, x, data))
     if sum(len(t.get_text()) for t in ax.get_xticklabels()) > 60:    # they would run into each other
         ax.tick_params(axis="x", labelrotation=30)
-        plt.setp(ax.get_xticklabels(), ha="right", rotation_mode="anchor")
+        for label in ax.get_xticklabels():
+            label.set(ha="right", rotation_mode="anchor")
     ax.set_yticks(range(len(grid.index)), _tick_labels(grid.index, y, data))
     ax.set(xlabel=_label(x), ylabel=_label(y))
     for i, j in zip(*np.nonzero(np.isfinite(values.astype(float)) | (failed > 0))):
