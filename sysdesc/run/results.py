@@ -232,11 +232,11 @@ def _read_table(path: Path) -> np.ndarray:
         # read whole, a CSV takes about five times its size in memory
         raise InputError(f"{path}: {size / 2**30:.1f} GiB; results are read whole, up to "
                          f"{MAX_TABLE_BYTES >> 30} GiB (millions of rows): record less often (--output-interval)")
-    columns = _header_columns(path)
-    if columns is None:
+    head = _header_line(path)
+    if head is None:
         raise InputError(f"{path}: its header is longer than {MAX_HEADER_BYTES >> 20} MiB; a result's "
                          f"{MAX_COLUMNS} columns at most take less")
-    if columns > MAX_COLUMNS:
+    if head.count(b",") + 1 > MAX_COLUMNS:
         # each costs a field of the array and a comparison or line of its own: 2·10⁶ columns
         # of three rows (25 MB) took over 1.8 GB and minutes
         raise InputError(f"{path}: more than {MAX_COLUMNS} columns in its header; a result has at most "
@@ -245,7 +245,7 @@ def _read_table(path: Path) -> np.ndarray:
         data = read_csv(str(path))
     except Exception as e:
         raise InputError(f"{path}: not a result CSV ({_shape_problem(path) or f'{type(e).__name__}: {e}'})") from None
-    _check_header(path)
+    _check_header(path, head)
     if data.dtype.names is None or data.dtype.names[0] != "time":
         first = repr(data.dtype.names[0]) if data.dtype.names else "none"
         bom = " (a byte-order mark before it)" if data.dtype.names and data.dtype.names[0].startswith("\ufeff") else ""
@@ -259,12 +259,11 @@ def _read_table(path: Path) -> np.ndarray:
     return np.atleast_1d(data)
 
 
-def _check_header(path) -> None:
-    """Refuse a header whose names fmpy's reader would not keep: an empty one (named ``f1``
-    by numpy) or a quoted one holding a comma (split in two, the columns after it shifted:
-    the CSV of FMI results quotes nothing)."""
-    with open(path, newline="", errors="replace") as f:
-        header = next(csv.reader([f.readline(MAX_HEADER_BYTES + 1)]), [])
+def _check_header(path, head: bytes) -> None:
+    """Refuse a header (``head``, the file's first line) whose names fmpy's reader would not
+    keep: an empty one (named ``f1`` by numpy) or a quoted one holding a comma (split in two,
+    the columns after it shifted: the CSV of FMI results quotes nothing)."""
+    header = next(csv.reader([head.decode(errors="replace").rstrip("\r\n")]), [])
     for i, name in enumerate(header, 1):
         if not name.strip():
             raise InputError(f"{path}: not a result CSV: column {i} of its header has no name")
@@ -273,14 +272,12 @@ def _check_header(path) -> None:
                              "comma, which the CSV of FMI results cannot quote")
 
 
-def _header_columns(path) -> int:
-    """The columns of a CSV's header, or None for a header longer than MAX_HEADER_BYTES
-    (20 000 columns of long names count fewer commas in its first MiB than they are)."""
+def _header_line(path) -> bytes | None:
+    """A CSV's first line, or None for one longer than MAX_HEADER_BYTES (20 000 columns of
+    long names count fewer commas in its first MiB than they are)."""
     with open(path, "rb") as f:
         head = f.readline(MAX_HEADER_BYTES + 1)
-    if len(head) > MAX_HEADER_BYTES:
-        return None
-    return head.count(b",") + 1
+    return None if len(head) > MAX_HEADER_BYTES else head
 
 
 def _shape_problem(path) -> str | None:

@@ -209,15 +209,21 @@ def observed(meta: dict, names, last, summary: dict) -> dict:
     return meta
 
 
-def pair_steps(connections) -> dict | None:
-    """(from component, to component) -> the steps its connections take (``total_steps`` of
-    :func:`connection_delays`' rows), or None when two between the same components differ."""
+def exchange_steps(connections) -> dict | None:
+    """way ("slave", "master") -> the steps the connections take on the way there, side to
+    channel and channel to side (``total_steps`` of :func:`connection_delays`' rows); None
+    when a way lacks a connection, or two between the same components differ (a transport
+    delay on one wave's axis)."""
     steps = {}
     for c in connections:
         steps.setdefault((c["from"].split(".")[0], c["to"].split(".")[0]), set()).add(int(c["total_steps"]))
     if any(len(v) > 1 for v in steps.values()):
         return None
-    return {pair: v.pop() for pair, v in steps.items()}
+    try:
+        return {"slave": steps[("master", "channel")].pop() + steps[("channel", "slave")].pop(),
+                "master": steps[("slave", "channel")].pop() + steps[("channel", "master")].pop()}
+    except KeyError:
+        return None
 
 
 def exchange_seconds(meta: dict) -> dict:
@@ -225,14 +231,13 @@ def exchange_seconds(meta: dict) -> dict:
     the way there [s]: their own delays and exchange latencies (under Gauss–Seidel a step
     less on each connection run after its source), as :func:`end_to_end_delay` counts them.
     Empty for metadata that does not say (a sidecar of another make), and for connections
-    between the same two components that take unalike steps (:func:`pair_steps`)."""
+    between the same two components that take unalike steps (:func:`exchange_steps`)."""
     h = meta.get("step")
     try:
-        steps = pair_steps(meta.get("connections") or ())
+        steps = exchange_steps(meta.get("connections") or ())
         if steps is None or not isinstance(h, float) or not math.isfinite(h):
             return {}
-        return {"slave": (steps[("master", "channel")] + steps[("channel", "slave")]) * h,
-                "master": (steps[("slave", "channel")] + steps[("channel", "master")]) * h}
+        return {way: n * h for way, n in steps.items()}
     except (KeyError, TypeError, AttributeError, ValueError, OverflowError):
         return {}
 
@@ -341,17 +346,13 @@ def end_to_end_delay(system: System, connections: list[dict], h: float) -> dict 
         return None
     if config.kind != "constant" or params.get("network") or "delay" not in params:
         return None         # a varying delay, or the packets': finish() records what the rows saw
-    lat = pair_steps(connections)
+    lat = exchange_steps(connections)
     if lat is None:
-        return None         # the waves' axes delayed unalike: no one delay each way
+        return None         # not a teleoperator's wiring, or the waves' axes delayed unalike
     # the channel rounds its delay in steps of its own, m·h
     m = system.component("channel").step_multiple
     d, d_back = (delay_steps(config.delay_of(direction), m * h) * m for direction in (0, 1))
-    try:
-        steps = {"to_slave": d + lat[("master", "channel")] + lat[("channel", "slave")],
-                 "to_master": d_back + lat[("slave", "channel")] + lat[("channel", "master")]}
-    except KeyError:
-        return None
+    steps = {"to_slave": d + lat["slave"], "to_master": d_back + lat["master"]}
     # the keys of a symmetric channel as they were; T₂'s own beside them when it differs
     asym = ({} if config.delay_back is None
             else {"configured_back": config.delay_back, "channel_steps_back": d_back})

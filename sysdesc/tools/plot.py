@@ -93,10 +93,6 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
         a CSV that :func:`sysdesc.compare` refuses (a :class:`~sysdesc.CompareError`), or a
         sidecar that cannot be used (see the module's docstring).
     """
-    # a Figure of its own, not pyplot's: pyplot would keep every figure handed back (and warn
-    # past 20), and choosing its backend here would replace a notebook's
-    from matplotlib.figure import Figure
-
     r = result if isinstance(result, Result) else _read(result)
     missing = [c for c in REQUIRED if c not in r]
     if missing:
@@ -108,9 +104,7 @@ def plot_result(result: Result | str | os.PathLike, out: str | os.PathLike | Non
               + [_balance, _residual])
     rows = 2
     cols = -(-len(panels) // rows)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    fig = Figure(figsize=(5 * cols, 8.5), constrained_layout=True)
-    FigureCanvasAgg(fig)                      # drawn as pyplot's Agg would, fig.canvas.draw() too
+    fig = new_figure(figsize=(5 * cols, 8.5))
     axes = fig.subplots(rows, cols, squeeze=False)
     # a line derived from values near the largest double (work − port) may overflow: its
     # infinite points are not drawn, and no warning is printed
@@ -642,8 +636,19 @@ def quiet_drawing():
         yield
 
 
+def new_figure(figsize) -> object:
+    """A matplotlib Figure of its own on an Agg canvas, laid out constrained: not pyplot's,
+    which would keep every figure handed back (and warn past 20), nor in a backend chosen
+    here, which would replace a notebook's."""
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    fig = Figure(figsize=figsize, constrained_layout=True)
+    FigureCanvasAgg(fig)                     # drawn as pyplot's Agg would, fig.canvas.draw() too
+    return fig
+
+
 def save_figure(fig: object, out_path: str | os.PathLike) -> Path:
-    """Write a matplotlib figure as PNG, atomically, and close it; InputError for a path
+    """Write a matplotlib figure as PNG, atomically; InputError for a path
     that does not end in ``.png`` (PNG bytes under another name, over a result CSV or a
     sweep's table the figure was drawn from, say)."""
     out = output_path(out_path, "a figure's path")

@@ -1309,7 +1309,8 @@ def heat_map(results, x, y, metric):
     the delay the runs really had.
     """
     import matplotlib
-    from matplotlib.figure import Figure        # not pyplot's (see plot_result)
+
+    from .plot import new_figure
 
     data = _map_table(results, x, y, metric)
     boolean = metric in ("passive", "bounded") or data[metric].dtype == bool
@@ -1318,9 +1319,7 @@ def heat_map(results, x, y, metric):
     values = grid.values
     failed, unvalued = (_failed_runs(data, x, y, grid, metric, only_unvalued) for only_unvalued in (False, True))
     _check_values(results, metric, values)
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    fig = Figure(figsize=(7.5, 5.5), constrained_layout=True)
-    FigureCanvasAgg(fig)
+    fig = new_figure(figsize=(7.5, 5.5))
     ax = fig.subplots()
     if boolean:
         counts = data.pivot_table(index=y, columns=x, values=metric, aggfunc="count", dropna=False)
