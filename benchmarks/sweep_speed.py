@@ -9,7 +9,9 @@ within this one run.
 Throughput is run-steps per second: cases × communication steps / wall time, free_space at
 h = 1 ms recorded every 5 ms (the batch counts its setup and per-case results). The sweep is
 examples/sweep_obstacle_batch.toml (T × b × wall stiffness, 10 values each, 6 s a run);
-its wall time counts the cluster's start and the metrics of every run.
+its wall time counts the cluster's start and the metrics of every run. Each round also runs
+the batch of N = 1000 with its step as written, each operation making a new array, against
+the pooled step that writes into buffers (sysdesc/run/pooled.py).
 
 The numpy floor at N = 1000 is what the batched step cannot go below: the sin and cos calls
 and the arithmetic operations of the generated step, each timed alone on 2000 lanes, nothing
@@ -30,12 +32,14 @@ import sys
 import tempfile
 import time
 import tracemalloc
+import types
 from pathlib import Path
 
 import numpy as np
 
 import sysdesc
 from master_slave.side import generate_3r
+from sysdesc.run import batch as batch_module
 from sysdesc.run.batch import run_batch
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -115,11 +119,28 @@ def fmu_rate(stop, runs):
     return runs / (time.perf_counter() - start)
 
 
-def batch_rate(stop, n):
-    """(runs per second, run-steps per second) of one batch of n cases."""
-    start = time.perf_counter()
-    out = run_batch("free_space", cases(n), stop_time=stop, output_interval=EVERY)
-    wall = time.perf_counter() - start
+def as_written():
+    """The batch's ``make`` without its buffers (sysdesc/run/pooled.py): generate_3r's own
+    code on numpy's sin and cos, each operation making a new array, as before issue 13's
+    third round."""
+    make = generate_3r()
+    written = types.FunctionType(make.__code__, dict(make.__globals__, sin=np.sin, cos=np.cos), make.__name__)
+    written.constants = make.constants
+    return written
+
+
+def batch_rate(stop, n, written=False):
+    """(runs per second, run-steps per second) of one batch of n cases; ``written``: with
+    the step as written (:func:`as_written`) instead of the pooled one."""
+    pooled = batch_module._batched_make
+    if written:
+        batch_module._batched_make = as_written
+    try:
+        start = time.perf_counter()
+        out = run_batch("free_space", cases(n), stop_time=stop, output_interval=EVERY)
+        wall = time.perf_counter() - start
+    finally:
+        batch_module._batched_make = pooled
     assert all(isinstance(r, sysdesc.Result) for r in out)
     return n / wall, n * round(stop / H) / wall
 
@@ -166,7 +187,8 @@ def small_batches(stop, runs):
 def numpy_floor(n, repeat=2000):
     """A lower bound on the batch's time per run-step [µs] at n cases: only the sin and cos
     calls and the arithmetic operations of the generated step (one substep, as free_space
-    takes), each timed alone on 2n lanes, nothing else (wrenches, lines, records, checks).
+    takes), each timed alone on 2n lanes (an operation into a buffer, as the pooled step
+    writes it), nothing else (wrenches, lines, records, checks).
     Returns (µs a run-step, sin and cos calls, operations, µs a trig call, µs an operation)."""
     advance = next(f for f in ast.walk(ast.parse(inspect.getsource(generate_3r())))
                    if isinstance(f, ast.FunctionDef) and f.name == "advance")
@@ -181,7 +203,8 @@ def numpy_floor(n, repeat=2000):
             f()
         return (time.perf_counter() - start) / repeat * 1e6
     t_trig = min(0.5 * (each(lambda: np.sin(a)) + each(lambda: np.cos(a))) for _ in range(3))
-    t_op = min(each(lambda: a * b) for _ in range(3))
+    out = np.empty_like(a)
+    t_op = min(each(lambda: np.multiply(a, b, out)) for _ in range(3))       # into a buffer, as the step does
     return (trig * t_trig + ops * t_op) / n, trig, ops, t_trig, t_op
 
 
@@ -224,7 +247,7 @@ def main():
           f"medians of {args.repeat} interleaved rounds:")
     # the machine's speed drifts by a quarter from minute to minute: each batch is measured
     # between two runs of the scalar engine, and its ratio is to their mean
-    scalar, fmu, batch = [], [], {n: [] for n in (1, 10, 100, 1000)}
+    scalar, fmu, batch, written = [], [], {n: [] for n in (1, 10, 100, 1000)}, []
     for _ in range(args.repeat):
         fmu.append(fmu_rate(stop, args.runs))
         for n in batch:
@@ -233,6 +256,7 @@ def main():
             after = scalar_rate(stop, args.runs)
             scalar += [before, after]
             batch[n].append((runs, steps, steps / (0.5 * (before[1] + after[1]))))
+        written.append(batch_rate(stop, 1000, written=True)[1] / batch[1000][-1][1])
     s_runs, s_steps = (statistics.median(v) for v in zip(*scalar))
     rows = {n: [statistics.median(v) for v in zip(*m)] for n, m in batch.items()}
     print(f"  runs per second   scalar {s_runs:7.2f}   FMU {statistics.median(fmu):7.2f}   "
@@ -241,6 +265,8 @@ def main():
     print("  batched engine:       N   run-steps/s   µs a run-step   × scalar")
     for n, (_, steps, ratio) in rows.items():
         print(f"                     {n:5d}   {steps:11.0f}   {1e6 / steps:13.2f}   {ratio:7.1f}")
+    print(f"  N = 1000 with the step as written (a new array an operation): {statistics.median(written):.3f} "
+          "times the pooled step's run-steps/s")
     floor, trig, ops, t_trig, t_op = numpy_floor(1000)
     print(f"  numpy floor at N = 1000: {trig} sin/cos ({t_trig:.1f} µs each) and {ops} operations "
           f"({t_op:.2f} µs each) on 2000 lanes = {floor:.2f} µs a run-step, at most "

@@ -552,7 +552,7 @@ def generate_3r():
     """``make(wrench, **constants) -> (advance, observe)``: the 3R side's
     :meth:`Side._advance_readable` and :meth:`Side._observe_readable` with every call of
     :mod:`.equations` inlined (:mod:`.codegen`), generated once per process.
-    ``make.constants`` names the constants it takes."""
+    ``make.constants`` names the constants it takes, ``make.source`` is its source."""
     inl = Inliner(INLINED)
     variables = {"t", *STATE_3R, "sx", "sy", "sm", "ix", "iy", "iz", "wrench", "sin", "cos"}
     params = {f: list(inspect.signature(f).parameters) for f in (eq.rates_3r, eq.observables_3r, eq.sent_wave)}
@@ -596,6 +596,7 @@ def generate_3r():
     namespace = dict(inl.namespace, sin=math.sin, cos=math.cos, nextafter=math.nextafter, inf=math.inf)
     make = compile_source(source, "make", f"<generated {__name__}.generate_3r>", namespace)
     make.constants = tuple(constants)
+    make.source = source
     return make
 
 
@@ -621,7 +622,8 @@ def feature_functions(coupling: str, role: str):
 def generate_3r_ext(port, out):
     """``make(wrench, **constants) -> advance``: :meth:`Side._advance_ext_readable` with
     :func:`~.equations.rates_3r_ext` on ``port`` and ``out`` inlined, generated once per
-    process and pair. ``make.constants`` names the constants it takes."""
+    process and pair. ``make.constants`` names the constants it takes, ``make.source`` is
+    its source."""
     inl = Inliner(INLINED_EXT)
     names = list(inspect.signature(eq.rates_3r_ext).parameters)
     variables = {"t", *STATE_EXT, "ux", "uy", "um", "ix", "iy", "iz", "rx", "ry", "rm", "kd", "port", "out",
@@ -659,6 +661,7 @@ def generate_3r_ext(port, out):
     make = compile_source(source, "make", f"<generated {__name__}.generate_3r_ext {port.__name__} {out.__name__}>",
                           namespace)
     make.constants = tuple(constants)
+    make.source = source
     return make
 
 

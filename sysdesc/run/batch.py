@@ -58,6 +58,7 @@ from ..description.scenarios import Scenario, get_scenario
 from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, SLAVE, channel_config,
                                   effective_parameters, feature_columns, remedies_of, teleop_system)
 from ..errors import InputError, NotBatchable, ParameterError, RunFailure
+from .pooled import pooled
 from .results import Result
 from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, check_substeps, observed,
                        recording_stride, run_record, steps_within, summary_of, versions)
@@ -150,13 +151,15 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
 # -- the arrays ---------------------------------------------------------------------------------
 
 def _on_arrays(function, **names):
-    """A generated function run on arrays: the same code with numpy's functions for the
-    names given (sin and cos, min and max) in its namespace."""
+    """A generated ``make`` run on arrays: the same code with numpy's functions for the
+    names given (sin and cos, min and max) in its namespace, its step's temporaries kept in
+    buffers (:mod:`.pooled`)."""
     namespace = function.__globals__
     if not set(names) <= set(namespace):
         raise RuntimeError(f"the generated step no longer takes {', '.join(set(names) - set(namespace))} "
                            "from its namespace")
-    batched = types.FunctionType(function.__code__, dict(namespace, **names), function.__name__ + "_batched")
+    batched = pooled(function.source, "advance", {"t", "dt", "substeps", "w_in"}, names,
+                     dict(namespace, **names), f"<pooled {function.__code__.co_filename.strip('<>')}>")
     batched.constants = function.constants
     return batched
 

@@ -1,0 +1,153 @@
+"""The batch's generated steps with their temporaries in buffers (sysdesc/run/pooled.py)
+against the same source run as written on arrays: bit for bit on every variant, twice in a
+row, over substeps; what a step returns or hands out is never a buffer it writes again; on
+small sources, the cases a rewriting of this kind gets wrong (a value read twice by one
+operation, a value never read, a loop's carried value, an argument a call keeps)."""
+
+import types
+
+import numpy as np
+import pytest
+
+from master_slave import equations as eq
+from master_slave.side import feature_functions, generate_3r, generate_3r_ext
+from sysdesc.run import batch
+from sysdesc.run.pooled import NotPooled, pooled
+
+LANES = 64
+FLOATS = {"t", "dt", "substeps", "w_in"}
+
+
+def as_written(make, **names):
+    """``make`` on arrays without the rewriting: its own code, numpy's functions."""
+    return types.FunctionType(make.__code__, dict(make.__globals__, **names), make.__name__)
+
+
+def wrench(t, pose, twist):
+    """A made-up model that keeps what it is handed (the step must not write it again)."""
+    wrench.kept.append([np.array(pose[0]), pose[0]])
+    return np.sin(pose[0]) * 3.0 + twist[1] * t, pose[1] * 0.5 - twist[0], np.cos(pose[2]) + twist[2]
+
+
+wrench.kept = []
+
+
+def step_arguments(rng, n_states: int, extended: bool):
+    y = [rng.normal(size=LANES) for _ in range(n_states)]
+    three = tuple(rng.normal(size=LANES) for _ in range(3))
+    args = [y, 0.25, 1e-3, 2, three, (0.0, 0.0, 0.0)]
+    if extended:
+        args += [tuple(rng.normal(size=LANES) for _ in range(3)), np.abs(rng.normal(size=LANES))]
+    return args
+
+
+def variants():
+    yield "plain", generate_3r(), dict(sin=np.sin, cos=np.cos), False
+    for coupling in ("wave", "power"):
+        for role in ("master", "slave"):
+            port, out = feature_functions(coupling, role)
+            yield (f"{coupling} {role}", generate_3r_ext(port, out),
+                   dict(sin=np.sin, cos=np.cos, fmin=np.minimum, fmax=np.maximum), True)
+
+
+def same(a, b) -> bool:
+    return len(a) == len(b) and all(np.array_equal(p, q) for p, q in zip(a, b))
+
+
+@pytest.mark.parametrize("name,make,names,extended", list(variants()), ids=[v[0] for v in variants()])
+def test_each_generated_step_is_the_step_as_written_bit_for_bit(name, make, names, extended):
+    rng = np.random.default_rng(7)
+    constants = {c: rng.uniform(0.5, 2.0, LANES) for c in make.constants}
+    written = as_written(make, **names)(wrench, **constants)
+    rewritten = pooled(make.source, "advance", FLOATS, names, dict(make.__globals__, **names), f"<test {name}>")
+    assert rewritten.buffers > 40                        # the rewriting took the step
+    fast = rewritten(wrench, **constants)
+    if not extended:
+        written, fast = written[0], fast[0]
+    first_args = step_arguments(rng, 25 if extended else 18, extended)
+    wrench.kept.clear()
+    expected = written(*first_args)
+    kept_before = len(wrench.kept)
+    got = fast(*first_args)
+    second_args = step_arguments(rng, 25 if extended else 18, extended)
+    expected_again = written(*second_args)
+    got_again = fast(*second_args)                     # the buffers written once more
+    if extended:
+        assert same(got, expected) and same(got_again, expected_again)
+        assert same(got, written(*first_args))           # the first results were left alone
+    else:
+        assert same(got[0], expected[0]) and same(got[1], expected[1])
+        assert same(got_again[0], expected_again[0]) and same(got_again[1], expected_again[1])
+        assert same(got[0], written(*first_args)[0])
+    kept = wrench.kept[kept_before:]
+    assert kept and all(np.array_equal(copy, array) for copy, array in kept)
+
+
+def test_the_batch_runs_the_rewritten_steps():
+    assert batch._batched_make().buffers > 40
+    for coupling in ("wave", "power"):
+        port, out = feature_functions(coupling, "slave")
+        assert batch._batched_make_ext(port, out).buffers > 40
+
+
+SMALL = """
+def make(c, keep):
+    def advance(y, t, dt, substeps, s_in, w_in):
+        a, b = y
+        for j in range(substeps):
+            u = a * a
+            p = u + c
+            q = p * p - c
+            dead = q - c
+            w = keep(q) + u * t
+            a = (a + w) * 0.5 - dt * (j + 1.0)
+            b = -b + sin(p)
+        z = a / b
+        return [a, b], (z, u * 2.0)
+    return advance
+"""
+
+
+def test_small_steps_keep_what_they_hand_out():
+    """A value read twice by one operation (p * p), one never read (dead), one carried
+    from substep to substep (a, b), one read after the loop (u), one handed to a call that
+    keeps it (q)."""
+    namespace = {"sin": np.sin}
+    exec(compile(SMALL, "<small>", "exec"), namespace)
+    fast_make = pooled(SMALL, "advance", FLOATS, {"sin": np.sin}, {"sin": np.sin}, "<small pooled>")
+    kept_plain, kept_fast = [], []
+
+    def keeper(into):
+        return lambda v: (into.append(v), v * 3.0)[1]
+    rng = np.random.default_rng(3)
+    c = rng.normal(size=LANES)
+    y = [rng.normal(size=LANES), rng.normal(size=LANES) + 3.0]
+    s = (np.zeros(LANES),) * 3
+    ref = namespace["make"](c, keeper(kept_plain))(y, 0.5, 0.01, 3, s, (0.0, 0.0, 0.0))
+    fast = fast_make(c, keeper(kept_fast))
+    got = fast(y, 0.5, 0.01, 3, s, (0.0, 0.0, 0.0))
+    kept_first = [np.array(v) for v in kept_fast]
+    again = fast([v + 1.0 for v in y], 0.5, 0.01, 3, s, (0.0, 0.0, 0.0))
+    assert fast_make.buffers >= 2
+    assert same(got[0], ref[0]) and same(got[1], ref[1])
+    assert not same(again[0], got[0])
+    assert same(kept_fast[:3], kept_plain) and same(kept_fast[:3], kept_first)
+
+
+@pytest.mark.parametrize("statement", ["a[0] = b", "a += b", "x = a if b else c", "x = a ** 2",
+                                       "x = sin(*y)", "x = sin(a, out=b)", "x = (a < b)"])
+def test_what_it_does_not_take_it_refuses(statement):
+    source = f"def make():\n    def advance(y, t, dt, substeps, s_in, w_in):\n        a, b = y\n        c = a\n" \
+             f"        {statement}\n        return a\n    return advance\n"
+    with pytest.raises(NotPooled):
+        pooled(source, "advance", FLOATS, {"sin": np.sin}, {"sin": np.sin}, "<refused>")
+
+
+def test_the_steps_of_the_equations_module_are_all_taken():
+    """Every pair of port and output the remedies' step is generated for."""
+    names = dict(sin=np.sin, cos=np.cos, fmin=np.minimum, fmax=np.maximum)
+    for port in (eq.port_node, eq.port_power_master, eq.port_power_slave):
+        for out in (eq.out_wave, eq.out_velocity, eq.out_force):
+            make = generate_3r_ext(port, out)
+            assert pooled(make.source, "advance", FLOATS, names, dict(make.__globals__, **names),
+                          "<all>").buffers > 40
