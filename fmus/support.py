@@ -642,7 +642,16 @@ class TeleopSlave(Fmi2Slave):
 def _name_the_build(root) -> None:
     """The FMU's version is the project's, and the tool that made it this project on PythonFMU
     (whose description it rewrites: units, ranges, initial values, ModelStructure). Read at
-    build time, where the project is installed; left as PythonFMU wrote it elsewhere."""
+    build time, where the project is installed; left as PythonFMU wrote it elsewhere.
+
+    The guid names what the description is made from: the FMU, the digest of the sources
+    (the bundle's name, ``P.__name__``) and PythonFMU's version. PythonFMU's own is a new
+    uuid1 at every build, so two builds of the same sources looked like two models and a
+    rebuild of other sources kept no mark of it. ``SOURCE_DATE_EPOCH`` sets the date, as
+    reproducible builds ask."""
+    import os
+    import uuid
+    from datetime import datetime, timezone
     from importlib.metadata import PackageNotFoundError, version
     try:
         ours = version("ipc-teleop")
@@ -650,6 +659,12 @@ def _name_the_build(root) -> None:
         return
     root.set("version", ours)
     root.set("generationTool", f"ipc-teleop {ours} ({root.get('generationTool')})")
+    made_of = f"ipc-teleop:{root.get('modelName')}:{P.__name__}:{version('pythonfmu')}"
+    root.set("guid", str(uuid.uuid5(uuid.NAMESPACE_URL, made_of)))
+    epoch = os.environ.get("SOURCE_DATE_EPOCH", "").strip()
+    if epoch.isdigit():
+        when = datetime.fromtimestamp(int(epoch), timezone.utc)
+        root.set("generationDateAndTime", when.strftime("%Y-%m-%dT%H:%M:%SZ"))
 
 
 # The drift compensation's payload (Side.payload()) as seven Reals, send time, node pose and
@@ -698,16 +713,22 @@ class SideComponent(TeleopSlave):
                        + ("operator" if master else "environment") + " model")
         w = "op" if master else "env"
         who = "operator" if master else "environment"
+
+        def held(c):
+            # the input wrench is held over the step it is taken in (w_in), as the sides' ODE sees it
+            return f"(its model's at the step's end plus the ext_{c} held over that step; its model's alone at the start)"
         self.outputs_of("observed", lambda: self.side.observe(), (
             ("ee_x", "m", "end-effector x"), ("ee_y", "m", "end-effector y"),
             ("ee_theta", "rad", "end-effector orientation, not wrapped"),
-            (f"{w}_fx", "N", f"{who} wrench on the end effector, Fx (its model's plus ext_fx)"),
-            (f"{w}_fy", "N", f"{who} wrench on the end effector, Fy (its model's plus ext_fy)"),
-            (f"{w}_m", "N.m", f"{who} wrench on the end effector, moment (its model's plus ext_m)"),
+            (f"{w}_fx", "N", f"{who} wrench on the end effector, Fx {held('fx')}"),
+            (f"{w}_fy", "N", f"{who} wrench on the end effector, Fy {held('fy')}"),
+            (f"{w}_m", "N.m", f"{who} wrench on the end effector, moment {held('m')}"),
             ("energy_stored", "J", "kinetic energy of arm and M_c plus potentials of k_c and k_v"
              + ("" if master else ", and the drift compensation's tank when it is on")),
             ("energy_dissipated", "J", "energy dissipated in b_c and b_v since the start; with averaged wave "
-             "sampling also what the port produced and the channel was not sent (docs/drift_compensation.md §1)"),
+             "sampling also what the port produced and the channel was not sent (docs/drift_compensation.md §1)"
+             + ("" if master else "; with drift compensation on, less what flowed into the tank and plus "
+                "what a full tank refused (docs/drift_compensation.md §4)")),
             ("energy_port", "J", "energy delivered into the channel, integral of f·v_n; with averaged wave "
              "sampling the sampled sum of h(½|s̄|² − ½|s⁻|²) (docs/drift_compensation.md §1)"),
             ("work_" + w, "J", f"work done on the arm by the {who}: its model's wrench plus ext_*")))

@@ -412,3 +412,8 @@ print(len(r["time"]))
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path)
     assert out.returncode == 0, out.stderr[-2000:]
     assert out.stdout.split()[-1] == "11"
+    # the guid names the model description (FMI 2.0 §2.2.1): the same sources built again give
+    # the same guid, and the three FMUs three different ones
+    guids = {name: read_model_description(str(path)).guid for name, path in fmus.items()}
+    again = {name: read_model_description(str(tmp_path / "again" / path.name)).guid for name, path in fmus.items()}
+    assert again == guids and len(set(guids.values())) == 3
