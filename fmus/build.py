@@ -227,8 +227,22 @@ def _build_in(tmp: Path, paths: dict[str, Path], digest: str, bundle: str) -> No
             raise RuntimeError(f"{script} must set BUNDLE = None exactly once")
         staged_script = src / script_module(script, digest)
         staged_script.write_text(text.replace("\nBUNDLE = None\n", f"\nBUNDLE = {bundle!r}\n"))
-        FmuBuilder.build_FMU(staged_script, dest=staged / f"{name}.fmu", project_files=[pkg], **OPTIONS)
+        with _temporary_files_in(tmp):
+            FmuBuilder.build_FMU(staged_script, dest=staged / f"{name}.fmu", project_files=[pkg], **OPTIONS)
     _replace_all({path: (staged / f"{name}.fmu").read_bytes() for name, path in paths.items()})
+
+
+@contextmanager
+def _temporary_files_in(folder: Path):
+    """PythonFMU's builder makes its own temporary folder (``pythonfmu_*``) in the default
+    place, which a build killed there left for good: while it runs, the default is the
+    build's held folder, which the next build or run removes if this one is killed."""
+    before = tempfile.tempdir
+    tempfile.tempdir = str(folder)
+    try:
+        yield
+    finally:
+        tempfile.tempdir = before
 
 
 @contextmanager

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import re
 import shutil
 import tempfile
 import time
@@ -17,8 +18,13 @@ import time
 # a temporary file or folder younger than this may be one a writer has made and not yet locked
 STALE_AFTER = 60.0                      # s
 
-# the temporary folders of builds, runs, archives and sweeps
-TEMPORARY_FOLDERS = ("teleop_build_", "teleop_cosim_", "teleop_ssp_", "teleop_dask_", "teleop_run_")
+# the temporary folders of builds, runs, archives, sweeps and FMUs being unpacked
+TEMPORARY_FOLDERS = ("teleop_build_", "teleop_cosim_", "teleop_ssp_", "teleop_dask_", "teleop_run_",
+                     "teleop_unzip_")
+# the file each holds from its making: only a folder with it is one of ours (a user's
+# teleop_run_results/ is not), and the 8 characters mkdtemp adds end its name
+MARK = ".ipc-teleop-temporary"
+_MKDTEMP = re.compile(r"[a-z0-9_]{8}")
 
 
 def held_folder(prefix: str, dir: str | os.PathLike | None = None) -> tuple[str, int]:
@@ -37,8 +43,23 @@ def held_folder(prefix: str, dir: str | os.PathLike | None = None) -> tuple[str,
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
     except OSError:
         pass                # a file system without locks: nor can any folder there be found abandoned
+    try:
+        with open(os.path.join(folder, MARK), "x"):
+            pass
+    except BaseException:
+        release_folder(folder, fd)
+        raise
     remove_abandoned(os.path.dirname(folder))
     return folder, fd
+
+
+def is_temporary(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a folder :func:`held_folder` made: its name a prefix of
+    :data:`TEMPORARY_FOLDERS` and mkdtemp's 8 characters, and it holds :data:`MARK`."""
+    name = os.path.basename(os.fspath(path))
+    prefix = next((p for p in TEMPORARY_FOLDERS if name.startswith(p)), None)
+    return (prefix is not None and _MKDTEMP.fullmatch(name[len(prefix):]) is not None
+            and os.path.isfile(os.path.join(path, MARK)) and not os.path.islink(path))
 
 
 def release_folder(folder: str | os.PathLike, fd: int) -> None:
@@ -50,11 +71,12 @@ def release_folder(folder: str | os.PathLike, fd: int) -> None:
 
 
 def remove_abandoned(place: str | os.PathLike) -> list[str]:
-    """Remove the folders of :data:`TEMPORARY_FOLDERS` in ``place`` that no process holds and
-    that are older than :data:`STALE_AFTER`: left by a process killed (SIGKILL, the OOM
-    killer) while it ran. A folder this user cannot open is left alone. Returns what it removed."""
+    """Remove the folders :func:`held_folder` made in ``place`` (:func:`is_temporary`) that no
+    process holds and that are older than :data:`STALE_AFTER`: left by a process killed
+    (SIGKILL, the OOM killer) while it ran. A folder this user cannot open is left alone, and
+    so is any other, whatever its name. Returns what it removed."""
     try:
-        entries = [e.path for e in os.scandir(place) if e.name.startswith(TEMPORARY_FOLDERS)]
+        entries = [e.path for e in os.scandir(place) if e.name.startswith(TEMPORARY_FOLDERS) and is_temporary(e.path)]
     except OSError:
         return []
     # a younger one may be one its process has made and not yet locked

@@ -27,8 +27,8 @@ from pathlib import Path
 from typing import Iterator
 
 from channel.delay import cut
-from fmus.folders import (STALE_AFTER, TEMPORARY_FOLDERS, held_folder, release_folder,  # noqa: F401 (the API)
-                          remove_abandoned, remove_unheld)
+from fmus.folders import (MARK, STALE_AFTER, TEMPORARY_FOLDERS, held_folder, is_temporary,  # noqa: F401 (the API)
+                          release_folder, remove_abandoned, remove_unheld)
 
 from .errors import InputError
 

@@ -7,6 +7,7 @@ import resource
 import shutil
 import subprocess
 import sys
+import zipfile
 from pathlib import Path
 
 import pytest
@@ -86,6 +87,39 @@ def test_a_cache_that_cannot_take_the_fmu_keeps_no_partial_copy(fmus, tmp_path, 
     assert list(cache.iterdir()) == [] and held == []
 
 
+def test_an_fmu_left_half_unpacked_by_a_killed_run_is_removed_by_the_next(fmus, tmp_path):
+    """A run killed while it unpacked an FMU into the cache left that folder there for good
+    (300 KB each time); the next run to unpack beside it removes it once no process holds it."""
+    from sysdesc.files import STALE_AFTER, held_folder
+    cache, work = tmp_path / "cache", tmp_path / "work"
+    cache.mkdir()
+    work.mkdir()
+    left, fd = held_folder("teleop_unzip_", cache)
+    (Path(left) / "modelDescription.xml").write_text("<half/>")
+    os.close(fd)                                     # its run was killed
+    old = os.stat(left).st_mtime - 2 * STALE_AFTER
+    os.utime(left, (old, old))
+    held = []
+    try:
+        folder = Path(orchestrator._unzip(fmus["Channel"], work, cache, held))
+    finally:
+        for h in held:
+            os.close(h)
+    assert folder.parent == cache and (folder / "modelDescription.xml").is_file()
+    assert sorted(cache.iterdir()) == [folder]          # no mark of a temporary folder left in it
+    with zipfile.ZipFile(fmus["Channel"]) as z:
+        assert sorted(p.name for p in folder.iterdir()) == sorted({n.split("/")[0] for n in z.namelist()})
+
+
+def test_a_relative_workdir_is_the_folder_it_names(fmus, tmp_path, monkeypatch):
+    """simulate(workdir=".") failed as "component 'master' failed in instantiate": fmpy could
+    make no file URI of a relative folder."""
+    import sysdesc
+    monkeypatch.chdir(tmp_path)
+    result = sysdesc.simulate(sysdesc.teleop_system("free_space", fmus), stop_time=0.01, workdir=".")
+    assert len(result["time"]) == 11
+
+
 @pytest.mark.slow
 def test_three_first_runs_at_once_all_succeed(tmp_path):
     """Three `teleop run` on an empty FMU cache, started together: each builds, unpacks and
@@ -101,7 +135,7 @@ def test_three_first_runs_at_once_all_succeed(tmp_path):
         assert p.returncode == 0, err
     for i in range(3):
         assert sorted(p.name for p in (tmp_path / f"c{i}").iterdir()) == ["free_space.csv", "free_space.json"]
-    assert not [p for p in (tmp_path / "cache" / "unzipped").iterdir() if p.name.startswith(".unzip-")]
+    assert not [p for p in (tmp_path / "cache" / "unzipped").iterdir() if p.name.startswith("teleop_unzip_")]
 
 
 def test_fmus_run_from_folders_whose_uri_is_escaped(fmus, tmp_path):

@@ -126,6 +126,39 @@ def test_a_build_cut_short_leaves_a_folder_the_next_build_removes(tmp_path):
     assert list(tmp.iterdir()) == [] and (work / "second" / "Channel.fmu").is_file()
 
 
+@pytest.mark.slow
+def test_a_build_killed_inside_pythonfmus_builder_leaves_nothing_for_good(tmp_path):
+    """PythonFMU's builder makes a temporary folder of its own (pythonfmu_*); a build killed
+    while it was there left it in TMPDIR for good. Killed at that moment (the process kills
+    itself as the builder makes it), the build leaves only its own held folder, which the next
+    build removes."""
+    tmp = tmp_path / "tmp"
+    tmp.mkdir()
+    code = f"""
+import os, signal, tempfile
+real = tempfile.TemporaryDirectory
+class Killed(real):
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        if kwargs.get("prefix") == "pythonfmu_":
+            os.kill(os.getpid(), signal.SIGKILL)
+tempfile.TemporaryDirectory = Killed
+from fmus.build import build
+build({str(tmp_path / "first")!r}, force=True)
+"""
+    env = {**os.environ, "TMPDIR": str(tmp)}
+    died = subprocess.run([sys.executable, "-c", code], env=env, cwd=Path(__file__).parents[1])
+    assert died.returncode == -signal.SIGKILL
+    left = list(tmp.iterdir())
+    assert [p.name[:len("teleop_build_")] for p in left] == ["teleop_build_"], left
+    assert any(p.name.startswith("pythonfmu_") for p in left[0].iterdir())
+    an_hour_ago = time.time() - 3600
+    os.utime(left[0], (an_hour_ago, an_hour_ago))
+    proc = start_teleop(["build", "--out", "second"], tmp_path, tmp)
+    assert proc.wait(timeout=300) == 0, proc.stderr.read()
+    assert list(tmp.iterdir()) == []
+
+
 def test_a_temporary_folder_a_process_holds_is_never_taken_for_abandoned(tmp_path):
     from sysdesc.files import held_folder, release_folder, remove_abandoned
     folder, fd = held_folder("teleop_cosim_", tmp_path)
@@ -137,6 +170,29 @@ def test_a_temporary_folder_a_process_holds_is_never_taken_for_abandoned(tmp_pat
     folder, fd = held_folder("teleop_ssp_", tmp_path)
     release_folder(folder, fd)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_a_users_folder_named_like_a_temporary_one_is_never_removed(tmp_path):
+    """Folders of the user's own beside the temporary ones, old and held by no process, whose
+    names begin as ours do (and one of mkdtemp's length): a new temporary folder made beside
+    them leaves them, their files and all, and takes only an abandoned one of its own kind."""
+    from sysdesc.files import held_folder, release_folder
+    theirs = [tmp_path / n for n in ("teleop_run_results_2024", "teleop_build_notes", "teleop_cosim_abcd1234")]
+    old = time.time() - 3600
+    for folder in theirs:
+        folder.mkdir()
+        (folder / "result.csv").write_text("precious\n")
+        os.utime(folder, (old, old))
+    abandoned, fd = held_folder("teleop_run_", tmp_path)
+    os.close(fd)                                    # its process was killed
+    os.utime(abandoned, (old, old))
+    folder, fd = held_folder("teleop_cosim_", tmp_path)
+    try:
+        assert all((f / "result.csv").read_text() == "precious\n" for f in theirs)
+        assert not os.path.exists(abandoned)
+    finally:
+        release_folder(folder, fd)
+    assert sorted(tmp_path.iterdir()) == sorted(theirs)
 
 
 def signalled_sweep(folder, engine: str, stop: float, runs: int, sig, env=None):

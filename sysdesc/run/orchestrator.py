@@ -22,7 +22,6 @@ import hashlib
 import itertools
 import json
 import os
-import shutil
 import tempfile
 import threading
 from collections import deque
@@ -40,7 +39,7 @@ from channel.delay import shown
 
 from ..description.system import DEFAULT_STEP_SIZE, System, check_system, check_value, complete_remedies
 from ..errors import ComponentFailure, InputError, Interrupted, ParameterError, SystemDescriptionError
-from ..files import as_path, current_folder, held_folder, release_folder, remove_unheld, strict_json
+from ..files import MARK, as_path, current_folder, held_folder, release_folder, remove_unheld, strict_json
 from .results import Result, sidecar_path
 from .engine import ALGORITHMS
 from .scaffold import MAX_STEPS, DeferredSignals, RunScaffold, check_work, run_record
@@ -256,7 +255,8 @@ def work_folder(workdir=None, prefix: str = "teleop_cosim_") -> tuple[str, int]:
     InputError
         When there is no such folder to write in."""
     if workdir is not None and _uri_plain(workdir):
-        return held_folder(prefix, workdir)
+        # absolute: fmpy makes a file URI of the unpacked folder, which a relative path has none of
+        return held_folder(prefix, os.path.abspath(workdir))
     for place in (tempfile.gettempdir(), "/tmp", "/var/tmp"):
         if _uri_plain(place) and os.path.isdir(place) and os.access(place, os.W_OK | os.X_OK):
             return held_folder(prefix, place)
@@ -271,18 +271,21 @@ def _unpack(fmu, cache, target: Path) -> bool:
     False when the cache cannot take it."""
     try:
         Path(cache).mkdir(parents=True, exist_ok=True)
-        tmp = tempfile.mkdtemp(prefix=".unzip-", dir=cache)
+        # held: one a run killed while it unpacked is removed by the next one made there
+        tmp, fd = held_folder("teleop_unzip_", cache)
     except OSError:
         return False
     try:
         extract(fmu, unzipdir=tmp)
+        os.unlink(os.path.join(tmp, MARK))            # no longer a temporary folder once renamed
         os.rename(tmp, target)
     except OSError:                 # a full cache; or the target is there: another run's
-        shutil.rmtree(tmp, ignore_errors=True)
+        release_folder(tmp, fd)
         return (target / "modelDescription.xml").is_file()
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        release_folder(tmp, fd)
         raise
+    os.close(fd)
     return True
 
 
