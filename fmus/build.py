@@ -24,7 +24,7 @@ from pathlib import Path
 
 from importlib.metadata import distribution, version
 
-from .folders import held_folder, release_folder
+from .folders import held_folder, release_folder, remove_unheld
 
 HERE = Path(__file__).resolve().parent
 SCRIPTS = {"MasterSide": "teleop_master_side.py", "SlaveSide": "teleop_slave_side.py",
@@ -185,7 +185,59 @@ def build(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> bool
         if not force and is_current(out):
             return False
         _build_into(out, paths)
+    if not os.environ.get("TELEOP_FMU_CACHE") and out == fmu_dir():
+        prune_cache(out)
     return True
+
+
+# builds of other sources the default cache keeps beside the current one: a few versions
+# installed side by side (two virtual environments) do not rebuild each other's
+KEPT_BUILDS = 3
+
+
+def prune_cache(current: Path, kept: int = KEPT_BUILDS) -> list[Path]:
+    """Remove from the default cache (:func:`fmu_dir`) the builds of other sources but the
+    ``kept`` − 1 made last, skipping one a build holds or whose unpacked copy a run holds:
+    each change of the sources made a new folder of some 6 MB, and none was ever removed.
+    Only folders of this cache's making are looked at (16 hex digits, a build record).
+    Returns those removed."""
+    builds = []
+    try:
+        for entry in current.parent.iterdir():
+            info = entry / INFO
+            if entry != current and _is_digest(entry.name) and not entry.is_symlink() and info.is_file():
+                builds.append((info.stat().st_mtime, entry))
+    except OSError:
+        return []
+    builds.sort(reverse=True)
+    return [old for _, old in builds[max(kept - 1, 0):] if _remove_build(old)]
+
+
+def _is_digest(name: str) -> bool:
+    return len(name) == 16 and all(c in "0123456789abcdef" for c in name)
+
+
+def _remove_build(folder: Path) -> bool:
+    """Remove a cached build unless a build goes into it (its lock) or a run holds one of
+    its unpacked copies (their shared locks, ``sysdesc.run.orchestrator``)."""
+    try:
+        fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
+    except OSError:
+        return False
+    try:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        unzipped = folder / "unzipped"
+        if unzipped.is_dir():
+            for copy in list(unzipped.iterdir()):
+                remove_unheld(copy)
+            if any(unzipped.iterdir()):
+                return False
+        shutil.rmtree(folder)
+        return True
+    except OSError:
+        return False
+    finally:
+        os.close(fd)
 
 
 def _build_into(out: Path, paths: dict[str, Path]) -> None:

@@ -486,15 +486,22 @@ def _fmus(args) -> tuple[dict, Path]:
     """The FMUs of a run: those in --fmu-dir (as `teleop build` wrote them), or the cache's."""
     from fmus.build import build_fmus, fmu_dir, fmu_paths
     if getattr(args, "fmu_dir", None) is None:           # `teleop ssp` has no --fmu-dir
+        cache = fmu_dir()
+        made = not os.path.lexists(cache)
         try:
-            return build_fmus(fmu_dir()), fmu_dir() / "unzipped"
+            return build_fmus(cache), cache / "unzipped"
         except OSError as e:
+            if made:
+                with contextlib.suppress(OSError):
+                    cache.rmdir()       # the folder it made, empty: a full disk left it behind
             # FileExistsError: a file where the folder would be
             reason = "a file is in the way" if isinstance(e, FileExistsError) else e.strerror or e
             if isinstance(e, IsADirectoryError) and e.filename:
                 reason = f"{reason}: {Path(e.filename).name}"
-            raise UsageError(f"cannot build the FMUs into {fmu_dir()} ({reason}); set TELEOP_FMU_CACHE "
-                             "to a folder that can be written, or give --fmu-dir") from None
+            line = f"cannot build the FMUs into {cache} ({reason})"
+            if e.errno in (errno.ENOSPC, errno.EDQUOT, errno.EFBIG):
+                raise RuntimeError(line) from None      # a full disk fails the work (exit 1), as `teleop build`
+            raise UsageError(f"{line}; set TELEOP_FMU_CACHE to a folder that can be written, or give --fmu-dir") from None
     if args.fmu_dir == "":
         raise UsageError("--fmu-dir '' names no folder")        # as a Path, '.': as --out '' is refused
     folder = Path(args.fmu_dir)

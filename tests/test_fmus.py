@@ -417,3 +417,40 @@ print(len(r["time"]))
     guids = {name: read_model_description(str(path)).guid for name, path in fmus.items()}
     again = {name: read_model_description(str(tmp_path / "again" / path.name)).guid for name, path in fmus.items()}
     assert again == guids and len(set(guids.values())) == 3
+
+
+def test_the_default_cache_keeps_a_few_builds_and_none_in_use(tmp_path, monkeypatch):
+    """Each change of the sources built a new cache folder of some 6 MB, and none was ever
+    removed. A build into the default cache now removes the builds of other sources but the
+    two made last, leaving one a run holds (a shared lock on its unpacked copy, as runs take)
+    and every folder that is not a cached build."""
+    import fcntl
+    import os
+    import time
+    from fmus import build as B
+    monkeypatch.delenv("TELEOP_FMU_CACHE", raising=False)
+    monkeypatch.setenv("XDG_CACHE_HOME", str(tmp_path))
+    current = B.fmu_dir()
+    place = current.parent
+    place.mkdir(parents=True)
+    now = time.time()
+    builds = {}
+    for age, name in enumerate(["a" * 16, "b" * 16, "c" * 16, "d" * 16, "e" * 16]):
+        folder = place / name
+        (folder / "unzipped" / "Channel-0123456789abcdef").mkdir(parents=True)
+        (folder / B.INFO).write_text("{}")
+        os.utime(folder / B.INFO, (now - 3600 * (age + 1),) * 2)
+        builds[name] = folder
+    (place / "notes").mkdir()                               # not a build
+    (place / ("f" * 16)).mkdir()                            # no build record: not one of ours
+    held = os.open(builds["e" * 16] / "unzipped" / "Channel-0123456789abcdef", os.O_RDONLY | os.O_DIRECTORY)
+    fcntl.flock(held, fcntl.LOCK_SH)
+    monkeypatch.setattr(B, "_build_into", lambda out, paths: (out / B.INFO).write_text("{}"))
+    try:
+        assert B.build(current, force=True)
+    finally:
+        os.close(held)
+    assert sorted(p.name for p in place.iterdir()) == sorted(
+        [current.name, "a" * 16, "b" * 16, "e" * 16, "notes", "f" * 16])
+    assert B.build(tmp_path / "elsewhere", force=True)       # not the cache: nothing removed
+    assert (place / ("e" * 16)).is_dir()

@@ -993,3 +993,24 @@ def test_a_build_on_a_full_disk_fails_as_a_runs_write_does(tmp_path, monkeypatch
     err = capsys.readouterr().err
     assert err == f"teleop: error: --out: {str(tmp_path / 'b')!r} cannot be written ({os.strerror(code)})\n", err
     assert not (tmp_path / "b").exists()
+
+
+@pytest.mark.parametrize("code, status", [(errno.ENOSPC, 1), (errno.EDQUOT, 1), (errno.EROFS, 2)])
+def test_a_run_whose_fmus_cannot_be_built_on_a_full_disk_fails_as_build_does(tmp_path, monkeypatch, capsys,
+                                                                           code, status):
+    """`teleop run` building its FMUs into the cache on a full disk gave exit 2 (bad input),
+    where `teleop build` gives 1, and left the cache's folder it had made, empty."""
+    import fmus.build
+    cache = tmp_path / "cache"
+
+    def full(out, force=False):
+        Path(out).mkdir(parents=True)
+        raise OSError(code, os.strerror(code))
+    monkeypatch.setattr(fmus.build, "build", full)
+    monkeypatch.setenv("TELEOP_FMU_CACHE", str(cache))
+    monkeypatch.chdir(tmp_path)
+    assert main(["run", "free_space", "--stop-time", "0.01"]) == status
+    err = capsys.readouterr().err
+    assert err.startswith(f"teleop: error: cannot build the FMUs into {cache} ({os.strerror(code)})") and \
+        err.count("\n") == 1, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == []
