@@ -116,24 +116,33 @@ def _replace_all(files: dict[Path, bytes]) -> None:
 
 
 @contextmanager
-def _build_lock(out: Path, wait: float = 120.0):
+def _build_lock(out: Path, wait: float | None = None):
     """An exclusive flock on the folder ``out`` while a build goes into it, so that runs
     started together on an empty cache build once, the others waiting for it. After ``wait``
-    seconds without the lock (a build held stopped), or on a file system without flock, the
-    build goes ahead unlocked: the files are replaced whole either way."""
+    seconds (:data:`WAIT_FOR_BUILD`) without the lock (a build held stopped), or on a file
+    system without flock, the build goes ahead unlocked: the files are replaced whole either
+    way. A wait of over :data:`SAY_WAITING_AFTER` seconds is said on stderr, once."""
     try:
         fd = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
     except OSError:
         fd = None
     try:
-        deadline = time.monotonic() + wait
+        started = time.monotonic()
+        wait = WAIT_FOR_BUILD if wait is None else wait
+        said = False
         while fd is not None:
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
                 break
             except BlockingIOError:
-                if time.monotonic() > deadline:
+                waited = time.monotonic() - started
+                if waited > wait:
                     break
+                if not said and waited > SAY_WAITING_AFTER:
+                    # a stopped build looked like a hang: nothing was said for two minutes
+                    print(f"ipc-teleop: waiting for another process's build of the FMUs in {out} "
+                          f"(passed over after {wait:g} s)", file=sys.stderr, flush=True)
+                    said = True
                 time.sleep(0.05)
             except OSError:
                 break
@@ -189,6 +198,10 @@ def build(out_dir: str | os.PathLike = DEFAULT_DIR, force: bool = False) -> bool
         prune_cache(out)
     return True
 
+
+# how long a build waits for another going into the same folder, and after what it says so [s]
+WAIT_FOR_BUILD = 120.0
+SAY_WAITING_AFTER = 5.0
 
 # builds of other sources the default cache keeps beside the current one: a few versions
 # installed side by side (two virtual environments) do not rebuild each other's

@@ -454,3 +454,23 @@ def test_the_default_cache_keeps_a_few_builds_and_none_in_use(tmp_path, monkeypa
         [current.name, "a" * 16, "b" * 16, "e" * 16, "notes", "f" * 16])
     assert B.build(tmp_path / "elsewhere", force=True)       # not the cache: nothing removed
     assert (place / ("e" * 16)).is_dir()
+
+
+def test_a_build_waiting_for_another_says_so_once(tmp_path, monkeypatch, capsys):
+    """A build held by a stopped process made every run wait two minutes without a word."""
+    import fcntl
+    import os
+    from fmus import build as B
+    monkeypatch.setattr(B, "WAIT_FOR_BUILD", 0.6)
+    monkeypatch.setattr(B, "SAY_WAITING_AFTER", 0.1)
+    monkeypatch.setattr(B, "_build_into", lambda out, paths: (out / B.INFO).write_text("{}"))
+    out = tmp_path / "fmus"
+    out.mkdir()
+    other = os.open(out, os.O_RDONLY | os.O_DIRECTORY)
+    fcntl.flock(other, fcntl.LOCK_EX)                  # another process's build, stopped
+    try:
+        assert B.build(out, force=True)
+    finally:
+        os.close(other)
+    err = capsys.readouterr().err
+    assert err == f"ipc-teleop: waiting for another process's build of the FMUs in {out} (passed over after 0.6 s)\n"
