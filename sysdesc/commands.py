@@ -769,6 +769,11 @@ def cmd_sweep(args: argparse.Namespace) -> int:
     if done["redone"]:
         say(f"teleop: warning: {len(done['redone'])} unreadable rows in {out}.parts were run again: "
              + ", ".join(done["redone"]))
+    if done["damaged"]:
+        shown = done["damaged"][:10]
+        more = f"; and {len(done['damaged']) - len(shown)} more" if len(done["damaged"]) > len(shown) else ""
+        say(f"teleop: warning: {len(done['damaged'])} damaged rows of {done['table']} were left out and their runs "
+            "done again: " + "; ".join(shown) + more)
     handed = "".join(f"; {n} {HANDED_TO[engine]}" for engine, n in sorted(done.get("handed_over", {}).items()))
     _report(f"{spec.name}: {done['runs']} runs, {done['ran']} ran ({done['failed']} failed), "
             f"{done['skipped']} already done{handed}; wrote {done['table']}")

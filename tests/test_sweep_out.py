@@ -434,3 +434,89 @@ def test_a_tables_suffix_is_read_in_any_case_and_another_is_refused(tmp_path, no
         sweep._write_table(tmp_path / name, rows, record)
         assert ((tmp_path / name).read_bytes()[:4] == b"PAR1") is not is_csv
         assert list(sweep._read_table(tmp_path / name, "")["id"]) == ["a", "b"]
+
+
+@pytest.fixture
+def in_process(monkeypatch):
+    """The runs in this process, not on a cluster: what is tested is what the sweep reads and
+    writes around them."""
+    def run(tasks, runs, parts, scheduler, workers, progress):
+        for fn, arg in tasks:
+            rows = fn(arg)
+            for row in rows if isinstance(rows, list) else [rows]:
+                sweep._write_part(parts, row)
+    monkeypatch.setattr(sweep, "_run_on_dask", run)
+
+
+FOUR = SPEC.replace("T = [0.01, 0.02]", "T = [0.01, 0.02, 0.03, 0.04]")
+
+
+def _but_wall_time(path):
+    return pd.read_csv(path, dtype={"id": str}).drop(columns="wall_time")
+
+
+def _cut_last_line(keep):
+    """The table with its last line (line 5) cut after ``keep(line)`` characters, its newline gone."""
+    def cut(text):
+        lines = text.split("\n")
+        return "\n".join(lines[:-2]) + "\n" + lines[-2][:keep(lines[-2])]
+    return cut
+
+
+def _blank_line_3(text):
+    """Line 3 edited by hand: its pos_rmse and engine blank, its fields and newline kept."""
+    lines = text.split("\n")
+    names, fields = lines[0].split(","), lines[2].split(",")
+    for name in ("pos_rmse", "engine"):
+        fields[names.index(name)] = ""
+    lines[2] = ",".join(fields)
+    return "\n".join(lines)
+
+
+@pytest.mark.parametrize("damage,line", [
+    (_cut_last_line(lambda line: 8), 5),                                # in the id
+    (_cut_last_line(lambda line: line.index(",", line.index(",") + 1) + 8), 5),    # in pos_rmse
+    (_cut_last_line(lambda line: len(line) - 3), 5),                    # in the scenario, every field there
+    (_cut_last_line(len), 5),                                           # only its newline
+    (_blank_line_3, 3),
+], ids=["in the id", "in pos_rmse", "in the scenario", "its newline", "blanks by hand"])
+def test_a_damaged_row_of_a_csv_table_is_not_done_and_its_run_is_done_again(tmp_path, monkeypatch, capsys,
+                                                                             in_process, damage, line):
+    """A table cut short by hand was resumed as complete: pandas pads a short row with
+    blanks, and the cut row stayed a success with half its fields (and a number cut in its
+    digits is a number still). A row of other numbers of fields than the header, a last line
+    without its newline (pandas ends each line with one) and a run with no error that lacks
+    what every such run has are no run's row: named on stderr in one line, run again, and the
+    table written is the table of the sweep whole."""
+    from sysdesc.cli import main
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(FOUR)
+    assert main(["sweep", "s.toml", "--out", "m.csv", "--workers", "1"]) == 0
+    whole = _but_wall_time(tmp_path / "m.csv")
+    assert whole["error"].isna().all() and len(whole) == 4
+    (tmp_path / "t.csv").write_text(damage((tmp_path / "m.csv").read_text()))
+    (tmp_path / "t.csv.json").write_text((tmp_path / "m.csv.json").read_text())
+    capsys.readouterr()
+    assert main(["sweep", "s.toml", "--out", "t.csv", "--workers", "1"]) == 0
+    out, err = capsys.readouterr()
+    assert "4 runs, 1 ran (0 failed), 3 already done" in out
+    assert err.count("\n") == 1 and "1 damaged rows of t.csv" in err and f"line {line} (" in err
+    pd.testing.assert_frame_equal(_but_wall_time(tmp_path / "t.csv"), whole)
+    assert (tmp_path / "t.csv").read_text().endswith("\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["m.csv", "m.csv.json", "s.toml", "t.csv", "t.csv.json"]
+
+
+def test_a_row_of_a_parquet_table_without_what_every_run_has_is_not_done(tmp_path, in_process):
+    """A Parquet table cannot be cut and read, but its rows can be edited: a run with no error
+    and no pos_rmse is no run's row, as in a CSV (named by its row, there are no lines)."""
+    (tmp_path / "s.toml").write_text(FOUR)
+    out = tmp_path / "r.parquet"
+    run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
+    whole = pd.read_parquet(out).drop(columns="wall_time")
+    edited = pd.read_parquet(out)
+    edited.loc[1, "pos_rmse"] = None
+    edited.to_parquet(out, index=False)
+    done = run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
+    assert (done["ran"], done["skipped"]) == (1, 3)
+    assert done["damaged"] == ["row 2 (a run with no error and no pos_rmse)"]
+    pd.testing.assert_frame_equal(pd.read_parquet(out).drop(columns="wall_time"), whole)

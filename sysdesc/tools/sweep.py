@@ -33,8 +33,10 @@ Every name and value is checked against the FMUs' parameters before the first ru
 
 from __future__ import annotations
 
+import csv
 import fcntl
 import hashlib
+import io
 import itertools
 import json
 import math
@@ -102,6 +104,9 @@ UNGUARDED = ("a script that calls run_sweep must do so under `if __name__ == \"_
 WORKER_FAILED = "worker failed"        # the start of the error of a run whose worker died
 WORKERS_WAIT = 5.0                      # s a --scheduler may have no workers before the sweep says so
 TEXT_COLUMNS = ("id", "error", "engine", "scenario")
+# what every run that did not fail has a value of (the network's counts and the tank's least
+# energy are a network's and drift compensation's only, and rows of before `zeroed` have none)
+ALWAYS_METRICS = tuple(m for m in METRICS if m not in NETWORK_COUNTS and m != "tank_min")
 TRUTH_METRICS = ("passive", "bounded")         # True, False, or empty for a failed run
 TRUTH_TEXTS = {"True": True, "False": False, "1.0": True, "0.0": False, "1": True, "0": False}
 SPEC_KEYS = {"scenario", "engine", "mode", "parameters", "set", "grid", "stop_time", "output_interval", "batch_size",
@@ -688,7 +693,7 @@ def _row_fields_fit(row: dict) -> bool:
 AS_OUT = "; as --out, remove it or choose another"     # what to do with a table that is no sweep's
 
 
-def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT):
+def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT, damaged: list | None = None):
     """The rows a sweep has so far: its table and the runs finished since it was written.
 
     Parameters
@@ -700,6 +705,9 @@ def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT):
     advice : str
         Appended to the error for a file that is no sweep's table (by default, what to do
         with it as a sweep's ``--out``).
+    damaged : list, optional
+        When given, the table's rows that no run wrote whole are left out (their runs count
+        as not done), and filled with where each is and why (``line 17 (cut short ...)``).
 
     Returns
     -------
@@ -712,7 +720,7 @@ def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT):
     """
     import pandas as pd
     out = Path(out)
-    frames = [_read_table(out, advice)] if out.is_file() else []
+    frames = [_read_table(out, advice, damaged)] if out.is_file() else []
     parts = parts_folder(out)
     if parts.is_dir():
         rows, bad = _read_parts(parts)
@@ -728,29 +736,93 @@ def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT):
     return table.drop_duplicates("id", keep="last").reset_index(drop=True)
 
 
-def _read_table(out: Path, advice: str):
+def _read_table(out: Path, advice: str, damaged: list | None = None):
     """The table of a sweep written before; SpecError when ``out`` holds something else (a
-    file without the column 'id' is no sweep's, even with no rows: it is not replaced)."""
+    file without the column 'id' is no sweep's, even with no rows: it is not replaced). With
+    ``damaged``, its rows that no run wrote whole are left out and described there."""
     import pandas as pd
     try:
         if not is_csv(out):
-            table = pd.read_parquet(out)
+            table, places = pd.read_parquet(out), None
         else:
-            # the text and true/false columns as written: inferred, ids of digits and an 'e' were
-            # numbers, and true/false columns blank so far (a failed run) floats, 1.0 after a resume
-            table = pd.read_csv(out, keep_default_na=False, na_values=[""],
-                                dtype={c: str for c in (*TEXT_COLUMNS, *TRUTH_METRICS)})
-            for c in TRUTH_METRICS:
-                if c in table:
-                    # and 1.0/0.0, as a resume before this read wrote them
-                    table[c] = table[c].map(TRUTH_TEXTS).astype(object)
-                    table[c] = table[c].where(table[c].notna(), None)
+            table, places = _read_csv(out, damaged)
     except Exception as e:
         raise SpecError(f"{out}: not a table of results ({type(e).__name__}){advice}") from None
     if "id" not in table:
         raise SpecError(f"{out}: not a table of sweep results (no column 'id'; a result of `teleop run` is drawn by "
                         f"`teleop plot`){advice}")
+    if damaged is not None:
+        table = _finished_rows(table, places or [f"row {i + 1}" for i in range(len(table))], damaged)
     return table
+
+
+def _read_csv(out: Path, damaged: list | None):
+    """A CSV table, and the line each of its rows starts on when ``damaged`` is given (the
+    rows of other numbers of fields than the header, and a last line cut short, left out)."""
+    import pandas as pd
+    with open(out, encoding="utf-8-sig", newline="") as f:       # pandas too passes over a BOM
+        text = f.read()
+    lines = None
+    if damaged is not None:
+        text, lines = _whole_rows(text, damaged)
+    # the text and true/false columns as written: inferred, ids of digits and an 'e' were
+    # numbers, and true/false columns blank so far (a failed run) floats, 1.0 after a resume
+    table = pd.read_csv(io.StringIO(text), keep_default_na=False, na_values=[""],
+                        dtype={c: str for c in (*TEXT_COLUMNS, *TRUTH_METRICS)})
+    for c in TRUTH_METRICS:
+        if c in table:
+            # and 1.0/0.0, as a resume before this read wrote them
+            table[c] = table[c].map(TRUTH_TEXTS).astype(object)
+            table[c] = table[c].where(table[c].notna(), None)
+    return table, lines
+
+
+def _csv_records(text: str):
+    """A CSV's records that are not blank lines (pandas passes over those), each with the line
+    it starts on (a quoted field may span lines)."""
+    reader = csv.reader(io.StringIO(text, newline=""))
+    start = 1
+    for record in reader:
+        if record:
+            yield start, record
+        start = reader.line_num + 1
+
+
+def _whole_rows(text: str, damaged: list) -> tuple[str, list]:
+    """The CSV ``text`` with its header and whole rows only, and where each row is; a row of
+    more or fewer fields than the header is described in ``damaged``, and so is the last line
+    when it has no newline: pandas ends every line it writes with one, so that is a file cut
+    short (its last number may have lost digits, and read as a number still)."""
+    records = list(_csv_records(text))
+    cut = records[-1][0] if records and not text.endswith(("\n", "\r")) else None
+    kept = io.StringIO()
+    writer = csv.writer(kept, lineterminator="\n")
+    places = []
+    for i, (line, record) in enumerate(records):
+        why = ["cut short: no newline at its end"] if line == cut and i else []
+        if i and len(record) != len(records[0][1]):
+            why.append(f"{len(record)} fields, the header {len(records[0][1])}")
+        if why:
+            damaged.append(f"line {line} ({'; '.join(why)})")
+            continue
+        writer.writerow(record)
+        places += [f"line {line}"] if i else []
+    return kept.getvalue(), places
+
+
+def _finished_rows(table, places: list, damaged: list):
+    """``table`` without the rows of a run with no error that lack what every such run has
+    (its engine, its scenario, :data:`ALWAYS_METRICS`), each described in ``damaged`` at its
+    place in ``places`` (one a row)."""
+    import pandas as pd
+    failed = table["error"].fillna("").astype(str) != "" if "error" in table else pd.Series(False, table.index)
+    needed = [c for c in ("engine", "scenario", *ALWAYS_METRICS) if c in table]
+    missing = table[needed].isna().to_numpy() & ~failed.to_numpy()[:, None]
+    bad = missing.any(axis=1)
+    for i in np.flatnonzero(bad):
+        gone = [c for c, m in zip(needed, missing[i]) if m]
+        damaged.append(f"{places[i]} (a run with no error and no {', '.join(gone)})")
+    return table[~bad].reset_index(drop=True)
 
 
 def _check_out(out: Path) -> None:
@@ -818,8 +890,10 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
     dict
         ``runs``, ``ran``, ``skipped``, ``failed`` (how many rows of the table hold an
         error), ``failures`` (the swept values of each), ``handed_over`` (how many
-        batch-engine runs each other engine ran instead, ``{"fmu": 1, "python": 12}``) and
-        the ``table`` written, its rows in the order of the grid.
+        batch-engine runs each other engine ran instead, ``{"fmu": 1, "python": 12}``),
+        the ``table`` written, its rows in the order of the grid, ``redone`` (the ids of the
+        part files that could not be read) and ``damaged`` (where each row of the table no
+        run wrote whole was, and why: it is left out, its run done again).
 
     Raises
     ------
@@ -856,7 +930,7 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
         raise SpecError(f"--out {out}: its folder of finished runs, {parts}, cannot be made ({e.strerror or e})") from None
     try:
         with _locked(parts, out):
-            todo, redone = _todo(spec, out, parts)
+            todo, redone, damaged = _todo(spec, out, parts)
             tasks = plan_tasks(todo, spec["batch_size"], workers, spec["min_batch_size"])
             if any(fn is run_case and c.get("ran_on", c["engine"]) == "fmu" for fn, c in tasks):
                 from fmus.build import build_fmus, fmu_dir
@@ -878,7 +952,7 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
             "failed": len(failed), "failures": [{n: row[n] for n in spec["names"] if n in row} for _, row
                                                  in failed.iterrows()],
             "handed_over": dict(Counter(c["ran_on"] for fn, c in tasks if "handed_over" in c)), "table": str(out),
-            "redone": redone}
+            "redone": redone, "damaged": damaged}
 
 
 @contextmanager
@@ -906,11 +980,12 @@ def _locked(parts: Path, out: Path):
 
 
 def _todo(spec: dict, out: Path, parts: Path):
-    """The runs ``out`` and its parts do not hold yet, and the unreadable parts removed."""
+    """The runs ``out`` and its parts do not hold yet, the unreadable parts removed, and the
+    damaged rows of the table (left out of it when it is written)."""
     for stray in parts.glob(".*.tmp"):          # left by a run killed while writing its row
         stray.unlink(missing_ok=True)
-    unreadable = []
-    done = load_results(out, unreadable)
+    unreadable, damaged = [], []
+    done = load_results(out, unreadable, damaged=damaged)
     for p in unreadable:
         p.unlink(missing_ok=True)
     have = set(done["id"]) if "id" in done else set()
@@ -927,12 +1002,13 @@ def _todo(spec: dict, out: Path, parts: Path):
         # a run whose worker died (killed for its memory, say) failed for the cluster, not for
         # what it runs: it is run again, and its new row replaces the old
         have -= set(done["id"][done["error"].str.startswith(WORKER_FAILED)])
-    return [c for c in spec["runs"] if c["id"] not in have], [p.stem for p in unreadable]
+    return [c for c in spec["runs"] if c["id"] not in have], [p.stem for p in unreadable], damaged
 
 
 def _finish_table(spec: dict, out: Path):
-    """Fold the parts into the table, its rows in grid order, and write it."""
-    table = load_results(out)
+    """Fold the parts into the table, its rows in grid order, and write it (without its
+    damaged rows, which :func:`_todo` named and ran again)."""
+    table = load_results(out, damaged=[])
     if len(table):
         order = {c["id"]: i for i, c in enumerate(spec["runs"])}
         # sorted by a key, not a column: a swept name may be any name the table has not
