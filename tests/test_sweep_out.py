@@ -64,8 +64,10 @@ def test_an_out_with_runs_of_another_specification_is_refused(tmp_path):
     (tmp_path / "s.toml").write_text(SPEC)
     out = tmp_path / "r.parquet"
     assert run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)["ran"] == 2
+    first = sweep.load_spec(tmp_path / "s.toml")["runs"][0]["id"]
     (tmp_path / "s.toml").write_text(SPEC.replace("stop_time = 0.01", "stop_time = 0.02"))
-    with pytest.raises(SpecError, match="holds 2 runs this specification does not have"):
+    with pytest.raises(SpecError, match=f"holds 2 runs this specification does not have \\(row 1: id {first}, "
+                                        "and 1 more; of an earlier version of it"):
         run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
     assert sorted(p.name for p in tmp_path.iterdir()) == ["r.parquet", "r.parquet.json", "s.toml"]
 
@@ -520,3 +522,69 @@ def test_a_row_of_a_parquet_table_without_what_every_run_has_is_not_done(tmp_pat
     assert (done["ran"], done["skipped"]) == (1, 3)
     assert done["damaged"] == ["row 2 (a run with no error and no pos_rmse)"]
     pd.testing.assert_frame_equal(pd.read_parquet(out).drop(columns="wall_time"), whole)
+
+
+def _id_of_line_3(new):
+    def edit(text):
+        lines = text.split("\n")
+        lines[2] = new(lines[2][:16]) + lines[2][16:]
+        return "\n".join(lines)
+    return edit
+
+
+@pytest.mark.parametrize("damage,line,shown", [
+    (_id_of_line_3(lambda ident: ident[:8]), 3, "id '{id}' is not 16 hexadecimal digits"),
+    (_id_of_line_3(str.upper), 3, "id '{id}' is not 16 hexadecimal digits"),
+    (_cut_last_line(lambda line: 8), 5, "cut short: no newline at its end; 1 fields, the header {fields}; id '{id}' is not"),
+], ids=["line 3's cut", "line 3's in capitals", "the last line cut in its id"])
+def test_a_row_of_no_runs_id_is_a_damaged_row(tmp_path, monkeypatch, capsys, in_process, damage, line, shown):
+    """A row whose id is not a run's (16 lowercase hexadecimal digits of a SHA-256) was taken
+    for a run of another specification, and the sweep refused the table as one: the row is
+    damaged, named by its line and its id, and its run done again."""
+    from sysdesc.cli import main
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(FOUR)
+    assert main(["sweep", "s.toml", "--out", "m.csv", "--workers", "1"]) == 0
+    whole = _but_wall_time(tmp_path / "m.csv")
+    damaged = damage((tmp_path / "m.csv").read_text())
+    (tmp_path / "t.csv").write_text(damaged)
+    capsys.readouterr()
+    assert main(["sweep", "s.toml", "--out", "t.csv", "--workers", "1"]) == 0
+    out, err = capsys.readouterr()
+    assert "4 runs, 1 ran (0 failed), 3 already done" in out
+    lines = damaged.split("\n")
+    shown = shown.format(id=lines[line - 1].split(",")[0], fields=len(lines[0].split(",")))
+    assert err.count("\n") == 1 and f"line {line} ({shown}" in err
+    pd.testing.assert_frame_equal(_but_wall_time(tmp_path / "t.csv"), whole)
+
+
+def test_a_row_of_a_run_the_specification_does_not_have_is_named_by_its_line(tmp_path, monkeypatch, capsys,
+                                                                             in_process):
+    """Told apart from a damaged row: an id a run could have, of no run of this specification,
+    refuses the table (exit 2, one line, nothing written), naming where it is."""
+    from sysdesc.cli import main
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / "s.toml").write_text(FOUR)
+    assert main(["sweep", "s.toml", "--out", "t.csv", "--workers", "1"]) == 0
+    text = _id_of_line_3(lambda ident: "0123456789abcdef")((tmp_path / "t.csv").read_text())
+    (tmp_path / "t.csv").write_text(text)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    capsys.readouterr()
+    assert main(["sweep", "s.toml", "--out", "t.csv", "--workers", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1
+    assert "holds 1 runs this specification does not have (line 3: id 0123456789abcdef; of an earlier" in err
+    assert (tmp_path / "t.csv").read_text() == text and sorted(p.name for p in tmp_path.iterdir()) == before
+
+
+def test_a_row_file_of_a_run_the_specification_does_not_have_is_named(tmp_path, no_runs):
+    """With no table, the run the specification does not have is a row file of the parts folder."""
+    import json
+    import re
+    (tmp_path / "s.toml").write_text(SPEC)
+    parts = sweep.parts_folder(tmp_path / "r.parquet")
+    parts.mkdir()
+    row = _row("0123456789abcdef", passive=True, energy_dissipated=0.0)
+    (parts / "0123456789abcdef.json").write_text(json.dumps(row))
+    with pytest.raises(SpecError, match=re.escape(f"does not have ({parts}/0123456789abcdef.json; of an earlier")):
+        run_sweep(tmp_path / "s.toml", tmp_path / "r.parquet", workers=1, progress=False)

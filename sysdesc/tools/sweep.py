@@ -43,6 +43,7 @@ import math
 import multiprocessing
 import numbers
 import os
+import re
 import tempfile
 import textwrap
 import time
@@ -107,6 +108,7 @@ TEXT_COLUMNS = ("id", "error", "engine", "scenario")
 # what every run that did not fail has a value of (the network's counts and the tank's least
 # energy are a network's and drift compensation's only, and rows of before `zeroed` have none)
 ALWAYS_METRICS = tuple(m for m in METRICS if m not in NETWORK_COUNTS and m != "tank_min")
+RUN_ID = re.compile(r"[0-9a-f]{16}")      # a run's id: the first 16 hexadecimal digits of a SHA-256 (_case)
 TRUTH_METRICS = ("passive", "bounded")         # True, False, or empty for a failed run
 TRUTH_TEXTS = {"True": True, "False": False, "1.0": True, "0.0": False, "1": True, "0": False}
 SPEC_KEYS = {"scenario", "engine", "mode", "parameters", "set", "grid", "stop_time", "output_interval", "batch_size",
@@ -790,18 +792,22 @@ def _csv_records(text: str):
 
 def _whole_rows(text: str, damaged: list) -> tuple[str, list]:
     """The CSV ``text`` with its header and whole rows only, and where each row is; a row of
-    more or fewer fields than the header is described in ``damaged``, and so is the last line
-    when it has no newline: pandas ends every line it writes with one, so that is a file cut
-    short (its last number may have lost digits, and read as a number still)."""
+    more or fewer fields than the header, or of no run's id, is described in ``damaged``, and
+    so is the last line when it has no newline: pandas ends every line it writes with one, so
+    that is a file cut short (its last number may have lost digits, and read as a number still)."""
     records = list(_csv_records(text))
     cut = records[-1][0] if records and not text.endswith(("\n", "\r")) else None
+    header = records[0][1] if records else []
+    column = header.index("id") if "id" in header else None
     kept = io.StringIO()
     writer = csv.writer(kept, lineterminator="\n")
     places = []
     for i, (line, record) in enumerate(records):
         why = ["cut short: no newline at its end"] if line == cut and i else []
-        if i and len(record) != len(records[0][1]):
-            why.append(f"{len(record)} fields, the header {len(records[0][1])}")
+        if i and len(record) != len(header):
+            why.append(f"{len(record)} fields, the header {len(header)}")
+        if i and column is not None:
+            why += filter(None, [_id_fault(record[column] if column < len(record) else None)])
         if why:
             damaged.append(f"line {line} ({'; '.join(why)})")
             continue
@@ -811,18 +817,49 @@ def _whole_rows(text: str, damaged: list) -> tuple[str, list]:
 
 
 def _finished_rows(table, places: list, damaged: list):
-    """``table`` without the rows of a run with no error that lack what every such run has
-    (its engine, its scenario, :data:`ALWAYS_METRICS`), each described in ``damaged`` at its
-    place in ``places`` (one a row)."""
+    """``table`` without the rows of no run's id, and of a run with no error that lack what
+    every such run has (its engine, its scenario, :data:`ALWAYS_METRICS`), each described in
+    ``damaged`` at its place in ``places`` (one a row)."""
     import pandas as pd
     failed = table["error"].fillna("").astype(str) != "" if "error" in table else pd.Series(False, table.index)
     needed = [c for c in ("engine", "scenario", *ALWAYS_METRICS) if c in table]
     missing = table[needed].isna().to_numpy() & ~failed.to_numpy()[:, None]
-    bad = missing.any(axis=1)
+    faults = [_id_fault(v) for v in table["id"]]
+    bad = missing.any(axis=1) | np.array([f is not None for f in faults], dtype=bool)
     for i in np.flatnonzero(bad):
         gone = [c for c, m in zip(needed, missing[i]) if m]
-        damaged.append(f"{places[i]} (a run with no error and no {', '.join(gone)})")
+        why = [faults[i]] if faults[i] else []
+        why += [f"a run with no error and no {', '.join(gone)}"] if gone else []
+        damaged.append(f"{places[i]} ({'; '.join(why)})")
     return table[~bad].reset_index(drop=True)
+
+
+def _id_fault(value) -> str | None:
+    """Why ``value`` is no run's id (of this specification or another), or None when it is one's."""
+    if isinstance(value, str) and RUN_ID.fullmatch(value):
+        return None
+    if not isinstance(value, str) or not value:
+        return "no id"
+    return f"id {value!r} is not 16 hexadecimal digits, as a run's is"
+
+
+def _where(out: Path, parts: Path, ids: set) -> str:
+    """Where the first of ``ids`` is that a sweep read: its line of a CSV table, its row of
+    Parquet, or its file in the parts folder; and how many more there are."""
+    import pandas as pd
+    more = f", and {len(ids) - 1} more" if len(ids) > 1 else ""
+    if out.is_file() and is_csv(out):
+        with open(out, encoding="utf-8-sig", newline="") as f:
+            records = _csv_records(f.read())
+        column = next(records)[1].index("id")         # read as a table already: it has one
+        for line, record in records:
+            if column < len(record) and record[column] in ids:
+                return f"line {line}: id {record[column]}{more}"
+    elif out.is_file():
+        for i, ident in enumerate(pd.read_parquet(out, columns=["id"])["id"]):
+            if ident in ids:
+                return f"row {i + 1}: id {ident}{more}"
+    return f"{parts / min(ids)}.json{more}"
 
 
 def _check_out(out: Path) -> None:
@@ -996,8 +1033,9 @@ def _todo(spec: dict, out: Path, parts: Path):
                         "dissipated; choose another --out, or remove it and its .parts folder to run them again")
     foreign = have - {c["id"] for c in spec["runs"]}
     if foreign:
-        raise SpecError(f"--out {out}: holds {len(foreign)} runs this specification does not have (of an earlier "
-                        "version of it?); choose another --out, or remove it and its .parts folder")
+        raise SpecError(f"--out {out}: holds {len(foreign)} runs this specification does not have "
+                        f"({_where(out, parts, foreign)}; of an earlier version of it?); choose another --out, "
+                        "or remove it and its .parts folder")
     if have and "error" in done:
         # a run whose worker died (killed for its memory, say) failed for the cluster, not for
         # what it runs: it is run again, and its new row replaces the old
