@@ -278,6 +278,38 @@ def test_a_sweep_already_writing_an_out_refuses_a_second(tmp_path):
         os.close(fd)
 
 
+def test_a_lock_taken_as_the_sweep_before_lets_it_go_is_not_held_beside_the_next(tmp_path, monkeypatch):
+    """Sweep A holds the lock; B opens the file; A, finished, unlinks it and lets it go; C
+    makes a new one and holds it; B then locks the file it opened, which no one holds: B and
+    C held the lock at once. B must find the file it locked gone from the path, and be
+    refused by C's."""
+    import fcntl
+    import types
+
+    import sysdesc.tools.sweep as sweep
+    parts, out = tmp_path / "r.parquet.parts", tmp_path / "r.parquet"
+    parts.mkdir()
+    a = sweep._locked(parts, out)
+    a.__enter__()
+    held = []
+
+    def flock(fd, how):
+        if not held:                  # B's flock, between its open and its lock: A ends, C starts
+            held.append(sweep._locked(parts, out))
+            a.__exit__(None, None, None)
+            held[0].__enter__()
+        fcntl.flock(fd, how)
+    monkeypatch.setattr(sweep, "fcntl", types.SimpleNamespace(flock=flock, LOCK_EX=fcntl.LOCK_EX,
+                                                               LOCK_NB=fcntl.LOCK_NB))
+    try:
+        with pytest.raises(SpecError, match="in use by another sweep"):
+            with sweep._locked(parts, out):
+                pass
+    finally:
+        held[0].__exit__(None, None, None)
+    assert not (parts / ".lock").exists()
+
+
 @pytest.mark.slow
 def test_an_unreachable_scheduler_fails_within_ten_seconds(tmp_path):
     import socket

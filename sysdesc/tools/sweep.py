@@ -997,22 +997,40 @@ def _locked(parts: Path, out: Path):
     """Hold the sweep's ``.parts`` folder for this process: a second sweep on the same
     ``out`` is refused at once instead of writing the same rows."""
     lock = parts / ".lock"
+    fd = _hold(lock, out)
     try:
-        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
-    except FileNotFoundError:           # a sweep on the same table finished and removed it
-        parts.mkdir(exist_ok=True)
-        fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
-    try:
+        yield
+    finally:
+        # unlinked while still held, so that a sweep that locks this file after it is let go
+        # finds it no longer the lock (_hold), rather than holding it beside the next one's
+        lock.unlink(missing_ok=True)
+        os.close(fd)
+
+
+def _hold(lock: Path, out: Path) -> int:
+    """A descriptor of ``lock`` that this process holds (flock), or SpecError when another
+    sweep does. A file locked once the sweep before let it go may be unlinked already (and
+    another made in its place, held by a third): it is opened again until the file locked is
+    the file at ``lock``."""
+    while True:
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_RDWR, 0o644)
+        except FileNotFoundError:       # a sweep on the same table finished and removed the folder
+            lock.parent.mkdir(exist_ok=True)
+            continue
         try:
             fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
+            os.close(fd)
             raise SpecError(f"--out {out}: in use by another sweep (it holds {lock}); wait for it "
                             "or choose another --out") from None
+        held = os.fstat(fd)
         try:
-            yield
-        finally:
-            lock.unlink(missing_ok=True)
-    finally:
+            there = os.stat(lock)
+        except FileNotFoundError:
+            there = None
+        if there is not None and (there.st_dev, there.st_ino) == (held.st_dev, held.st_ino):
+            return fd
         os.close(fd)
 
 
