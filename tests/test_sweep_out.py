@@ -588,3 +588,24 @@ def test_a_row_file_of_a_run_the_specification_does_not_have_is_named(tmp_path, 
     (parts / "0123456789abcdef.json").write_text(json.dumps(row))
     with pytest.raises(SpecError, match=re.escape(f"does not have ({parts}/0123456789abcdef.json; of an earlier")):
         run_sweep(tmp_path / "s.toml", tmp_path / "r.parquet", workers=1, progress=False)
+
+
+def test_a_lock_made_in_the_parts_folder_as_it_is_removed_does_not_fail_the_sweep(tmp_path, monkeypatch,
+                                                                                    in_process):
+    """A sweep on the same table puts its lock in the emptied parts folder between this sweep's
+    look at it and its rmdir: 'Directory not empty' was this sweep's exit 1, its table written.
+    The sweep returns, its table written, and the other's lock stays where it was put."""
+    (tmp_path / "s.toml").write_text(SPEC)
+    out = tmp_path / "r.csv"
+    parts = sweep.parts_folder(out)
+    real = type(parts).rmdir
+
+    def rmdir(path):
+        if path == parts:
+            (parts / ".lock").touch()         # the other sweep, just in time
+        real(path)
+    monkeypatch.setattr(type(parts), "rmdir", rmdir)
+    done = run_sweep(tmp_path / "s.toml", out, workers=1, progress=False)
+    assert (done["ran"], done["failed"]) == (2, 0)
+    assert len(pd.read_csv(out)) == 2 and [p.name for p in parts.iterdir()] == [".lock"]
+

@@ -34,6 +34,7 @@ Every name and value is checked against the FMUs' parameters before the first ru
 from __future__ import annotations
 
 import csv
+import errno
 import fcntl
 import hashlib
 import io
@@ -50,7 +51,7 @@ import time
 import tomllib
 from collections import Counter
 from concurrent.futures import CancelledError
-from contextlib import contextmanager, suppress
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -979,17 +980,26 @@ def run_sweep(spec_path, out, scheduler: str | None = None, workers: int = 2, pr
                 if not p.is_dir():        # read as no row (_read_parts), and no row's to remove
                     p.unlink()
     finally:
-        # the finished runs stay for the next attempt to resume from; an empty folder goes
-        # (a sweep on the same table that finished meanwhile may have removed it already)
-        with suppress(FileNotFoundError):
-            if not any(parts.iterdir()):
-                parts.rmdir()
+        _remove_if_empty(parts)
     failed = table[table["error"] != ""] if "error" in table else table.iloc[:0]
     return {"runs": len(spec["runs"]), "ran": len(todo), "skipped": len(spec["runs"]) - len(todo),
             "failed": len(failed), "failures": [{n: row[n] for n in spec["names"] if n in row} for _, row
                                                  in failed.iterrows()],
             "handed_over": dict(Counter(c["ran_on"] for fn, c in tasks if "handed_over" in c)), "table": str(out),
             "redone": redone, "damaged": damaged}
+
+
+def _remove_if_empty(parts: Path) -> None:
+    """The finished runs stay for the next attempt to resume from; an empty folder goes,
+    unless a sweep on the same table has removed it meanwhile, or put its lock in it."""
+    try:
+        if not any(parts.iterdir()):
+            parts.rmdir()
+    except FileNotFoundError:
+        pass
+    except OSError as e:
+        if e.errno != errno.ENOTEMPTY:
+            raise
 
 
 @contextmanager
