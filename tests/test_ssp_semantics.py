@@ -113,9 +113,12 @@ def test_a_unit_that_is_the_fmus_own_runs_as_without_one(obstacle_ssp, tmp_path,
     ([('<ssd:Connector name="s_out_x" kind="output">\n            <ssc:Real/>',
        '<ssd:Connector name="s_out_x" kind="output"><ssc:Integer/>')],
      "component 'master': connector 's_out_x' is an Integer here and a Real in its FMU"),
-    # XML Schema's double has no digit separators (Python's float takes them)
-    ([('<ssv:Real value="1.3"/>', '<ssv:Real value="1_3"/>')], "parameter 'wall_x': '1_3' is not a Real"),
-    ([('<ssv:Real value="1.3"/>', '<ssv:Real value="0x1"/>')], "parameter 'wall_x': '0x1' is not a Real"),
+    # XML Schema's double has no digit separators (Python's float takes them); the SSV schema
+    # says so of an inline set as of an .ssv file
+    ([('<ssv:Real value="1.3"/>', '<ssv:Real value="1_3"/>')],
+     "attribute 'value': '1_3' is not a valid value of the atomic type 'xs:double'"),
+    ([('<ssv:Real value="1.3"/>', '<ssv:Real value="0x1"/>')],
+     "attribute 'value': '0x1' is not a valid value of the atomic type 'xs:double'"),
     ([('<ssv:Parameter name="wall_x">', '<ssv:Parameter name="wall_x"><ssv:Real value="99"/></ssv:Parameter>'
        '<ssv:Parameter name="wall_x">')], "parameter 'wall_x' is given twice in one parameter set"),
     ([("    </ssd:Annotations>\n  </ssd:DefaultExperiment>",

@@ -900,7 +900,6 @@ def _read_binding(binding, read: _Reading, component: str, where: str, given: di
         raise SSPError(f"{of}: a parameter file relative to the component (sourceBase "
                        f"{binding.get('sourceBase')!r}) is not read here; give its path in the archive")
     prefix = binding.get("prefix", "")
-    sets = binding.findall("ssd:ParameterValues/ssv:ParameterSet", NS)
     source = binding.get("source")
     if source and binding.find("ssd:ParameterValues", NS) is not None:
         raise SSPError(f"{of}: a parameter binding gives both a source, {source!r}, and values of its own; "
@@ -908,6 +907,7 @@ def _read_binding(binding, read: _Reading, component: str, where: str, given: di
     if binding.get("type", SSV_TYPE) != SSV_TYPE:
         raise SSPError(f"{of}: a parameter binding of type {binding.get('type')!r} is not read here; only "
                        f"{SSV_TYPE!r} (an .ssv) is")
+    sets = _inline_sets(binding, of)
     if source:
         ssv = _inside(read.folder, source, where,
                       f"component {component!r}: parameter file {source!r} is not in the archive")
@@ -920,6 +920,29 @@ def _read_binding(binding, read: _Reading, component: str, where: str, given: di
             name = prefix + k      # "prepended to all names in the parameter source" (SSP 1.0)
             params[name], given[name] = v, details[k]
     return params
+
+
+def _inline_sets(binding, of: str) -> list:
+    """The ssv:ParameterSet that a binding's ParameterValues holds, valid by the SSV schema
+    ([] without ParameterValues); SSPError naming ``of`` for any other content."""
+    values = binding.find("ssd:ParameterValues", NS)
+    if values is None:
+        return []
+    held = list(values.iterchildren(etree.Element))
+    # the ssd's schema takes any content here (xs:any, lax), so it checked none of it
+    if len(held) != 1 or held[0].tag != _q("ssv", "ParameterSet"):
+        found = _element_named(held[0]) if len(held) == 1 else f"{len(held) or 'no'} elements"
+        raise SSPError(f"{of}: a parameter binding's ParameterValues holds {found}; SSP 1.0 has it hold one "
+                       f"ssv:ParameterSet element (namespace {NS['ssv']!r})")
+    validate(held[0], "SystemStructureParameterValues.xsd", f"{of}: its inline parameter set")
+    return held
+
+
+def _element_named(el) -> str:
+    """An element as an error names it: by local name and namespace, as a prefix may mislead."""
+    name = etree.QName(el)
+    return f"element {name.localname!r} " + (f"of namespace {name.namespace!r}" if name.namespace
+                                              else "of no namespace")
 
 
 def _read_connection(el, names, connectors, where: str) -> Connection:

@@ -1,0 +1,77 @@
+"""What an archive says that the reader ignored or misread (from an audit of the SSP reader
+and writer): inline parameter values that are no well-formed ssv:ParameterSet, this
+project's annotation holding something other than its settings, unit definitions other
+than the FMU's, connectors declared partly, a connector without a type, a recorded
+parameter the writer declared an output, a source with dot segments, and a stop time the
+archive does not give.
+
+Each expectation is the standard's text (the schemas fmpy ships, quoted), or the same
+system run by other means."""
+
+import pytest
+from lxml import etree
+
+from test_cli_fmu import obstacle_ssp, rewrite  # noqa: F401  (obstacle_ssp: a fixture)
+from test_ssp_limits import fmu_cache, refused, scratch  # noqa: F401  (fixtures)
+from test_ssp_meaning import NS, SSV, component, on_tree, q
+
+SSV_NS = NS["ssv"]
+
+
+def _slave_set(root):
+    return component(root, "slave").find("ssd:ParameterBindings/ssd:ParameterBinding/ssd:ParameterValues/"
+                                         "ssv:ParameterSet", NS)
+
+
+def _renamespaced(root):
+    # <ssv:ParameterSet xmlns:ssv="urn:typo">: every element of the set in another namespace
+    for el in _slave_set(root).iter(etree.Element):
+        el.tag = f"{{urn:typo}}{etree.QName(el).localname}"
+
+
+def _unwrapped(root):
+    parameters = _slave_set(root).find("ssv:Parameters", NS)
+    parameters.getparent().extend(list(parameters))
+    parameters.getparent().remove(parameters)
+
+
+def _foreign(root):
+    pset = _slave_set(root)
+    values = pset.getparent()
+    values.remove(pset)
+    etree.SubElement(values, "{urn:x}Params")
+
+
+def _two_values(root):
+    etree.SubElement(_slave_set(root).find("ssv:Parameters/ssv:Parameter[@name='wall_k']", NS), q("ssv:Real"),
+                     value="1.0")
+
+
+def _nameless(root):
+    del _slave_set(root).find("ssv:Parameters/ssv:Parameter[@name='wall_k']", NS).attrib["name"]
+
+
+HOLDS = "component 'slave': a parameter binding's ParameterValues holds element "
+SCHEMA = "component 'slave': its inline parameter set: line "
+
+
+@pytest.mark.parametrize("change,words", [
+    (_renamespaced, HOLDS + "'ParameterSet' of namespace 'urn:typo'; SSP 1.0 has it hold one ssv:ParameterSet"),
+    (_foreign, HOLDS + "'Params' of namespace 'urn:x'"),
+    (_unwrapped, SCHEMA),
+    (_two_values, SCHEMA),
+    (_nameless, SCHEMA),
+], ids=["another namespace", "another element", "no Parameters", "two values", "no name"])
+@pytest.mark.parametrize("copy", [False, True], ids=["without the .ssv", "with the .ssv"])
+def test_inline_values_that_are_no_parameter_set_are_refused(obstacle_ssp, tmp_path, capsys, scratch, change, words,
+                                                              copy):
+    """SystemStructureDescription.xsd on ParameterValues: "The contents must be an
+    ssv:ParameterSet element" for a binding of type application/x-ssp-parameter-set. Its
+    schema takes any content there (xs:any, lax), so the slave ran without its wall; a
+    nameless parameter ended in a TypeError, and beside the .ssv copy the archive was
+    refused as one whose ssd "binds nothing"."""
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(change), drop=() if copy else (SSV,))
+    err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+    assert f"{p}: SystemStructure.ssd: {words}" in err, err
+    if words == SCHEMA:
+        assert "does not follow the SSP 1.0 schema" in err, err
