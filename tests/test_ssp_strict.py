@@ -75,3 +75,65 @@ def test_inline_values_that_are_no_parameter_set_are_refused(obstacle_ssp, tmp_p
     assert f"{p}: SystemStructure.ssd: {words}" in err, err
     if words == SCHEMA:
         assert "does not follow the SSP 1.0 schema" in err, err
+
+
+def _annotated(owner, child, kind="org.ipc-teleop"):
+    """An edit that gives ``owner(root)`` an annotation of type ``kind`` holding ``child``."""
+    def change(root):
+        element = owner(root)
+        annotations = element.find("ssd:Annotations", NS)
+        if annotations is None:
+            annotations = etree.SubElement(element, q("ssd:Annotations"))
+        etree.SubElement(annotations, q("ssc:Annotation"), type=kind).append(child)
+    return change
+
+
+def _slave(root):
+    return component(root, "slave")
+
+
+def _first_connection(root):
+    return root.find("ssd:System/ssd:Connections/ssd:Connection", NS)
+
+
+HELD = "its org.ipc-teleop annotation holds element "
+
+
+@pytest.mark.parametrize("change,words", [
+    (_annotated(_first_connection, etree.Element(q("teleop:Setting"), transportDelay="0.05")),
+     "connection master.s_out_x -> channel.s_in_master_x: " + HELD + "'Setting' of namespace 'urn:ipc-teleop:ssp:1'"),
+    (_annotated(_slave, etree.Element("Settings", stepMultiple="2")),
+     "Component slave: " + HELD + "'Settings' of no namespace"),
+    (_annotated(_slave, etree.Element("{urn:ipc-teleop:ssp:2}Settings", stepMultiple="2")),
+     "Component slave: " + HELD + "'Settings' of namespace 'urn:ipc-teleop:ssp:2'"),
+    (_annotated(_slave, etree.Element(q("teleop:settings"), stepMultiple="2")),
+     "Component slave: " + HELD + "'settings' of namespace 'urn:ipc-teleop:ssp:1'"),
+], ids=["misspelt element", "no namespace", "another namespace", "lower case"])
+def test_this_projects_annotation_holds_its_settings_or_is_refused(obstacle_ssp, tmp_path, capsys, scratch, change,
+                                                                    words):
+    """The README: this project's settings are "read as written or refused". In an annotation
+    of type org.ipc-teleop, a Setting (misspelt), a Settings of no namespace or of another
+    one, and a settings of lower case ran as if not there: no transport delay, a step
+    multiple of 1."""
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(change))
+    err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+    assert f"{p}: SystemStructure.ssd: {words}; it holds this project's settings, element 'Settings' of " \
+           "namespace 'urn:ipc-teleop:ssp:1'" in err, err
+
+
+def _system_annotation_typed(kind):
+    def change(root):
+        root.find("ssd:System/ssd:Annotations/ssc:Annotation[@type='org.ipc-teleop']", NS).set("type", kind)
+    return change
+
+
+@pytest.mark.parametrize("kind", ["org.ipc-teleop ", "com.example"], ids=["a trailing space", "another tool's"])
+def test_settings_in_an_annotation_of_another_type_are_named_as_such(obstacle_ssp, tmp_path, capsys, scratch, kind):
+    """ssc:Annotation's type is an xs:normalizedString, which keeps a trailing space: the
+    annotation is not of type org.ipc-teleop. The error said settings "on a System are not
+    read here; they go on … a System"."""
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(_system_annotation_typed(kind)))
+    err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+    assert err == (f"teleop: error: {p}: SystemStructure.ssd: System obstacle: org.ipc-teleop settings inside an "
+                   f"annotation of type {kind!r}, not 'org.ipc-teleop', are not read here; they go alone in an "
+                   "annotation of type 'org.ipc-teleop'\n"), err

@@ -560,16 +560,41 @@ def _settings(element):
 
 
 def _check_settings_placed(root) -> None:
-    """SSPError for this project's settings where it does not read them (a stepMultiple on a
-    connection ran at a multiple of 1): each belongs to an element of :data:`SETTINGS`."""
+    """SSPError for an annotation of type org.ipc-teleop holding anything but this project's
+    settings (a misspelt teleop:Setting ran as if absent), for settings in an annotation of
+    another type, and for settings where they are not read (a stepMultiple on a connection
+    ran at a multiple of 1): each belongs to an element of :data:`SETTINGS`."""
+    for annotation in root.iter(_q("ssc", "Annotation")):
+        for el in annotation.iterchildren(etree.Element) if annotation.get("type") == ANNOTATION else ():
+            if el.tag != _q("teleop", "Settings"):
+                raise SSPError(f"{SSD_NAME}: {_owner(annotation)}: its {ANNOTATION} annotation holds "
+                               f"{_element_named(el)}; it holds this project's settings, element 'Settings' "
+                               f"of namespace {NS['teleop']!r}")
     for el in root.iter(_q("teleop", "Settings")):
         annotation = el.getparent()
+        if etree.QName(annotation).localname != "Annotation" or annotation.get("type") != ANNOTATION:
+            outer = next(el.iterancestors(_q("ssc", "Annotation")), None)
+            inside = (f"inside an annotation of type {outer.get('type')!r}, not {ANNOTATION!r}," if outer is not None
+                      else "outside any annotation")
+            raise SSPError(f"{SSD_NAME}: {_owner(outer if outer is not None else el)}: {ANNOTATION} settings "
+                           f"{inside} are not read here; they go alone in an annotation of type {ANNOTATION!r}")
         owner = annotation.getparent().getparent() if annotation.getparent() is not None else None
         where = etree.QName(owner).localname if owner is not None else "the document"
-        if (etree.QName(annotation).localname != "Annotation" or annotation.get("type") != ANNOTATION
-                or owner is None or where not in SETTINGS):
+        if owner is None or where not in SETTINGS:
             raise SSPError(f"{SSD_NAME}: {ANNOTATION} settings on {_article(where)} {where} are not read here; "
                            f"they go on a {', a '.join(SETTINGS)}")
+
+
+def _owner(el) -> str:
+    """The ssd element that an annotation (or what holds it) is of, as errors name it: its kind
+    and name, a connection by its ends."""
+    owner = next((e for e in el.iterancestors() if etree.QName(e).localname != "Annotations"
+                  and etree.QName(e).namespace == NS["ssd"]), el)
+    kind = etree.QName(owner).localname
+    if kind == "Connection":
+        return (f"connection {owner.get('startElement')}.{owner.get('startConnector')} -> "
+                f"{owner.get('endElement')}.{owner.get('endConnector')}")
+    return " ".join(filter(None, (kind, owner.get("name"))))
 
 
 def _read_parameter_set(ps, where, details=None):
