@@ -13,7 +13,7 @@ from lxml import etree
 
 from test_cli_fmu import obstacle_ssp, rewrite  # noqa: F401  (obstacle_ssp: a fixture)
 from test_ssp_limits import fmu_cache, refused, scratch  # noqa: F401  (fixtures)
-from test_ssp_meaning import NS, SSV, component, on_tree, q
+from test_ssp_meaning import NS, SSV, component, on_tree, q, ran
 
 SSV_NS = NS["ssv"]
 
@@ -137,3 +137,45 @@ def test_settings_in_an_annotation_of_another_type_are_named_as_such(obstacle_ss
     assert err == (f"teleop: error: {p}: SystemStructure.ssd: System obstacle: org.ipc-teleop settings inside an "
                    f"annotation of type {kind!r}, not 'org.ipc-teleop', are not read here; they go alone in an "
                    "annotation of type 'org.ipc-teleop'\n"), err
+
+
+def _unit(holder, tag, name, **base):
+    units = etree.SubElement(holder, q(tag))
+    etree.SubElement(etree.SubElement(units, q("ssc:Unit"), name=name), q("ssc:BaseUnit"), base)
+    return units
+
+
+def _wall_k_in(factor):
+    """wall_k in 'N/m', which the slave's set defines as ``factor`` kg·s⁻²."""
+    def change(root):
+        pset = _slave_set(root)
+        pset.find("ssv:Parameters/ssv:Parameter[@name='wall_k']/ssv:Real", NS).set("unit", "N/m")
+        _unit(pset, "ssv:Units", "N/m", kg="1", s="-2", factor=factor)
+    return change
+
+
+def _millimetre_called_m(root):
+    """The ssd's Units define 'm' as 10⁻³ m, and master.ee_x is declared in it."""
+    root.find("ssd:DefaultExperiment", NS).addprevious(_unit(etree.Element("scratch"), "ssd:Units", "m", m="1",
+                                                             factor="0.001"))
+    component(root, "master").find("ssd:Connectors/ssd:Connector[@name='ee_x']/ssc:Real", NS).set("unit", "m")
+
+
+@pytest.mark.parametrize("change,words", [
+    (_wall_k_in("1000"), "component 'slave': parameter 'wall_k' is in 'N/m', which the archive defines as kg=1 s=-2 "
+                         "factor=1000 and its FMU as kg=1 s=-2"),
+    (_millimetre_called_m, "component 'master': connector 'ee_x' is in 'm', which the archive defines as m=1 "
+                           "factor=0.001 and its FMU as m=1"),
+], ids=["parameter set's", "ssd's"])
+def test_a_unit_defined_otherwise_than_in_its_fmu_is_refused(obstacle_ssp, tmp_path, capsys, scratch, change, words):
+    """SystemStructureCommon.xsd: a unit is its BaseUnit, SI exponents with a factor and an
+    offset; a value's unit "must reference one of the unit definitions provided in the Units
+    element of the enclosing file". wall_k = 10000 in an 'N/m' of factor 1000 is 10⁷ kg·s⁻²,
+    and ran as 10⁴ in the FMU's N/m (kg·s⁻²): units were compared by name only. The FMU's own
+    N/m, written as SSP writes it (factor 1.0), runs as the archive does without it."""
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(change), drop=(SSV,))
+    err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+    assert f"{p}: SystemStructure.ssd: {words}; units are not converted here" in err, err
+    same = rewrite(obstacle_ssp, tmp_path / "same.ssp", edit=on_tree(_wall_k_in("1.0")), drop=(SSV,))
+    a, b = ran(same, tmp_path / "a.csv", capsys), ran(obstacle_ssp, tmp_path / "b.csv", capsys)
+    assert all((a[c] == b[c]).all() for c in a.names)

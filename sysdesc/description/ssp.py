@@ -599,7 +599,7 @@ def _owner(el) -> str:
 
 def _read_parameter_set(ps, where, details=None):
     """{name: value} of an ssv:ParameterSet, each typed as its element says; ``details``, when
-    given, gets {name: (element, unit or None)}."""
+    given, gets {name: (element, unit or None, the unit's ssc:Unit or None)}."""
     out = {}
     for p in ps.findall("ssv:Parameters/ssv:Parameter", NS):
         name = p.get("name")
@@ -616,7 +616,7 @@ def _read_parameter_set(ps, where, details=None):
         except (TypeError, ValueError):
             raise SSPError(f"{where}: parameter {name!r}: {text!r} is not {_article(kind)} {kind}") from None
         if details is not None:
-            details[name] = (kind, value.get("unit"))
+            details[name] = (kind, value.get("unit"), _unit_defined(ps, value.get("unit")))
     return out
 
 
@@ -818,7 +818,7 @@ class _Reading:
 
     def __init__(self, folder: Path):
         self.folder = folder
-        self.fmus, self.ssvs = {}, {}
+        self.fmus, self.ssvs, self.units = {}, {}, {}
         self.bytes = 0
         self.parameters = 0
 
@@ -827,6 +827,7 @@ class _Reading:
         if path not in self.fmus:
             unpacked, md = check_fmu(path, entry_name(source), component)
             self.fmus[path] = {v.name: v for v in md.modelVariables}
+            self.units[path] = {u.name: u.baseUnit for u in md.unitDefinitions}
             # the FMU's file, and its own entries once the orchestrator unpacks it
             self.bytes += path.stat().st_size + unpacked
         return self.fmus[path]
@@ -864,8 +865,9 @@ def _read_component(el, read: _Reading, where: str):
     params, given = {}, {}
     for binding in el.findall("ssd:ParameterBindings/ssd:ParameterBinding", NS):
         params.update(_read_binding(binding, read, name, where, given))
-    for param, (kind, unit) in given.items():
+    for param, (kind, unit, defined) in given.items():
         _check_typed(variables.get(param), kind, unit, f"{where}: component {name!r}: parameter {param!r}")
+        _check_unit(defined, read.units[fmu].get(unit), f"{where}: component {name!r}: parameter {param!r}")
     multiple = _number(_settings(el).get("stepMultiple", "1"), "stepMultiple", where)
     if not (1 <= multiple <= MAX_STEP_MULTIPLE and float(multiple).is_integer()):
         raise SSPError(f"{where}: component {name!r}: stepMultiple must be a whole number from 1 to "
@@ -878,6 +880,7 @@ def _read_component(el, read: _Reading, where: str):
         what = f"{where}: component {name!r}: connector {c.get('name')!r}"
         if kind is not None:
             _check_typed(variables.get(c.get("name")), kind, t.get("unit"), what)
+            _check_unit(_unit_defined(el, t.get("unit")), read.units[fmu].get(t.get("unit")), what)
         variable = variables.get(c.get("name"))
         if variable is not None and c.get("kind") in ("input", "output") and variable.causality != c.get("kind"):
             # an input recorded but not connected is declared an output by the writer
@@ -900,6 +903,41 @@ def _check_typed(variable, kind: str, unit: str | None, what: str) -> None:
     if unit is not None and unit != declared:
         raise SSPError(f"{what} is in {unit!r} here and in {declared or 'no unit'!r} in its FMU; units are not "
                        "converted here: use the FMU's unit, or none")
+
+
+BASE_UNIT = (("kg", 0), ("m", 0), ("s", 0), ("A", 0), ("K", 0), ("mol", 0), ("cd", 0), ("rad", 0),
+             ("factor", 1), ("offset", 0))          # SSP's and FMI's, with their defaults
+
+
+def _unit_defined(el, unit: str | None):
+    """The ssc:Unit that defines ``unit`` for ``el``: its parameter set's Units, then the
+    ssd's (for an element of the ssd); None when neither defines it."""
+    if unit is None:
+        return None
+    root = el.getroottree().getroot()
+    holders = [el] if etree.QName(el).localname == "ParameterSet" else []
+    for holder in holders + ([root] if root.tag == _q("ssd", "SystemStructureDescription") else []):
+        for defined in holder.iterfind("*/ssc:Unit", NS):
+            if etree.QName(defined.getparent()).localname == "Units" and defined.get("name") == unit:
+                return defined
+    return None
+
+
+def _check_unit(defined, base, what: str) -> None:
+    """SSPError when the archive's definition ``defined`` (an ssc:Unit) of a unit is not its
+    FMU's, ``base`` (fmpy's BaseUnit; None, as for a unit the FMU gives no base unit, is not
+    compared): a value is in the unit the archive defines, and this reader converts none."""
+    if defined is None or base is None:
+        return
+    element = defined.find("ssc:BaseUnit", NS)
+    ours = tuple(float(element.get(k, default)) for k, default in BASE_UNIT)
+    theirs = tuple(float(getattr(base, k)) for k, _ in BASE_UNIT)
+    if ours != theirs:
+        def shown(values):
+            return " ".join(f"{k}={v:g}" for (k, default), v in zip(BASE_UNIT, values) if v != default) or "1"
+        raise SSPError(f"{what} is in {defined.get('name')!r}, which the archive defines as {shown(ours)} and its "
+                       f"FMU as {shown(theirs)}; units are not converted here: define it as the FMU does, or "
+                       "leave the definition out")
 
 
 def _inside(folder: Path, relative: str, where: str, message: str) -> Path:
