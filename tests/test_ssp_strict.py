@@ -179,3 +179,25 @@ def test_a_unit_defined_otherwise_than_in_its_fmu_is_refused(obstacle_ssp, tmp_p
     same = rewrite(obstacle_ssp, tmp_path / "same.ssp", edit=on_tree(_wall_k_in("1.0")), drop=(SSV,))
     a, b = ran(same, tmp_path / "a.csv", capsys), ran(obstacle_ssp, tmp_path / "b.csv", capsys)
     assert all((a[c] == b[c]).all() for c in a.names)
+
+
+def _untyped(root):
+    """master.ee_x (recorded) with a geometry, master.s_out_x (connected) with annotations,
+    each without its type."""
+    for name, tag, attrs in (("ee_x", "ssd:ConnectorGeometry", {"x": "0.5", "y": "0.5"}),
+                             ("s_out_x", "ssd:Annotations", {})):
+        connector = component(root, "master").find(f"ssd:Connectors/ssd:Connector[@name='{name}']", NS)
+        connector.remove(connector.find("ssc:Real", NS))
+        added = etree.SubElement(connector, q(tag), attrs)
+        if tag == "ssd:Annotations":
+            etree.SubElement(added, q("ssc:Annotation"), type="com.example")
+
+
+def test_a_connector_without_a_type_takes_its_variables(obstacle_ssp, tmp_path, capsys):
+    """SystemStructureDescription.xsd: a connector's type (GTypeChoice) has minOccurs 0, and
+    without it "the type of the underlying variable would be used". Followed by a geometry or
+    annotations, the first child was taken for the type: "connector 'ee_x' is a
+    ConnectorGeometry here and a Real in its FMU"."""
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(_untyped), drop=(SSV,))
+    a, b = ran(p, tmp_path / "a.csv", capsys), ran(obstacle_ssp, tmp_path / "b.csv", capsys)
+    assert a.names == b.names and all((a[c] == b[c]).all() for c in a.names)

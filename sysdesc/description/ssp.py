@@ -852,6 +852,9 @@ class _Reading:
                            f"{self.bytes / 2**20:.0f} MiB (at most {MAX_TOTAL_BYTES >> 20} MiB)")
 
 
+CONNECTOR_TYPES = ("Real", "Integer", "Boolean", "String", "Enumeration", "Binary")     # ssc:GTypeChoice
+
+
 def _read_component(el, read: _Reading, where: str):
     """A Component and its declared connectors {(component, connector): (kind, type)}."""
     name, source = el.get("name"), el.get("source")
@@ -874,7 +877,9 @@ def _read_component(el, read: _Reading, where: str):
                        f"{MAX_STEP_MULTIPLE}, not {multiple!r}")
     connectors = {}
     for c in el.findall("ssd:Connectors/ssd:Connector", NS):
-        t = next(c.iterchildren(etree.Element), None)              # not a comment
+        # the type is optional (GTypeChoice, minOccurs 0), before a geometry and annotations
+        t = next((e for e in c.iterchildren(etree.Element)
+                  if etree.QName(e).namespace == NS["ssc"] and etree.QName(e).localname in CONNECTOR_TYPES), None)
         kind = etree.QName(t).localname if t is not None else None
         connectors[(name, c.get("name"))] = (c.get("kind"), kind)
         what = f"{where}: component {name!r}: connector {c.get('name')!r}"
