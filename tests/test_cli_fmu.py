@@ -233,7 +233,7 @@ def broken(kind, src, tmp):
 ARCHIVE_ERRORS = [("not a zip", "not a zip archive"), ("malformed", "not well-formed XML"),
                   ("schema", "SSP 1.0 schema"), ("fmu missing", "is not in the archive"),
                   ("no connector", "declares no connector 's_in_master_q'"),
-                  ("no variable", "component 'master' has no variable 's_in_q'"),
+                  ("no variable", "component 'master': connector 's_in_q' names no variable of its FMU"),
                   ("type mismatch", "connector 's_in_x' is an Integer here and a Real in its FMU"),
                   ("reversed", "must run from an output to an input"),
                   ("zip slip", "outside the archive")]

@@ -236,15 +236,16 @@ def test_result_columns_a_csv_cannot_hold_are_refused(obstacle_ssp, tmp_path, ca
 
 
 def test_an_output_connector_that_makes_a_bad_column_is_refused(obstacle_ssp, tmp_path, capsys, scratch):
-    """Without a results annotation every output connector is a column, named from it."""
+    """Without a results annotation every output connector is a column, named from it and its
+    component (a connector names a variable of its FMU: the component's name is the archive's)."""
     import re
 
     def edit(s):
         s = re.sub(r' results="[^"]*"', "", s, count=1)
-        return s.replace('<ssd:Connector name="ee_x" kind="output">', '<ssd:Connector name="ee,x" kind="output">', 1)
+        return s.replace('name="master"', 'name="mas,ter"').replace('Element="master"', 'Element="mas,ter"')
     p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=edit)
     err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
-    assert "result column 'master.ee,x'" in err, err
+    assert "output connector 's_out_x' of component 'mas,ter' would make result column 'mas,ter.s_out_x'" in err, err
 
 
 def test_a_column_the_csv_holds_reads_back(obstacle_ssp, tmp_path, capsys):

@@ -201,3 +201,86 @@ def test_a_connector_without_a_type_takes_its_variables(obstacle_ssp, tmp_path, 
     p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(_untyped), drop=(SSV,))
     a, b = ran(p, tmp_path / "a.csv", capsys), ran(obstacle_ssp, tmp_path / "b.csv", capsys)
     assert a.names == b.names and all((a[c] == b[c]).all() for c in a.names)
+
+
+def _connector(root, owner, name, kind):
+    connector = etree.SubElement(component(root, owner).find("ssd:Connectors", NS), q("ssd:Connector"), name=name,
+                                 kind=kind)
+    etree.SubElement(connector, q("ssc:Real"))
+
+
+def _declared_kind(name, kind):
+    def change(root):
+        component(root, "master").find(f"ssd:Connectors/ssd:Connector[@name='{name}']", NS).set("kind", kind)
+    return change
+
+
+@pytest.mark.parametrize("change,words", [
+    (lambda r: _connector(r, "master", "no_such", "output"), "connector 'no_such' names no variable of its FMU"),
+    (lambda r: _connector(r, "master", "ee_x", "output"), "connector 'ee_x' is declared twice"),
+    (_declared_kind("ee_y", "calculatedParameter"),
+     "connector 'ee_y' is declared a calculatedParameter here and is an output in its FMU"),
+    (_declared_kind("s_out_x", "inout"), "connector 's_out_x' is declared an inout here and is an output in its FMU"),
+], ids=["no variable", "twice", "calculatedParameter for an output", "inout for an output"])
+def test_a_connector_is_one_variable_of_its_fmu_of_its_causality(obstacle_ssp, tmp_path, capsys, scratch, change,
+                                                                 words):
+    """SystemStructureDescription.xsd: a connector's name "shall be unique within the
+    component … and, for components, must match the name of a relevant variable", and for
+    FMI 2.0 "the causality of the variable must match the kind of the connector". Each of
+    these ran."""
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(change))
+    err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+    assert f"{p}: SystemStructure.ssd: component 'master': {words}" in err, err
+
+
+CALCULATED = '''
+from pythonfmu import Fmi2Causality, Fmi2Slave, Fmi2Variability, Real
+
+from fmus.pythonfmu07 import finalize_at_exit
+
+
+class Calculated(Fmi2Slave):
+    """An input u, an output y, and c, a parameter it calculates."""
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        finalize_at_exit(kwargs.get("resources"))
+        self.u = self.y = self.c = 0.0
+        self.register_variable(Real("u", causality=Fmi2Causality.input))
+        self.register_variable(Real("y", causality=Fmi2Causality.output))
+        self.register_variable(Real("c", causality=Fmi2Causality.calculatedParameter,
+                                    variability=Fmi2Variability.fixed))
+
+    def do_step(self, current_time, step_size):
+        self.y = self.u
+        return True
+'''
+
+
+@pytest.fixture(scope="module")
+def calculated(tmp_path_factory):
+    from pythonfmu import FmuBuilder
+    folder = tmp_path_factory.mktemp("calculated")
+    (folder / "calculated.py").write_text(CALCULATED)
+    FmuBuilder.build_FMU(folder / "calculated.py", dest=folder)
+    return folder / "Calculated.fmu"
+
+
+def test_a_connection_runs_from_an_output_to_an_input(calculated, tmp_path):
+    """A connection from A.c, a calculated parameter declared as one, to B.u was read, and
+    the run then refused it for want of an output; none of this project's components has a
+    calculated parameter, and the orchestrator connects outputs to inputs."""
+    import sysdesc
+    from sysdesc import Component, Connection, System
+    system = System([Component("A", calculated, {}, 1), Component("B", calculated, {}, 1)],
+                    [Connection("A", "y", "B", "u", 0.0)], {"B.y": ("B", "y")}, 0.0, 0.01, "ab")
+    archive = sysdesc.write_ssp(system, tmp_path / "ab.ssp")
+
+    def change(root):
+        _connector(root, "A", "c", "calculatedParameter")
+        root.find("ssd:System/ssd:Connections/ssd:Connection", NS).set("startConnector", "c")
+    p = rewrite(archive, tmp_path / "x.ssp", edit=on_tree(change))
+    with pytest.raises(sysdesc.SSPError) as e:
+        sysdesc.Package(p)
+    assert str(e.value) == (f"{p}: SystemStructure.ssd: connection A.c -> B.u runs from a calculatedParameter to an "
+                            "input; it must run from an output to an input")

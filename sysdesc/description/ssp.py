@@ -875,25 +875,37 @@ def _read_component(el, read: _Reading, where: str):
     if not (1 <= multiple <= MAX_STEP_MULTIPLE and float(multiple).is_integer()):
         raise SSPError(f"{where}: component {name!r}: stepMultiple must be a whole number from 1 to "
                        f"{MAX_STEP_MULTIPLE}, not {multiple!r}")
-    connectors = {}
+    connectors = _read_connectors(el, variables, read.units[fmu], where)
+    return Component(name, fmu, params, int(multiple)), connectors
+
+
+def _read_connectors(el, variables: dict, units: dict, where: str) -> dict:
+    """The connectors that component ``el`` declares {(component, connector): (kind, type)}:
+    each a variable of its FMU (``variables``, with its ``units``) of the kind its causality
+    is, of its type and unit, declared once."""
+    name, connectors = el.get("name"), {}
     for c in el.findall("ssd:Connectors/ssd:Connector", NS):
+        what = f"{where}: component {name!r}: connector {c.get('name')!r}"
+        variable, kind = variables.get(c.get("name")), c.get("kind")
+        if variable is None:
+            raise SSPError(f"{what} names no variable of its FMU")
+        if (name, c.get("name")) in connectors:
+            raise SSPError(f"{what} is declared twice")
         # the type is optional (GTypeChoice, minOccurs 0), before a geometry and annotations
         t = next((e for e in c.iterchildren(etree.Element)
                   if etree.QName(e).namespace == NS["ssc"] and etree.QName(e).localname in CONNECTOR_TYPES), None)
-        kind = etree.QName(t).localname if t is not None else None
-        connectors[(name, c.get("name"))] = (c.get("kind"), kind)
-        what = f"{where}: component {name!r}: connector {c.get('name')!r}"
-        if kind is not None:
-            _check_typed(variables.get(c.get("name")), kind, t.get("unit"), what)
-            _check_unit(_unit_defined(el, t.get("unit")), read.units[fmu].get(t.get("unit")), what)
-        variable = variables.get(c.get("name"))
-        if variable is not None and c.get("kind") in ("input", "output") and variable.causality != c.get("kind"):
+        if t is not None:
+            _check_typed(variable, etree.QName(t).localname, t.get("unit"), what)
+            _check_unit(_unit_defined(el, t.get("unit")), units.get(t.get("unit")), what)
+        # SSP 1.0: "For FMI 2.0 this means that the causality of the variable must match the kind"
+        if variable.causality != kind:
             # an input recorded but not connected is declared an output by the writer
             hint = " (an archive records outputs, and the inputs a connection feeds)" \
-                if (c.get("kind"), variable.causality) == ("output", "input") else ""
-            raise SSPError(f"{what} is declared {_article(c.get('kind'))} {c.get('kind')} here and is "
+                if (kind, variable.causality) == ("output", "input") else ""
+            raise SSPError(f"{what} is declared {_article(kind)} {kind} here and is "
                            f"{_article(variable.causality)} {variable.causality} in its FMU{hint}")
-    return Component(name, fmu, params, int(multiple)), connectors
+        connectors[(name, c.get("name"))] = (kind, variable.type)
+    return connectors
 
 
 def _check_typed(variable, kind: str, unit: str | None, what: str) -> None:
@@ -1026,7 +1038,7 @@ def _read_connection(el, names, connectors, where: str) -> Connection:
         if end not in connectors:
             raise SSPError(f"{label}: component {end[0]!r} declares no connector {end[1]!r}")
     (ka, ta), (kb, tb) = connectors[a], connectors[b]
-    if ka not in ("output", "calculatedParameter") or kb != "input":
+    if ka != "output" or kb != "input":                 # no component here has a calculated parameter
         raise SSPError(f"{label} runs from {_article(ka)} {ka} to {_article(kb)} {kb}; "
                        "it must run from an output to an input")
     if ta and tb and ta != tb:
