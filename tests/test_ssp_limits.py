@@ -302,7 +302,7 @@ def test_escapes_count_as_written(fmus, tmp_path):
 
 def add_component(system, name):
     """Another Channel, one output recorded (a component declares at least one connector)."""
-    system.components.append(Component(name, system.components[0].fmu))
+    system.components.append(Component(name, system.component("channel").fmu))
     system.outputs[f"{name}.energy"] = (name, "energy")
 
 

@@ -284,3 +284,40 @@ def test_a_connection_runs_from_an_output_to_an_input(calculated, tmp_path):
         sysdesc.Package(p)
     assert str(e.value) == (f"{p}: SystemStructure.ssd: connection A.c -> B.u runs from a calculatedParameter to an "
                             "input; it must run from an output to an input")
+
+
+def test_a_recorded_parameter_is_written_as_the_parameter_it_is(fmus, tmp_path):
+    """Recording slave.wall_k, which simulate runs, was refused by write_ssp as an ssd
+    nobody wrote ("connector 'wall_k' is declared an output here and is a parameter in its
+    FMU"). SSP 1.0: a connector's kind is its variable's causality. The archive records the
+    column simulate does, bit for bit: the wall's stiffness, constant."""
+    import numpy as np
+
+    import sysdesc
+    system = sysdesc.teleop_system("obstacle", fmus)
+    system.outputs["slave.wall_k"] = ("slave", "wall_k")
+    direct = sysdesc.simulate(system, 1e-3, stop_time=0.05)
+    archive = sysdesc.write_ssp(system, tmp_path / "k.ssp")
+    with sysdesc.Package(archive) as pkg:
+        read = sysdesc.simulate(pkg.system, 1e-3, stop_time=0.05)
+    assert read.names == direct.names and all(np.array_equal(read[c], direct[c]) for c in direct.names)
+    assert (direct["slave.wall_k"] == system.component("slave").parameters["wall_k"]).all()
+    import zipfile
+    with zipfile.ZipFile(archive) as z:
+        root = etree.fromstring(z.read("SystemStructure.ssd"))
+    assert component(root, "slave").find("ssd:Connectors/ssd:Connector[@name='wall_k']", NS).get("kind") == "parameter"
+
+
+def test_recording_an_input_no_connection_feeds_is_refused_in_write_ssps_words(fmus, tmp_path):
+    """slave.ext_fx, an input no connection feeds: an archive declares only the inputs
+    connections feed (fmpy.ssp wires another to a wrong source), and the refusal named an ssd
+    that was never written."""
+    import sysdesc
+    system = sysdesc.teleop_system("obstacle", fmus)
+    system.outputs["slave.ext_fx"] = ("slave", "ext_fx")
+    out = tmp_path / "x.ssp"
+    with pytest.raises(sysdesc.SSPError) as e:
+        sysdesc.write_ssp(system, out)
+    assert str(e.value) == (f"{out}: not written: result column 'slave.ext_fx' records slave.ext_fx, an input that no "
+                            "connection feeds; an archive declares only the inputs that connections feed")
+    assert not out.exists()

@@ -160,9 +160,10 @@ def _oms_annotation(step):
     return ann
 
 
-def ssd_tree(system: System, sources: dict[str, str], step: float) -> etree._Element:
+def ssd_tree(system: System, sources: dict[str, str], step: float, kinds: dict | None = None) -> etree._Element:
     """The SystemStructure.ssd of ``system``; ``sources`` maps component names to their
-    FMU's path inside the archive; ``step`` is the base communication step [s]."""
+    FMU's path inside the archive; ``step`` is the base communication step [s]; ``kinds``
+    gives a recorded variable's kind {(component, variable): kind}, "output" by default."""
     root = etree.Element(_q("ssd", "SystemStructureDescription"), nsmap={k: NS[k] for k in NS},
                          name=system.name, version="1.0")
     sysel = etree.SubElement(root, _q("ssd", "System"), name=system.name)
@@ -180,10 +181,11 @@ def ssd_tree(system: System, sources: dict[str, str], step: float) -> etree._Ele
                               source=sources[comp.name], type=FMU_TYPE)
         conns = etree.SubElement(el, _q("ssd", "Connectors"))
         # only connected inputs: fmpy.ssp wires an unconnected input to a wrong source
-        for kind, names in (("input", inputs.get(comp.name, [])), ("output", outputs.get(comp.name, []))):
-            for name in dict.fromkeys(names):
-                c = etree.SubElement(conns, _q("ssd", "Connector"), name=name, kind=kind)
-                etree.SubElement(c, _q("ssc", "Real"))
+        declared = [("input", name) for name in inputs.get(comp.name, [])] + [
+            ((kinds or {}).get((comp.name, name), "output"), name) for name in outputs.get(comp.name, [])]
+        for kind, name in dict.fromkeys(declared):
+            c = etree.SubElement(conns, _q("ssd", "Connector"), name=name, kind=kind)
+            etree.SubElement(c, _q("ssc", "Real"))
         if comp.parameters:
             binds = etree.SubElement(el, _q("ssd", "ParameterBindings"))
             bind = etree.SubElement(binds, _q("ssd", "ParameterBinding"))
@@ -282,8 +284,9 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
     SSPError
         For a system that :class:`Package` would refuse to read back (a limit, a result
         column, an FMU, a step that is not a positive number of seconds), one every run
-        would refuse (a step of too many RK4 substeps, a side with no finite start) or a
-        component without an FMU; nothing is written.
+        would refuse (a step of too many RK4 substeps, a side with no finite start), a
+        component without an FMU, or a recorded input that no connection feeds (the archive
+        declares only connected inputs); nothing is written.
     """
     if not isinstance(system, System):
         raise SSPError(f"write_ssp needs a System (sysdesc.teleop_system), not {type(system).__name__}")
@@ -317,7 +320,7 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
         # through a link to a component's FMU: the archive would replace what it packs
         raise SSPError(f"{path}: not written: it is {os.path.realpath(path)}, the FMU of a component it packs")
     try:
-        root = ssd_tree(system, sources, step)
+        root = ssd_tree(system, sources, step, _recorded_kinds(system, seen))
         _check_written(system, root)
         ssd = etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True)
         if len(ssd) > MAX_XML_BYTES:
@@ -325,8 +328,6 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
         # the reader's own parser: what it refuses is not written
         _parse(ssd, SSD_NAME)
         ssv = etree.tostring(parameters_ssv(system), xml_declaration=True, encoding="UTF-8", pretty_print=True)
-        for fmu, arcname in seen.items():
-            check_fmu(fmu, arcname)
     except SSPError as e:
         raise SSPError(f"{path}: not written: {e}") from None
     except ValueError as e:            # lxml's: a name with a control character, which XML cannot hold
@@ -342,6 +343,32 @@ def write_ssp(system: System, path: str | os.PathLike, step: float = DEFAULT_STE
             _check_sizes(f"{path}: not written", z.infolist())
         _read_back(tmp, path)
     return path
+
+
+def _recorded_kinds(system: System, fmus: dict) -> dict:
+    """{(component, variable): the connector kind} of each recorded variable that is no
+    connected input, its causality in the FMU, once every FMU of ``fmus`` (path to its name
+    in the archive) is checked (:func:`check_fmu`); SSPError for one an archive cannot record."""
+    causalities = {}
+    for fmu, arcname in fmus.items():
+        causalities[fmu] = {v.name: v.causality for v in check_fmu(fmu, arcname)[1].modelVariables}
+    fed = {(c.end, c.end_var) for c in system.connections}
+    by_name, kinds = {c.name: c for c in system.components}, {}
+    for column, (comp, var) in system.outputs.items():
+        if (comp, var) in fed or comp not in by_name:
+            continue                             # an input as it is, and a component refused elsewhere
+        causality = causalities[str(Path(by_name[comp].fmu).resolve())].get(var)
+        if causality is None:
+            raise SSPError(f"result column {column!r}: the FMU of component {comp!r} has no variable {var!r}")
+        if causality == "input":
+            # as ssd_tree declares them: fmpy.ssp wires an unconnected input to a wrong source
+            raise SSPError(f"result column {column!r} records {comp}.{var}, an input that no connection feeds; an "
+                           "archive declares only the inputs that connections feed")
+        if causality not in ("output", "parameter", "calculatedParameter"):
+            raise SSPError(f"result column {column!r} records {comp}.{var}, {_article(causality)} {causality} "
+                           "variable, which SSP declares no connector of")
+        kinds[(comp, var)] = causality
+    return kinds
 
 
 def _read_back(tmp: str, path: Path) -> None:
@@ -899,8 +926,8 @@ def _read_connectors(el, variables: dict, units: dict, where: str) -> dict:
             _check_unit(_unit_defined(el, t.get("unit")), units.get(t.get("unit")), what)
         # SSP 1.0: "For FMI 2.0 this means that the causality of the variable must match the kind"
         if variable.causality != kind:
-            # an input recorded but not connected is declared an output by the writer
-            hint = " (an archive records outputs, and the inputs a connection feeds)" \
+            # the writer declared a recorded input that nothing feeds an output, before it refused it
+            hint = " (an archive records outputs, parameters, and the inputs a connection feeds)" \
                 if (kind, variable.causality) == ("output", "input") else ""
             raise SSPError(f"{what} is declared {_article(kind)} {kind} here and is "
                            f"{_article(variable.causality)} {variable.causality} in its FMU{hint}")
@@ -1095,7 +1122,7 @@ def _read_outputs(sysel, connectors, names, where: str) -> dict:
             raise SSPError(f"{where}: the results annotation: {item!r} is not COLUMN=COMPONENT.VARIABLE")
         if comp not in names:
             raise SSPError(f"{where}: the results annotation: column {column!r}: no component {comp!r}")
-        if connectors is not None and connectors.get((comp, var), (None,))[0] not in ("output", "input"):
+        if connectors is not None and (comp, var) not in connectors:
             # the ssd declares what it records: a connector removed by hand was still a column
             raise SSPError(f"{where}: the results annotation: column {column!r}: component {comp!r} declares no "
                            f"connector {var!r}")
