@@ -321,3 +321,31 @@ def test_recording_an_input_no_connection_feeds_is_refused_in_write_ssps_words(f
     assert str(e.value) == (f"{out}: not written: result column 'slave.ext_fx' records slave.ext_fx, an input that no "
                             "connection feeds; an archive declares only the inputs that connections feed")
     assert not out.exists()
+
+
+def _bound_from_file(src, dst, source):
+    """A copy of ``src`` whose slave values are in resources/p.ssv, bound by ``source``."""
+    import zipfile
+    with zipfile.ZipFile(src) as z:
+        pset = _slave_set(etree.fromstring(z.read("SystemStructure.ssd")))
+    ssv = etree.tostring(etree.fromstring(etree.tostring(pset)), xml_declaration=True, encoding="UTF-8")
+
+    def change(root):
+        binding = _slave_set(root).getparent().getparent()
+        binding.remove(binding.find("ssd:ParameterValues", NS))
+        binding.set("source", source)
+    return rewrite(src, dst, edit=on_tree(change), drop=(SSV,), add=(("resources/p.ssv", ssv),))
+
+
+def test_a_source_with_dot_segments_names_the_entry_they_resolve_to(obstacle_ssp, tmp_path, capsys, scratch):
+    """RFC 3986 §5.2.4 removes dot segments: './resources/sub/../p.ssv' is resources/p.ssv,
+    and was refused as not in the archive. A source that leaves the archive still names
+    nothing in it."""
+    plain = ran(_bound_from_file(obstacle_ssp, tmp_path / "p.ssp", "resources/p.ssv"), tmp_path / "a.csv", capsys)
+    dotted = ran(_bound_from_file(obstacle_ssp, tmp_path / "d.ssp", "./resources/sub/../p.ssv"), tmp_path / "b.csv",
+                 capsys)
+    assert all((plain[c] == dotted[c]).all() for c in plain.names)
+    for source in ("resources/../../p.ssv", "/resources/p.ssv"):
+        p = _bound_from_file(obstacle_ssp, tmp_path / "out.ssp", source)
+        err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
+        assert f"component 'slave': parameter file {source!r} is not in the archive" in err, err

@@ -17,6 +17,7 @@ import errno
 import math
 import numbers
 import os
+import posixpath
 import re
 import weakref
 import zipfile
@@ -548,7 +549,7 @@ def _referenced(ssd_root) -> set[str]:
     names = set()
     for el in ssd_root.iter(_q("ssd", "Component"), _q("ssd", "ParameterBinding")):
         if el.get("source"):
-            names |= {el.get("source"), unquote(el.get("source"))}       # see _inside
+            names |= {_source_entry(el.get("source")), _source_entry(unquote(el.get("source")))}   # see _inside
     return names
 
 
@@ -988,13 +989,24 @@ def _inside(folder: Path, relative: str, where: str, message: str) -> Path:
     """The file ``relative`` names inside ``folder``; SSPError(message) when it is not there.
 
     ``relative`` is a URI (SSP's ``source``, RFC 3986): ``Master%20Side.fmu`` names the entry
-    ``Master Side.fmu``. The name as written is tried first, as fmpy, libcosim and
-    OMSimulator take it, so an archive they run is read alike."""
+    ``Master Side.fmu``, and its dot segments are removed (§5.2.4): ``resources/sub/../p.ssv``
+    names ``resources/p.ssv``. The name as written is tried first, as fmpy, libcosim and
+    OMSimulator take it, so an archive they run is read alike. A name that leaves the
+    archive (``../p.ssv``, ``/p.ssv``) names nothing in it."""
     for name in dict.fromkeys((relative or "", unquote(relative or ""))):
+        name = _source_entry(name)
+        if name.startswith(("/", "../")) or name in ("..", "."):
+            continue
         path = (folder / name).resolve()
         if folder.resolve() in path.parents and path.is_file():
             return path
     raise SSPError(f"{where}: {message}")
+
+
+def _source_entry(source: str) -> str:
+    """The archive entry that a ``source`` names, its dot segments removed: ``./a/b/../c`` →
+    ``a/c`` (``../c`` stays, outside the archive)."""
+    return posixpath.normpath(source) if source else source
 
 
 def _read_binding(binding, read: _Reading, component: str, where: str, given: dict) -> dict:
