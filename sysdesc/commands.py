@@ -362,6 +362,8 @@ def _summary(result, out: Path, label: str) -> str:
     rtf = m.get("real_time_factor")
     # the time simulated, from the start (an archive may start before 0): steps × h
     since = f" (from {m['start_time']:g} s)" if m.get("start_time") else ""
+    if m.get("stop_time_from") == "default":
+        since += " to the default stop time (the archive gives none)"
     return (f"{label}: {m['steps'] * m['step']:g} s simulated{since} in {m['wall_time']:.2f} s"
             + (f" ({rtf:.1f}x real time)" if rtf else "")
             + f", engine {m['engine']}, h = {m['step']:g} s; wrote {out} ({m['rows']} row{'s' * (m['rows'] != 1)}) and "
@@ -582,8 +584,11 @@ def cmd_run(args: argparse.Namespace) -> int:
             options["start_values"] = {**_replaced_on_archive(pkg.system, args), **start_values}
             step = args.step or pkg.step or DEFAULT_STEP
             _check_options_on_archive(pkg.system, args, step, options, start_values)
+            # SSP gives no default stop time: the run's summary says where it took its own
+            given = "--stop-time" if args.stop_time is not None else "archive" if pkg.stop_time_given else "default"
             try:
-                result = simulate(pkg.system, step_size=step, meta={"source": str(ssp_path)}, **options)
+                result = simulate(pkg.system, step_size=step, meta={"source": str(ssp_path), "stop_time_from": given},
+                                  **options)
             except errors.InputError as e:
                 # what the archive describes (its experiment's times and step too): the line
                 # names it, as its reading's errors do

@@ -349,3 +349,24 @@ def test_a_source_with_dot_segments_names_the_entry_they_resolve_to(obstacle_ssp
         p = _bound_from_file(obstacle_ssp, tmp_path / "out.ssp", source)
         err = refused(["run", str(p), "--stop-time", "0.01"], capsys, scratch, tmp_path / "r.csv")
         assert f"component 'slave': parameter file {source!r} is not in the archive" in err, err
+
+
+@pytest.mark.parametrize("change", [
+    lambda r: r.find("ssd:DefaultExperiment", NS).attrib.pop("stopTime"),
+    lambda r: r.remove(r.find("ssd:DefaultExperiment", NS)),
+], ids=["no stopTime", "no DefaultExperiment"])
+def test_a_run_says_when_its_stop_time_is_the_default(obstacle_ssp, tmp_path, capsys, change):
+    """SystemStructureDescription.xsd gives DefaultExperiment's stopTime no default: an
+    archive without one ran 0–1 s (as fmpy.ssp does) and said nothing of where the 1 s came
+    from."""
+    import json
+
+    from test_cli_fmu import run
+    p = rewrite(obstacle_ssp, tmp_path / "x.ssp", edit=on_tree(change))
+    code, out, err = run(["run", str(p), "--out", str(tmp_path / "a.csv")], capsys)
+    assert code == 0 and out.count("\n") == 1, err
+    assert f"{p.name}: 1 s simulated to the default stop time (the archive gives none) in " in out, out
+    assert json.loads((tmp_path / "a.json").read_text())["stop_time_from"] == "default"
+    code, out, err = run(["run", str(p), "--stop-time", "0.01", "--out", str(tmp_path / "b.csv")], capsys)
+    assert code == 0 and "default" not in out, out
+    assert json.loads((tmp_path / "b.json").read_text())["stop_time_from"] == "--stop-time"

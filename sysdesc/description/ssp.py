@@ -686,6 +686,9 @@ class Package:
         in the extracted folder, there until :meth:`close`.
     step : float or None
         The base communication step [s] the archive gives, None when it gives none.
+    stop_time_given : bool
+        Whether the archive gives its stop time; without one the system stops at 1 s, as
+        fmpy.ssp takes it (SSP gives no default).
     """
 
     def __init__(self, path: str | os.PathLike):
@@ -710,6 +713,7 @@ class Package:
                 safe_extract(self.path, self.folder, only=referenced | {SSV_NAME})
                 copy = self.folder / SSV_NAME if entry_name(SSV_NAME) not in map(entry_name, referenced) else None
             self.system, self.step = read_ssd(self.folder, root)
+            self.stop_time_given = root.find("ssd:DefaultExperiment[@stopTime]", NS) is not None
             del root                                   # a 32 MiB ssd takes twenty times that parsed
             if copy is not None and copy.is_file():
                 check_ssv_copy(copy, self.system)
