@@ -161,3 +161,48 @@ def test_the_end_to_end_delay_counts_the_channels_own_steps(fmus):
     r = sysdesc.simulate(system, H, stop_time=0.05)
     counted = round(r["channel.delay_to_slave"][-1] / H)
     assert counted == 10 and r.meta["end_to_end_delay"]["to_slave_steps"] == counted
+
+
+def latency_seen(result, m_a, m_b, d):
+    """The exchange latency that B's steps show on the probe: −1 at a step j when the A point
+    B saw is t_j−d+1's, 0 when it is A's latest at or before t_j−d (a held output is no
+    latency); None when B's steps differ."""
+    found = set()
+    for j, point in zip(range(0, STEPS, m_b), seen(result, m_b)):
+        if j < d:
+            continue                      # the FIFO's zeros, before A's first value arrives
+        if point == j - d + 1:
+            found.add(-1)
+        else:
+            assert point == m_a * ((j - d) // m_a), (j, point)
+            found.add(0)
+    return found.pop() if len(found) == 1 else None
+
+
+@pytest.mark.parametrize("delay", [0, 1])
+@pytest.mark.parametrize("m_a,m_b", [(a, b) for a in (2, 3) for b in (1, 2, 3)])
+def test_the_exchange_latency_recorded_is_the_one_the_probe_saw(probe, m_a, m_b, delay):
+    """A slower A before B under Gauss–Seidel (the only case with a latency other than 0):
+    with both at m = 2, B saw A at t_j, not t_j+1, and the sidecar said −1 step; with A at 2
+    and B at 1 some of B's steps see A's new point and others not, and no one latency holds
+    (None); a delay of one step moves B's steps onto A's points (−1 at m = 2 for both)."""
+    r = sysdesc.simulate(two(probe, "AB", m_a=m_a, m_b=m_b, delay=delay * H), H, algorithm="gauss-seidel")
+    want = latency_seen(r, m_a, m_b, delay)
+    link = r.meta["connections"][0]
+    assert (link["exchange_latency_steps"], link["total_steps"]) == (want, None if want is None else delay + want)
+
+
+def test_the_end_to_end_delay_of_equal_runs_is_equal(fmus):
+    """Master, channel and slave all at m = 2: Gauss–Seidel's run is Jacobi's bit for bit (no
+    component sees another's point before its own next step), so the same delay went to the
+    slave; the sidecar said 0.010 s under Jacobi and 0.008 s under Gauss–Seidel."""
+    runs = {}
+    for algorithm in ("jacobi", "gauss-seidel"):
+        system = sysdesc.teleop_system("obstacle", fmus, sysdesc.ChannelConfig(delay=0.01))
+        for name in ("master", "channel", "slave"):
+            system.component(name).step_multiple = 2
+        runs[algorithm] = sysdesc.simulate(system, H, stop_time=0.5, algorithm=algorithm)
+    jacobi, gauss_seidel = runs["jacobi"], runs["gauss-seidel"]
+    assert all(np.array_equal(jacobi[c], gauss_seidel[c]) for c in jacobi.names)
+    assert gauss_seidel.meta["end_to_end_delay"] == jacobi.meta["end_to_end_delay"]
+    assert jacobi.meta["end_to_end_delay"]["to_slave_seconds"] == pytest.approx(0.01, abs=1e-12)

@@ -213,9 +213,12 @@ def exchange_steps(connections) -> dict | None:
     """way ("slave", "master") -> the steps the connections take on the way there, side to
     channel and channel to side (``total_steps`` of :func:`connection_delays`' rows); None
     when a way lacks a connection, or two between the same components differ (a transport
-    delay on one wave's axis)."""
+    delay on one wave's axis), or one takes no single number of steps (a multi-rate
+    exchange that sees its source's new point at some steps only)."""
     steps = {}
     for c in connections:
+        if c["total_steps"] is None:
+            return None
         steps.setdefault((c["from"].split(".")[0], c["to"].split(".")[0]), set()).add(int(c["total_steps"]))
     if any(len(v) > 1 for v in steps.values()):
         return None
@@ -317,17 +320,38 @@ class Progress:
             self.enabled = False
 
 
+def exchange_latency(gauss_seidel: bool, source_first: bool, m_source: int, m_end: int,
+                     delay: int) -> int | None:
+    """The steps a connection's exchange adds to its ``delay`` whole steps: −1 where every
+    step of its end sees the point its source reaches at that step's end, 0 where none
+    does (a slower source's hold is not counted), None where some steps do and others not.
+
+    Only under Gauss–Seidel from an earlier component (``source_first``) can one: its end
+    steps at k = j·m_end and sees the source's last point at or before k − delay + 1, a
+    point of the source when m_source divides it (the source is read in the last base step
+    of its own). So always for m_source = 1, never for m_source = m_end > 1 undelayed."""
+    if not (gauss_seidel and source_first):
+        return 0
+    if (delay - 1) % m_source == 0 and m_end % m_source == 0:
+        return -1
+    # j·m_end ≡ delay − 1 (mod m_source) has a solution j only when the gcd divides delay − 1
+    return 0 if (delay - 1) % math.gcd(m_source, m_end) else None
+
+
 def connection_delays(system: System, h: float, algorithm: str) -> list[dict]:
     """Per connection of ``system``: the transport delay asked for [s], the whole steps
-    realised, and the exchange latency of the algorithm (−1 step for a Gauss–Seidel
-    connection from an earlier to a later component, 0 otherwise)."""
+    realised, and the exchange latency of the algorithm (:func:`exchange_latency`; None,
+    and so the total, where it differs from step to step)."""
     order = {c.name: i for i, c in enumerate(system.components)}
+    multiple = {c.name: int(c.step_multiple) for c in system.components}
     out = []
     for c in system.connections:
         d = whole_steps(c.delay, h)
-        latency = -1 if algorithm == "gauss-seidel" and order[c.start] < order[c.end] else 0
+        latency = exchange_latency(algorithm == "gauss-seidel", order[c.start] < order[c.end], multiple[c.start],
+                                   multiple[c.end], d)
         out.append({"from": f"{c.start}.{c.start_var}", "to": f"{c.end}.{c.end_var}", "delay": float(c.delay),
-                    "delay_steps": d, "exchange_latency_steps": latency, "total_steps": d + latency})
+                    "delay_steps": d, "exchange_latency_steps": latency,
+                    "total_steps": None if latency is None else d + latency})
     return out
 
 
