@@ -172,8 +172,7 @@ def test_a_workdir_fmus_cannot_be_loaded_from_is_passed_over(tmp_path):
         assert Path(made[1][0]).parent != escaped and orchestrator._uri_plain(made[1][0])
     finally:
         for folder, fd in made:
-            os.rmdir(folder)
-            os.close(fd)
+            orchestrator.release_folder(folder, fd)
 
 
 # -- builds into one folder ---------------------------------------------------------------------
