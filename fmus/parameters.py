@@ -57,8 +57,8 @@ class Parameter:
         """The valid range in interval notation, e.g. "(0, inf)" or "[0, 2]"."""
         if self.type == "String":
             return "any text"
-        lo = "-inf" if self.min is None else _num(self.min)
-        hi = "inf" if self.max is None else _num(self.max)
+        lo = "-inf" if self.min is None else number_text(self.min)
+        hi = "inf" if self.max is None else number_text(self.max)
         return f"{'(' if self.open_min or self.min is None else '['}{lo}, {hi}{']' if self.max is not None else ')'}"
 
     def check(self, value, fmu: str = ""):
@@ -105,8 +105,11 @@ class Parameter:
         return value
 
 
-def _num(v) -> str:
-    return str(int(v)) if float(v).is_integer() and abs(float(v)) < 1e16 else repr(float(v))
+def number_text(v) -> str:
+    """A range's bound (a number or its text) as text: a whole number without ".0", else
+    the float's repr."""
+    v = float(v)
+    return str(int(v)) if v.is_integer() and abs(v) < 1e16 else repr(v)
 
 
 def _rows_of(cls, prefix: str, rename: Mapping[str, str] = {}, skip=()) -> list[Parameter]:

@@ -635,9 +635,15 @@ def cmd_params(args: argparse.Namespace) -> int:
     lines = []
     for comp in ([args.component] if args.component else list(FMU_NAMES)):
         lines.append(f"{comp} ({FMU_NAMES[comp]}.fmu):")
+        cells = []
         for row in parameter_table(fmus[FMU_NAMES[comp]]):
             rng = _range_text(row)
-            lines.append(f"  {row['name']:<20} {row['start']!s:>12} {row['unit'] or '-':<10} {rng:<22} {row['description']}")
+            # the FMUs' descriptions end with the range for other tools; here it has its column
+            text = row["description"].removesuffix(f" {rng}")
+            cells.append((row["name"], str(row["start"]), row["unit"] or "-", rng, text))
+        widths = [max(len(c[i]) for c in cells) for i in range(4)]
+        lines += [f"  {n:<{widths[0]}}  {v:>{widths[1]}} {u:<{widths[2]}}  {r:<{widths[3]}}  {t}"
+                  for n, v, u, r, t in cells]
     _report("\n".join(lines))
     return 0
 

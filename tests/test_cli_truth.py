@@ -2,6 +2,8 @@
 found out from itself (issue 11)."""
 
 import json
+import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -242,6 +244,40 @@ def test_discoverable(capsys):
     with pytest.raises(SystemExit):
         main(["run", "--help"])
     assert "examples:" in capsys.readouterr().out
+
+
+
+@pytest.mark.parametrize("component", ["master", "slave", "channel"])
+def test_params_lists_each_range_once_in_one_column(component, capsys):
+    """`teleop params` printed each range twice, in its column ("[0.0, inf)") and again at the
+    end of the description ("[0, inf)"), and an 18-digit start value pushed its row's columns
+    out of line. Each row now holds the range once, read from the modelDescription's min and
+    max as fmpy reads them, and every row's range starts in the same column."""
+    from fmpy import read_model_description
+    from fmus.build import build_fmus
+    from sysdesc.description.system import FMU_NAMES
+    md = read_model_description(str(build_fmus()[FMU_NAMES[component]]))
+    declared = {v.name: v for v in md.modelVariables if v.causality == "parameter"}
+    code, out, _ = run(["params", component], capsys)
+    rows = out.splitlines()[1:]
+    assert code == 0 and [r.split()[0] for r in rows] == list(declared)
+    starts = set()
+    interval = re.compile(r"([\[(])(\S+), (\S+)([\])])")
+    for row in rows:
+        v = declared[row.split()[0]]
+        found = list(interval.finditer(row))
+        if v.type == "String":
+            assert not found and row.count("any text") == 1, row
+            starts.add(row.index("any text"))
+            continue
+        assert len(found) == 1, row           # in its column, not again in the description
+        left, low, high, right = found[0].groups()
+        # FMI's min is inclusive; the smallest positive double stands for "above 0"
+        assert (left, float(low)) == (("(", -math.inf) if v.min is None else
+                                      ("(", 0.0) if float(v.min) == 5e-324 else ("[", float(v.min))), row
+        assert (float(high), right) == ((math.inf, ")") if v.max is None else (float(v.max), "]")), row
+        starts.add(found[0].start())
+    assert len(starts) == 1
 
 
 def test_fmu_dir_runs_the_fmus_it_names(fmus, capsys):

@@ -16,8 +16,8 @@ from channel import ChannelConfig, NetworkConfig
 from channel.delay import finite, shown
 from fmus.parameters import (CHANNEL_COUNTS, NETWORK_ONLY, PARAMETERS, PAYLOAD_SUFFIXES, SAME_DELAY, SIDE_CHOICES,
                              build_side, check_parameter, compensation_parameters, delay_back_of, format_profile,
-                             model_parameters, network_config, network_parameters, parameter, parse_profile,
-                             side_options)
+                             model_parameters, network_config, network_parameters, number_text, parameter,
+                             parse_profile, side_options)
 from master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, as_compensation
 from master_slave.side import substeps_of
 
@@ -695,8 +695,9 @@ def declared_range(low, high) -> str:
     if low is not None and float(low) == math.ulp(0.0):
         left = "(0"
     else:
-        left = "(-inf" if low is None else f"[{low}"
-    return f"{left}, {'inf)' if high is None else f'{high}]'}"
+        left = "(-inf" if low is None else f"[{number_text(low)}"
+    return f"{left}, {'inf)' if high is None else f'{number_text(high)}]'}"
+
 
 
 def read_delay_profile(path: str | os.PathLike) -> tuple:
