@@ -807,7 +807,11 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     safe = re.sub(r"[^\w.+=-]", "_", args.metric)
     out = _check_out(args.out, results.with_name(f"{results.stem}-{safe}.png"), (".png",),
                      inputs=(("the results", results),))
-    sweep_plot(results, args.x, args.y, args.metric, out)
+    damaged = []
+    sweep_plot(results, args.x, args.y, args.metric, out, damaged)
+    if damaged:
+        say(f"teleop: warning: {len(damaged)} damaged rows of {results} were left out of the map: "
+            + "; ".join(damaged[:10]) + (f"; and {len(damaged) - 10} more" if len(damaged) > 10 else ""))
     _report(f"wrote {out}")
     return 0
 

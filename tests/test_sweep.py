@@ -512,6 +512,31 @@ def test_sweep_plot_refuses_a_run_result_and_the_same_axis_twice(tmp_path, capsy
     assert "a heat map needs two different parameters" in capsys.readouterr().err
 
 
+
+def test_sweep_plot_leaves_out_the_damaged_rows_of_a_table_and_says_so(tmp_path, capsys):
+    """A sweep leaves out and reruns the rows no run wrote whole; `teleop sweep-plot` read
+    them as rows: a row of too few fields, or a last line cut short ("5" of "5.01"), took its
+    run's cell (the last row of an id wins) and drew NaN or the cut number there. The map is
+    now drawn from the whole rows only, the warning names each line, and the title counts them."""
+    import matplotlib
+    matplotlib.use("Agg")
+    from sysdesc.tools.sweep import heat_map
+    path = sweep_table(tmp_path)
+    whole = pd.read_csv(path)
+    with open(path, "a", encoding="utf-8") as f:
+        f.write("0.0-1.0,0.0,1.0\n")                  # too few fields (the header has 7)
+        f.write("0.2-10.0,0.2,10.0,5")                 # cut short: no newline at its end
+    code = main(["sweep-plot", str(path), "--x", "T", "--y", "b", "--metric", "pos_rmse",
+                 "--out", str(tmp_path / "m.png")])
+    err = capsys.readouterr().err
+    assert code == 0 and (tmp_path / "m.png").stat().st_size > 0
+    assert "2 damaged rows" in err and "line 6 (3 fields, the header 7)" in err and "line 7 (cut short" in err
+    ax = heat_map(path, "T", "b", "pos_rmse").axes[0]
+    assert "2 damaged rows of the table left out" in ax.get_title()
+    # the cells are the whole rows' values, 0.01 + T b, one run each
+    assert sorted(float(t.get_text()) for t in ax.texts) == sorted(float(f"{v:.3g}") for v in 0.01 + whole["T"] * whole["b"])
+
+
 def test_heat_map_ticks_tell_values_apart_titles_fit_and_network_names_have_units(tmp_path):
     """Ticks of log-spaced values were printed to six digits ('59.9484'), values that differ
     in the fifth digit would share a label at three; a network study's [set] made a title line

@@ -696,7 +696,8 @@ def _row_fields_fit(row: dict) -> bool:
 AS_OUT = "; as --out, remove it or choose another"     # what to do with a table that is no sweep's
 
 
-def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT, damaged: list | None = None):
+def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT, damaged: list | None = None,
+                 ids: bool = True):
     """The rows a sweep has so far: its table and the runs finished since it was written.
 
     Parameters
@@ -711,6 +712,9 @@ def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT, d
     damaged : list, optional
         When given, the table's rows that no run wrote whole are left out (their runs count
         as not done), and filled with where each is and why (``line 17 (cut short ...)``).
+    ids : bool
+        With ``damaged``, whether a row whose id is not a run's (16 hexadecimal digits) is
+        damaged too: a sweep that resumes needs them, a heat map does not.
 
     Returns
     -------
@@ -723,7 +727,7 @@ def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT, d
     """
     import pandas as pd
     out = Path(out)
-    frames = [_read_table(out, advice, damaged)] if out.is_file() else []
+    frames = [_read_table(out, advice, damaged, ids)] if out.is_file() else []
     parts = parts_folder(out)
     if parts.is_dir():
         rows, bad = _read_parts(parts)
@@ -739,7 +743,7 @@ def load_results(out, unreadable: list | None = None, *, advice: str = AS_OUT, d
     return table.drop_duplicates("id", keep="last").reset_index(drop=True)
 
 
-def _read_table(out: Path, advice: str, damaged: list | None = None):
+def _read_table(out: Path, advice: str, damaged: list | None = None, ids: bool = True):
     """The table of a sweep written before; SpecError when ``out`` holds something else (a
     file without the column 'id' is no sweep's, even with no rows: it is not replaced). With
     ``damaged``, its rows that no run wrote whole are left out and described there."""
@@ -748,18 +752,18 @@ def _read_table(out: Path, advice: str, damaged: list | None = None):
         if not is_csv(out):
             table, places = pd.read_parquet(out), None
         else:
-            table, places = _read_csv(out, damaged)
+            table, places = _read_csv(out, damaged, ids)
     except Exception as e:
         raise SpecError(f"{out}: not a table of results ({type(e).__name__}){advice}") from None
     if "id" not in table:
         raise SpecError(f"{out}: not a table of sweep results (no column 'id'; a result of `teleop run` is drawn by "
                         f"`teleop plot`){advice}")
     if damaged is not None:
-        table = _finished_rows(table, places or [f"row {i + 1}" for i in range(len(table))], damaged)
+        table = _finished_rows(table, places or [f"row {i + 1}" for i in range(len(table))], damaged, ids)
     return table
 
 
-def _read_csv(out: Path, damaged: list | None):
+def _read_csv(out: Path, damaged: list | None, ids: bool = True):
     """A CSV table, and the line each of its rows starts on when ``damaged`` is given (the
     rows of other numbers of fields than the header, and a last line cut short, left out)."""
     import pandas as pd
@@ -767,7 +771,7 @@ def _read_csv(out: Path, damaged: list | None):
         text = f.read()
     lines = None
     if damaged is not None:
-        text, lines = _whole_rows(text, damaged)
+        text, lines = _whole_rows(text, damaged, ids)
     # the text and true/false columns as written: inferred, ids of digits and an 'e' were
     # numbers, and true/false columns blank so far (a failed run) floats, 1.0 after a resume
     table = pd.read_csv(io.StringIO(text), keep_default_na=False, na_values=[""],
@@ -791,11 +795,12 @@ def _csv_records(text: str):
         start = reader.line_num + 1
 
 
-def _whole_rows(text: str, damaged: list) -> tuple[str, list]:
+def _whole_rows(text: str, damaged: list, ids: bool = True) -> tuple[str, list]:
     """The CSV ``text`` with its header and whole rows only, and where each row is; a row of
     more or fewer fields than the header, or of no run's id, is described in ``damaged``, and
     so is the last line when it has no newline: pandas ends every line it writes with one, so
-    that is a file cut short (its last number may have lost digits, and read as a number still)."""
+    that is a file cut short (its last number may have lost digits, and read as a number still).
+    ``ids`` False: an id that is no run's is no damage."""
     records = list(_csv_records(text))
     cut = records[-1][0] if records and not text.endswith(("\n", "\r")) else None
     header = records[0][1] if records else []
@@ -807,7 +812,7 @@ def _whole_rows(text: str, damaged: list) -> tuple[str, list]:
         why = ["cut short: no newline at its end"] if line == cut and i else []
         if i and len(record) != len(header):
             why.append(f"{len(record)} fields, the header {len(header)}")
-        if i and column is not None:
+        if i and column is not None and ids:
             why += filter(None, [_id_fault(record[column] if column < len(record) else None)])
         if why:
             damaged.append(f"line {line} ({'; '.join(why)})")
@@ -817,15 +822,15 @@ def _whole_rows(text: str, damaged: list) -> tuple[str, list]:
     return kept.getvalue(), places
 
 
-def _finished_rows(table, places: list, damaged: list):
+def _finished_rows(table, places: list, damaged: list, ids: bool = True):
     """``table`` without the rows of no run's id, and of a run with no error that lack what
     every such run has (its engine, its scenario, :data:`ALWAYS_METRICS`), each described in
-    ``damaged`` at its place in ``places`` (one a row)."""
+    ``damaged`` at its place in ``places`` (one a row); ``ids`` False: the ids are not checked."""
     import pandas as pd
     failed = table["error"].fillna("").astype(str) != "" if "error" in table else pd.Series(False, table.index)
     needed = [c for c in ("engine", "scenario", *ALWAYS_METRICS) if c in table]
-    missing = table[needed].isna().to_numpy() & ~failed.to_numpy()[:, None]
-    faults = [_id_fault(v) for v in table["id"]]
+    missing = table[needed].isna().to_numpy(dtype=bool) & ~failed.to_numpy(dtype=bool)[:, None]
+    faults = [_id_fault(v) if ids else None for v in table["id"]]
     bad = missing.any(axis=1) | np.array([f is not None for f in faults], dtype=bool)
     for i in np.flatnonzero(bad):
         gone = [c for c, m in zip(needed, missing[i]) if m]
@@ -1402,7 +1407,7 @@ def _shared_settings(results) -> str:
     return f"{stop:g} s runs" + (f", {text}" if text else "")
 
 
-def sweep_plot(results, x, y, metric, out) -> Path:
+def sweep_plot(results, x, y, metric, out, damaged: list | None = None) -> Path:
     """A heat map of ``metric`` over the parameters ``x`` and ``y`` (the mean over any other
     parameter) written to ``out``; a cell says how many of its runs failed (see :func:`heat_map`).
 
@@ -1417,6 +1422,9 @@ def sweep_plot(results, x, y, metric, out) -> Path:
     out : path-like
         The PNG to write; required here (``teleop sweep-plot`` defaults it to
         RESULTS-METRIC.png).
+    damaged : list, optional
+        Filled with the table's rows that no run wrote whole (a line cut short, a row of too
+        few fields): they are left out of the map, and its title says how many.
 
     Returns
     -------
@@ -1433,14 +1441,14 @@ def sweep_plot(results, x, y, metric, out) -> Path:
     """
     from .plot import quiet_drawing, save_figure
     with quiet_drawing():
-        fig = heat_map(results, x, y, metric)
+        fig = heat_map(results, x, y, metric, damaged)
     return save_figure(fig, out)
 
 
 MAX_MAP_SIDE = 200                # distinct values of a heat map's axis
 
 
-def heat_map(results, x, y, metric):
+def heat_map(results, x, y, metric, damaged: list | None = None):
     """The heat map of :func:`sweep_plot` as a matplotlib Figure.
 
     The title is the scenario and the metric's description; a true/false metric is drawn in
@@ -1448,13 +1456,15 @@ def heat_map(results, x, y, metric):
     does, and "k of n" between; a cell with failed runs says how many (a failed run does not
     hold a true/false metric, and a mean is over the others); each cell is annotated in black
     or white, whichever reads on its colour (by its luminance); a delay of 0 is labelled with
-    the delay the runs really had.
+    the delay the runs really had. The table's damaged rows are left out, named in ``damaged``
+    (see :func:`sweep_plot`) and counted in the title.
     """
     import matplotlib
 
     from .plot import new_figure
 
-    data = _map_table(results, x, y, metric)
+    damaged = [] if damaged is None else damaged
+    data = _map_table(results, x, y, metric, damaged)
     boolean = metric in ("passive", "bounded") or data[metric].dtype == bool
     data[metric] = data[metric].astype(float)
     grid = data.pivot_table(index=y, columns=x, values=metric, aggfunc="mean", dropna=False)
@@ -1490,11 +1500,11 @@ def heat_map(results, x, y, metric):
         blank = not np.isfinite(shade[i, j])
         ax.text(j, i, texts[i, j], ha="center", va="center", fontsize=8,
                 color="black" if blank else _text_colour(im.cmap(im.norm(shade[i, j]))))
-    ax.set_title(_map_title(results, data, x, y, metric), fontsize=9)
+    ax.set_title(_map_title(results, data, x, y, metric, len(damaged)), fontsize=9)
     return fig
 
 
-def _map_table(results, x, y, metric):
+def _map_table(results, x, y, metric, damaged: list):
     """The rows of a sweep's table a heat map of ``metric`` over ``x`` and ``y`` draws, a
     copy; SpecError for what it cannot draw (see :func:`sweep_plot`)."""
     if x == y:
@@ -1504,7 +1514,7 @@ def _map_table(results, x, y, metric):
         raise SpecError(f"--metric {metric!r} is also {'--x' if metric == x else '--y'}: a heat map colours a "
                         "third column over the two it is drawn on")
     input_file(results)        # a missing file is no such file, not a table without a column 'id'
-    table = load_results(results, advice="")
+    table = load_results(results, advice="", damaged=damaged, ids=False)
     if "id" not in table:
         raise SpecError(f"{results}: not a table of sweep results (no column 'id'; a result of "
                         "`teleop run` is drawn by `teleop plot`)")
@@ -1570,9 +1580,9 @@ def _check_values(results, metric, values) -> None:
                         "scale can (the span overflows a double)")
 
 
-def _map_title(results, data, x, y, metric) -> str:
-    """The scenario, the metric's description, what the cells average over, and what every
-    run shared (the table's record)."""
+def _map_title(results, data, x, y, metric, damaged: int = 0) -> str:
+    """The scenario, the metric's description, what the cells average over, what every run
+    shared (the table's record), and how many damaged rows were left out."""
     # the cells average over every other parameter the sweep varies: say which
     others = [str(c) for c in data.columns if c not in (x, y) and c not in RESERVED
               and data[c].nunique(dropna=False) > 1]
@@ -1584,4 +1594,5 @@ def _map_title(results, data, x, y, metric) -> str:
     fixed = _shared_settings(results)
     # wrapped to the figure's width: a network study's [set] ran off both edges on one line
     lines = [f"{task}{DESCRIPTIONS.get(metric, metric)}", f"over {x} and {y}{mean}"] + ([fixed] if fixed else [])
+    lines += [f"{damaged} damaged row{'s' if damaged != 1 else ''} of the table left out"] if damaged else []
     return "\n".join(textwrap.fill(line, TITLE_CHARACTERS) for line in lines)
