@@ -1222,6 +1222,7 @@ def _connect(Client, scheduler: str):
 def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, progress: bool) -> None:
     """Run the tasks on Dask, writing each row into ``parts`` as its task finishes."""
     from dask.distributed import as_completed
+    from distributed.comm import CommClosedError
 
     from ..run.scaffold import Progress
     # a worker more than there are tasks would only take memory (some 75 MB a process)
@@ -1251,11 +1252,15 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
         for fut in done:
             try:
                 rows = fut.result()
-            except CancelledError as e:
+            except (CancelledError, CommClosedError) as e:
                 # the scheduler, or the connection to it, is gone: no run in flight will
-                # finish, and none of them failed; what Dask logs of it from here on is no news
+                # finish, and none of them failed; what Dask logs of it from here on is no news.
+                # A result being gathered as it went raises CommClosedError, not CancelledError:
+                # taken for a dead worker, its run was kept as failed and counted as finished
                 _quiet_dask()
-                raise ClusterLost(f"the Dask cluster cancelled the runs ({first_line(e)})") from None
+                why = first_line(e) if isinstance(e, CancelledError) else \
+                    f"the connection to its scheduler was lost: {first_line(e).rpartition('>: ')[2]}"
+                raise ClusterLost(f"the Dask cluster cancelled the runs ({why})") from None
             except Exception as e:       # the worker itself died
                 rows = [_worker_failed(c, e) for c in _cases_of(by_future[fut])]
             del by_future[fut]
