@@ -1219,6 +1219,15 @@ def _connect(Client, scheduler: str):
     raise SpecError(f"--scheduler {scheduler}: no Dask scheduler answered within {SCHEDULER_TIMEOUT:g} s ({why})")
 
 
+def _cluster_lost(e: BaseException) -> ClusterLost:
+    """The sweep's error for a cluster that cancelled its runs or whose scheduler went away."""
+    # a result being gathered as the scheduler went raises CommClosedError, not CancelledError:
+    # taken for a dead worker, its run was kept as failed and counted as finished
+    why = first_line(e) if isinstance(e, CancelledError) else \
+        f"the connection to its scheduler was lost: {first_line(e).rpartition('>: ')[2]}"
+    return ClusterLost(f"the Dask cluster cancelled the runs ({why})")
+
+
 def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, progress: bool) -> None:
     """Run the tasks on Dask, writing each row into ``parts`` as its task finishes."""
     from dask.distributed import as_completed
@@ -1254,13 +1263,9 @@ def _run_on_dask(tasks: list, runs: int, parts: Path, scheduler, workers: int, p
                 rows = fut.result()
             except (CancelledError, CommClosedError) as e:
                 # the scheduler, or the connection to it, is gone: no run in flight will
-                # finish, and none of them failed; what Dask logs of it from here on is no news.
-                # A result being gathered as it went raises CommClosedError, not CancelledError:
-                # taken for a dead worker, its run was kept as failed and counted as finished
+                # finish, and none of them failed; what Dask logs of it from here on is no news
                 _quiet_dask()
-                why = first_line(e) if isinstance(e, CancelledError) else \
-                    f"the connection to its scheduler was lost: {first_line(e).rpartition('>: ')[2]}"
-                raise ClusterLost(f"the Dask cluster cancelled the runs ({why})") from None
+                raise _cluster_lost(e) from None
             except Exception as e:       # the worker itself died
                 rows = [_worker_failed(c, e) for c in _cases_of(by_future[fut])]
             del by_future[fut]
