@@ -22,3 +22,12 @@ def fmus(tmp_path_factory):
     """The three FMUs, built once per test session into a temporary folder."""
     from fmus.build import build_fmus
     return build_fmus(tmp_path_factory.mktemp("fmus"))
+
+
+def build_slave(folder, class_name: str, source: str):
+    """Build a PythonFMU slave of ``class_name`` from ``source`` into ``folder``; its path."""
+    from pythonfmu import FmuBuilder
+    script = folder / f"{class_name.lower()}.py"
+    script.write_text(source)
+    FmuBuilder.build_FMU(script, dest=folder)
+    return folder / f"{class_name}.fmu"

@@ -18,6 +18,7 @@ import pytest
 
 import sysdesc
 from sysdesc import Component, Connection, System
+from conftest import build_slave
 
 PROBE = '''
 from pythonfmu import Fmi2Causality, Fmi2Slave, Real
@@ -50,11 +51,7 @@ H, STEPS = 1e-3, 12
 
 @pytest.fixture(scope="module")
 def probe(tmp_path_factory):
-    from pythonfmu import FmuBuilder
-    folder = tmp_path_factory.mktemp("probe")
-    (folder / "probe.py").write_text(PROBE)
-    FmuBuilder.build_FMU(folder / "probe.py", dest=folder)
-    return folder / "Probe.fmu"
+    return build_slave(tmp_path_factory.mktemp("probe"), "Probe", PROBE)
 
 
 def two(probe, order="AB", m_a=1, m_b=1, delay=0.0, bound=None):

@@ -14,6 +14,7 @@ from lxml import etree
 from test_cli_fmu import obstacle_ssp, rewrite  # noqa: F401  (obstacle_ssp: a fixture)
 from test_ssp_limits import fmu_cache, refused, scratch  # noqa: F401  (fixtures)
 from test_ssp_meaning import NS, SSV, component, on_tree, q, ran
+from conftest import build_slave
 
 SSV_NS = NS["ssv"]
 
@@ -259,11 +260,7 @@ class Calculated(Fmi2Slave):
 
 @pytest.fixture(scope="module")
 def calculated(tmp_path_factory):
-    from pythonfmu import FmuBuilder
-    folder = tmp_path_factory.mktemp("calculated")
-    (folder / "calculated.py").write_text(CALCULATED)
-    FmuBuilder.build_FMU(folder / "calculated.py", dest=folder)
-    return folder / "Calculated.fmu"
+    return build_slave(tmp_path_factory.mktemp("calculated"), "Calculated", CALCULATED)
 
 
 def test_a_connection_runs_from_an_output_to_an_input(calculated, tmp_path):
