@@ -387,6 +387,29 @@ def test_a_scheduler_killed_under_a_sweep_is_one_line_and_the_sweep_resumes(tmp_
     assert again.returncode == 0 and f"30 runs, {30 - kept} ran (0 failed), {kept} already done" in again.stdout
 
 
+def _gathered_as_the_scheduler_went(case):
+    from distributed.comm import CommClosedError
+    raise CommClosedError("in <TCP (closed) ConnectionPool.gather local=tcp://127.0.0.1:40000 "
+                          "remote=tcp://127.0.0.1:40001>: Stream is closed")
+
+
+def test_a_result_lost_with_its_scheduler_is_the_cluster_lost_not_a_failed_run(tmp_path):
+    """What the real loss above hits in about a third of its runs, made certain: a result
+    gathered as the scheduler goes raises distributed's CommClosedError. That is no failure of
+    the run (its row 'worker failed' was kept, counted as finished and run again on resume) but
+    the cluster lost, as a cancelled future is."""
+    from dask.distributed import LocalCluster
+    parts = tmp_path / "r.csv.parts"
+    parts.mkdir()
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        with pytest.raises(sweep.ClusterLost) as lost:
+            sweep._run_on_dask([(_gathered_as_the_scheduler_went, {"T": 0.01})], 1, parts,
+                               cluster.scheduler_address, 1, False)
+    assert str(lost.value) == ("the Dask cluster cancelled the runs "
+                               "(the connection to its scheduler was lost: Stream is closed)")
+    assert list(parts.iterdir()) == []
+
+
 def test_a_table_of_before_the_zeroed_count_resumes_and_the_new_rows_count_it(tmp_path):
     """``zeroed`` came after tables were written: one of before (no such column) resumes, its
     rows without a value, the new rows with their count, which is the zeroed steps at the end
