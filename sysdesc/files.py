@@ -192,23 +192,32 @@ TEMPORARY_NAME_BYTES = 200             # of a target's name in its temporary fil
 
 
 def _temporary_stem(target: Path) -> str:
-    """``target``'s name as its temporary files carry it, ``.NAME.XXXXXXXX.tmp``: cut to
+    """``target``'s name as its temporary files carry it, ``.NAME.XXXXXXXX.teleop.tmp``: cut to
     TEMPORARY_NAME_BYTES, so that a file name the system takes has temporary files it takes."""
     # cut on a character: a UTF-8 name cut inside one made a name no tool shows right
     return os.fsencode(target.name)[:TEMPORARY_NAME_BYTES].decode("utf-8", "ignore")
 
 
+# what marks a temporary file as atomic_files's, whatever its target: one of another output
+# of the folder, left by a killed run, is removed too (before, only a write of that same name
+# did, and a run killed under --out of a new name each time left its file for good)
+TEMPORARY_SUFFIX = ".teleop.tmp"
+_ANY_TEMPORARY = re.compile(rf"\..+\.[A-Za-z0-9_]{{8}}{re.escape(TEMPORARY_SUFFIX)}", re.DOTALL)
+
+
 def _temporary_pattern(target: Path):
-    """The names mkstemp gives the temporary files of ``target`` (as atomic_files makes them)."""
-    return re.compile(rf"\.{re.escape(_temporary_stem(target))}\.[A-Za-z0-9_]{{8}}\.tmp")
+    """The names mkstemp gives the temporary files of ``target`` (as atomic_files makes them,
+    and as it made them before :data:`TEMPORARY_SUFFIX`, ``.NAME.XXXXXXXX.tmp``)."""
+    return re.compile(rf"\.{re.escape(_temporary_stem(target))}\.[A-Za-z0-9_]{{8}}(\.teleop)?\.tmp", re.DOTALL)
 
 
 def remove_stale(target: Path) -> list[Path]:
-    """Remove the temporary files of ``target`` that no writer holds and that are older than
-    :data:`STALE_AFTER`: left by a process killed while writing. Returns what it removed."""
+    """Remove the temporary files of ``target``, and those of atomic_files in its folder, that
+    no writer holds and that are older than :data:`STALE_AFTER`: left by a process killed
+    while writing. Returns what it removed."""
     pattern, folder, removed = _temporary_pattern(target), folder_of(target), []
     try:
-        entries = [e for e in os.scandir(folder) if pattern.fullmatch(e.name)]
+        entries = [e for e in os.scandir(folder) if pattern.fullmatch(e.name) or _ANY_TEMPORARY.fullmatch(e.name)]
     except OSError:
         return removed
     for entry in entries:
@@ -270,7 +279,7 @@ def atomic_files(*paths: str | os.PathLike, clean: bool = True, durable: bool = 
             if clean:
                 remove_stale(t)
             try:
-                fd, tmp = tempfile.mkstemp(prefix=f".{_temporary_stem(t)}.", suffix=".tmp", dir=folder_of(t))
+                fd, tmp = tempfile.mkstemp(prefix=f".{_temporary_stem(t)}.", suffix=TEMPORARY_SUFFIX, dir=folder_of(t))
             except OSError as e:                # named by the output, not the temporary file
                 raise InputError(f"{str(path)!r} cannot be written ({e.strerror or e})") from None
             held.append(fd)

@@ -458,6 +458,24 @@ def test_temporaries_a_writer_holds_or_just_made_are_kept(tmp_path, monkeypatch,
     assert temporaries(tmp_path) == sorted([young, other])
 
 
+def test_a_write_removes_the_stale_temporaries_of_the_other_outputs_of_its_folder(tmp_path, monkeypatch, capsys):
+    """A process killed while writing r1.csv left its temporary file until r1.csv was written
+    again: runs killed under a new --out each time (a script's r_$i.csv) left theirs for good.
+    A write of r2.csv removes it, and what atomic_files did not make is kept whatever its age."""
+    monkeypatch.chdir(tmp_path)
+    killed = ("import os\nfrom sysdesc.files import atomic_files\nwith atomic_files('r1.csv') as (tmp,):\n"
+              "    open(tmp, 'w').write('t,x\\n0,')\n    os._exit(9)\n")        # killed outright, half-written
+    assert subprocess.run([sys.executable, "-c", killed], cwd=tmp_path, timeout=120).returncode == 9
+    left = [p.name for p in tmp_path.iterdir()]
+    assert len(left) == 1 and left[0].startswith(".r1.csv."), left          # the bug's premise
+    theirs = [".notes.txt.abcd1234.tmp", ".r1.csv.teleop.tmp", ".r1.csv.abcd1234.teleop.tmpx"]
+    for n in theirs:
+        (tmp_path / n).write_text("x")
+    backdate(tmp_path, left + theirs)
+    assert main(["run", "free_space", "--engine", "python", "--stop-time", "0.05", "--out", "r2.csv"]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted(theirs + ["r2.csv", "r2.json"])
+
+
 def test_an_out_of_the_longest_name_the_system_takes_is_written(tmp_path, monkeypatch, capsys):
     """A file name is at most 255 bytes (NAME_MAX): its temporary files, ".NAME.XXXXXXXX.tmp",
     14 bytes longer, were not, and `--out` of 241 to 250 bytes was refused "File name too
