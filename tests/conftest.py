@@ -1,6 +1,16 @@
+import signal
 import tempfile
 
 import pytest
+
+
+def pytest_configure(config):
+    """SIGINT as a terminal gives it, to this process and the ones it starts. A suite started
+    in a shell's background job (``pytest … &`` in a script) inherits SIGINT ignored, and so
+    would every ``teleop`` the tests start, which keeps a signal it was started ignoring
+    ignored: the tests of Ctrl-C saw none, and 9 of them failed after waiting out their time."""
+    if signal.getsignal(signal.SIGINT) is signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 @pytest.fixture(scope="session", autouse=True)
