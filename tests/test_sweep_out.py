@@ -393,6 +393,7 @@ def _gathered_as_the_scheduler_went(case):
                           "remote=tcp://127.0.0.1:40001>: Stream is closed")
 
 
+@pytest.mark.filterwarnings("ignore:Port .* is already in use")     # the HTTP server of another test's cluster
 def test_a_result_lost_with_its_scheduler_is_the_cluster_lost_not_a_failed_run(tmp_path):
     """What the real loss above hits in about a third of its runs, made certain: a result
     gathered as the scheduler goes raises distributed's CommClosedError. That is no failure of
