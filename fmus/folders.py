@@ -76,7 +76,7 @@ def remove_abandoned(place: str | os.PathLike) -> list[str]:
     (SIGKILL, the OOM killer) while it ran. A folder this user cannot open is left alone, and
     so is any other, whatever its name. Returns what it removed."""
     try:
-        entries = [e.path for e in os.scandir(place) if e.name.startswith(TEMPORARY_FOLDERS) and is_temporary(e.path)]
+        entries = [e.path for e in os.scandir(place) if is_temporary(e.path)]
     except OSError:
         return []
     # a younger one may be one its process has made and not yet locked

@@ -781,10 +781,8 @@ def cmd_sweep(args: argparse.Namespace) -> int:
         say(f"teleop: warning: {len(done['redone'])} unreadable rows in {out}.parts were run again: "
              + ", ".join(done["redone"]))
     if done["damaged"]:
-        shown = done["damaged"][:10]
-        more = f"; and {len(done['damaged']) - len(shown)} more" if len(done["damaged"]) > len(shown) else ""
         say(f"teleop: warning: {len(done['damaged'])} damaged rows of {done['table']} were left out and their runs "
-            "done again: " + "; ".join(shown) + more)
+            f"done again: {_first_ten(done['damaged'])}")
     handed = "".join(f"; {n} {HANDED_TO[engine]}" for engine, n in sorted(done.get("handed_over", {}).items()))
     _report(f"{spec.name}: {done['runs']} runs, {done['ran']} ran ({done['failed']} failed), "
             f"{done['skipped']} already done{handed}; wrote {done['table']}")
@@ -796,6 +794,12 @@ def cmd_sweep(args: argparse.Namespace) -> int:
                 else ""))
         return EXIT_FAILED
     return 0
+
+
+def _first_ten(places: list) -> str:
+    """The first ten of the damaged rows' places, and how many more there are."""
+    more = f"; and {len(places) - 10} more" if len(places) > 10 else ""
+    return "; ".join(places[:10]) + more
 
 
 def cmd_sweep_plot(args: argparse.Namespace) -> int:
@@ -811,7 +815,7 @@ def cmd_sweep_plot(args: argparse.Namespace) -> int:
     sweep_plot(results, args.x, args.y, args.metric, out, damaged)
     if damaged:
         say(f"teleop: warning: {len(damaged)} damaged rows of {results} were left out of the map: "
-            + "; ".join(damaged[:10]) + (f"; and {len(damaged) - 10} more" if len(damaged) > 10 else ""))
+            f"{_first_ten(damaged)}")
     _report(f"wrote {out}")
     return 0
 

@@ -206,9 +206,10 @@ _ANY_TEMPORARY = re.compile(rf"\..+\.[A-Za-z0-9_]{{8}}{re.escape(TEMPORARY_SUFFI
 
 
 def _temporary_pattern(target: Path):
-    """The names mkstemp gives the temporary files of ``target`` (as atomic_files makes them,
-    and as it made them before :data:`TEMPORARY_SUFFIX`, ``.NAME.XXXXXXXX.tmp``)."""
-    return re.compile(rf"\.{re.escape(_temporary_stem(target))}\.[A-Za-z0-9_]{{8}}(\.teleop)?\.tmp", re.DOTALL)
+    """The names atomic_files gave the temporary files of ``target`` before
+    :data:`TEMPORARY_SUFFIX`, ``.NAME.XXXXXXXX.tmp``: told from another program's by their
+    target's name alone (today's, any target's, by :data:`_ANY_TEMPORARY`)."""
+    return re.compile(rf"\.{re.escape(_temporary_stem(target))}\.[A-Za-z0-9_]{{8}}\.tmp", re.DOTALL)
 
 
 def remove_stale(target: Path) -> list[Path]:

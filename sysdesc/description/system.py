@@ -699,7 +699,6 @@ def declared_range(low, high) -> str:
     return f"{left}, {'inf)' if high is None else f'{number_text(high)}]'}"
 
 
-
 def read_delay_profile(path: str | os.PathLike) -> tuple:
     """Rows of (time [s], delay [s]) from a CSV file of two columns; a header line is allowed.
 
