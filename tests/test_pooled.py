@@ -151,3 +151,71 @@ def test_the_steps_of_the_equations_module_are_all_taken():
             make = generate_3r_ext(port, out)
             assert pooled(make.source, "advance", FLOATS, names, dict(make.__globals__, **names),
                           "<all>").buffers > 40
+
+
+def pooled_source(source: str, filename: str) -> tuple:
+    """``pooled`` of ``source`` and the lines it compiled."""
+    import linecache
+    made = pooled(source, "advance", FLOATS, {"sin": np.sin}, {"sin": np.sin}, filename)
+    return made, "".join(linecache.getlines(filename))
+
+
+REPEATED = """
+def make(c):
+    def advance(y, t, dt, substeps, s_in, w_in):
+        a, b = y
+        for j in range(substeps):
+            k = a
+            u = a * b + c
+            v = sin(k * b) - (a * b + c)
+            a = a * b - v
+            w = a * b + u
+            b = b + dt * (j + 1.0) * w
+        return [a, b], (u, v, w)
+    return advance
+"""
+
+
+def test_an_operation_repeated_on_the_same_values_is_done_once():
+    """a·b + c three times (k = a is the same value, sin(k·b) reads it too), until a is bound
+    again: a·b is then a new value, done once more and shared by its two reads."""
+    namespace = {"sin": np.sin}
+    exec(compile(REPEATED, "<repeated>", "exec"), namespace)
+    made, text = pooled_source(REPEATED, "<repeated pooled>")
+    assert text.count("_mul(") + text.count(" * ") == 2 + 2        # a·b twice; dt·(j + 1) and ·w
+    assert text.count("_add(") + text.count(" + ") == 2 + 2        # + c once, + u, b + …, j + 1.0
+    rng = np.random.default_rng(5)
+    c = rng.normal(size=LANES)
+    for dt, substeps in ((0.01, 1), (0.02, 3)):
+        y = [rng.normal(size=LANES), rng.normal(size=LANES)]
+        ref = namespace["make"](c)(y, 0.0, dt, substeps, None, (0.0, 0.0, 0.0))
+        got = made(c)(y, 0.0, dt, substeps, None, (0.0, 0.0, 0.0))
+        assert same(got[0], ref[0]) and same(got[1], ref[1])
+
+
+FLOAT_OPERANDS = """
+def make(c):
+    def advance(y, t, dt, substeps, s_in, w_in):
+        a, = y
+        half = 0.5 * dt
+        for j in range(substeps):
+            g = dt * (j + 1.0)
+            a = 2.0 * a + half * c - g * a
+        return [a]
+    return advance
+"""
+
+
+def test_a_float_operand_is_a_row_of_lanes_filled_where_it_is_bound():
+    """2.0 a row filled once; half filled at each call (dt changes between calls); g bound
+    again at every substep, so filled again there. Each result is the source's."""
+    namespace = {}
+    exec(compile(FLOAT_OPERANDS, "<floats>", "exec"), namespace)
+    made, text = pooled_source(FLOAT_OPERANDS, "<floats pooled>")
+    assert "2.0," not in text and ".fill(half)" in text and ".fill(g)" in text
+    rng = np.random.default_rng(9)
+    c = rng.normal(size=LANES)
+    step = made(c)
+    for dt, substeps in ((0.1, 1), (0.3, 1), (0.2, 4)):
+        y = [rng.normal(size=LANES)]
+        assert same(step(y, 0.0, dt, substeps, None, None), namespace["make"](c)(y, 0.0, dt, substeps, None, None))

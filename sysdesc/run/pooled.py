@@ -13,11 +13,18 @@ Three kinds of value keep arrays of their own, made as before: what a block hand
 the step returns, what a substep carries to the next), what is handed to a call the
 rewriting does not know (an operator's or environment's wrench may keep its arguments),
 and the elements of a tuple built in the step.
+
+Two more changes leave every value as it was. An operation that a block performs more than
+once on the same values (the inlined equations each compute q₂ + q₃, 2 q̇₁, …) is performed
+once (:func:`_shared`): about one in twelve of the 3R step's. And a float operand (2.0, the
+half step) is read from a row of lanes filled with it, which numpy takes faster than a
+Python float: the float in every lane gives the same result.
 """
 
 from __future__ import annotations
 
 import ast
+import math
 
 import numpy as np
 
@@ -56,6 +63,91 @@ def _exposed(statements) -> set[str]:
         exposed |= _reads([stmt.value]) - bound
         bound |= {n.id for n in ast.walk(stmt.targets[0]) if isinstance(n, ast.Name)}
     return exposed
+
+
+class _Keys:
+    """What the operations of a block compute: a key per operation, equal for two that
+    perform the same operation on the same values. A name's key is its binding (a copy
+    ``a = b`` gives ``a`` the key of ``b``); an operation's is its operator's and its
+    operands' keys, numbered, so that it hashes in constant time; None for what the
+    rewriting does not know (an unknown call, a tuple)."""
+
+    def __init__(self, ufuncs):
+        self.ufuncs, self.names, self.numbers, self.bound = ufuncs, {}, {}, 0
+
+    def of(self, node, memo: dict):
+        """``node``'s key; ``memo`` keeps those of one statement's nodes, found once."""
+        if id(node) not in memo:
+            memo[id(node)] = self._find(node, memo)
+        return memo[id(node)]
+
+    def _find(self, node, memo):
+        if isinstance(node, ast.Name):
+            return self.names.get(node.id, ("name", node.id))
+        if isinstance(node, ast.Constant):
+            return ("constant", type(node.value).__name__, repr(node.value))
+        if isinstance(node, ast.BinOp) and type(node.op) in BINARY:
+            key = (BINARY[type(node.op)][1], self.of(node.left, memo), self.of(node.right, memo))
+        elif isinstance(node, ast.UnaryOp) and type(node.op) in UNARY:
+            key = (UNARY[type(node.op)][1], self.of(node.operand, memo))
+        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in self.ufuncs \
+                and not node.keywords and not any(isinstance(a, ast.Starred) for a in node.args):
+            key = (node.func.id, *(self.of(a, memo) for a in node.args))
+        else:
+            return None
+        return None if None in key else self.numbers.setdefault(key, ("operation", len(self.numbers)))
+
+    def operations(self, statements) -> list:
+        """(id of the node, key) of every operation of ``statements``, in order."""
+        found = []
+        for stmt in statements:
+            memo = {}
+            for node in ast.walk(stmt.value):
+                if isinstance(node, (ast.BinOp, ast.UnaryOp, ast.Call)) and self.of(node, memo) is not None:
+                    found.append((id(node), memo[id(node)]))
+            target = stmt.targets[0]
+            if isinstance(target, ast.Name) and isinstance(stmt.value, ast.Name):
+                self.names[target.id] = self.of(stmt.value, memo)        # a copy: the same value
+                continue
+            for n in ast.walk(target):
+                if isinstance(n, ast.Name):
+                    self.bound += 1
+                    self.names[n.id] = ("binding", n.id, self.bound)
+        return found
+
+
+def _shared(statements, ufuncs, prefix: str):
+    """The statements with each operation computed more than once on the same values
+    computed once: bound to a new name (``prefix`` and a number) before the statement that
+    first holds it, and that name read wherever it recurs. Operations on arrays and their
+    results are deterministic, so every value is the same, bit for bit; only repeated work
+    goes (the equations' functions recompute what another has, an angle's sum, 2 q̇₁)."""
+    found = _Keys(ufuncs).operations(statements)
+    count: dict = {}
+    for _, key in found:
+        count[key] = count.get(key, 0) + 1
+    keys = {node: key for node, key in found if count[key] > 1}        # the operations that recur
+    held, out = {}, []
+
+    def replace(node, before):
+        key = keys.get(id(node))
+        if key is not None and key in held:
+            return ast.Name(held[key], ast.Load())
+        for field, value in ast.iter_fields(node):
+            if isinstance(value, ast.AST):
+                setattr(node, field, replace(value, before))
+            elif isinstance(value, list):
+                setattr(node, field, [replace(v, before) if isinstance(v, ast.AST) else v for v in value])
+        if key is None:
+            return node
+        held[key] = f"{prefix}{len(held)}"
+        before.append(ast.Assign([ast.Name(held[key], ast.Store())], node, lineno=0))
+        return ast.Name(held[key], ast.Load())
+    for stmt in statements:
+        before = []
+        stmt.value = replace(stmt.value, before)
+        out += before + [stmt]
+    return out
 
 
 class _Block:
@@ -133,9 +225,9 @@ class _Block:
         return node.func.id
 
     # -- the second pass ------------------------------------------------------------------
-    def emit(self, pool: "_Pool") -> list[str]:
+    def emit(self, pool: "_Pool", lanes: _Lanes) -> list[str]:
         """The block's statements, each value of an operation on arrays in a buffer."""
-        self.clock, self.lines = 0, []
+        self.clock, self.lines, self.lanes, self.filled = 0, [], lanes, {}
         for stmt in self.statements:
             text = self._text(stmt.value, pool)
             target = stmt.targets[0]
@@ -166,12 +258,42 @@ class _Block:
             pool.free(dying, later=True)                   # read when the statement runs
             return _expression(node, operands)
         pool.free(dying)                                   # may be written in place
+        operands = [self._lane_row(n, text) for n, text in zip(nodes, operands)]
         value.buffer = pool.take()
         out = value.buffer if value.op in UFUNCS else f"out={value.buffer}"    # np.minimum's positional out is deprecated
         self.lines.append(f"{value.op}({', '.join(operands)}, {out})")
         if value.last < 0:
             pool.free({value.buffer}, later=True)
         return value.buffer
+
+
+    def _lane_row(self, node, text: str) -> str:
+        """An operand as an array: a float's row of lanes in its place (numpy takes a Python
+        float operand slower than an array; the float in every lane gives the same result)."""
+        if isinstance(node, ast.Constant) and type(node.value) is float and math.isfinite(node.value):
+            return self.lanes.row(("constant", node.value))
+        if isinstance(node, ast.Name) and not self.reads[id(node)].array:
+            row = self.lanes.row(("float", node.id))
+            if self.filled.get(node.id) is not self.reads[id(node)]:      # bound since its last fill
+                self.filled[node.id] = self.reads[id(node)]
+                self.lines.append(f"{row}.fill({node.id})")
+            return row
+        return text
+
+
+class _Lanes:
+    """The rows of lanes that stand for floats: a constant's, filled when made, and a float
+    name's, filled in the step where it is read (:meth:`_Block._lane_row`)."""
+
+    def __init__(self):
+        self.rows: dict = {}
+
+    def row(self, key) -> str:
+        return self.rows.setdefault(key, f"_l{len(self.rows)}")
+
+    @property
+    def constants(self) -> dict:
+        return {int(name[2:]): key[1] for key, name in self.rows.items() if key[0] == "constant"}
 
 
 def _expression(node, operands) -> str:
@@ -234,13 +356,16 @@ def _blocks(body):
     return runs, items
 
 
-def _buffers_of(count: int):
-    """A step's buffers: ``count`` rows shaped as its states, made at the first call."""
+def _buffers_of(count: int, constants: dict | None = None):
+    """A step's buffers: ``count`` rows shaped as its states, made at the first call, those
+    of ``constants`` ({row: value}) filled with their value."""
     rows = []
 
     def buffers(like):
         if len(rows) != count or rows[0].shape != np.shape(like):
             rows[:] = np.empty((count,) + np.shape(like))
+            for i, value in (constants or {}).items():
+                rows[i].fill(value)
         return rows
     return buffers
 
@@ -273,16 +398,19 @@ def pooled(source: str, function: str, floats, ufuncs: dict, namespace: dict, fi
     names.update({k: _Value(None, False) for k, v in namespace.items() if isinstance(v, (int, float))})
     runs, items = _blocks(inner.body)
     blocks = []
+    shared = 0
     for statements, loop, later in runs:
         if loop is not None:
             names[loop.target.id] = _Value(None, False)    # the substep's number
+        statements[:] = _shared(statements, ufuncs, f"_s{shared}_")
+        shared += 1
         block = _Block(statements, names, ufuncs)
         block.scan(later)
         blocks.append(block)
-    pool, text = _Pool(), {}
+    pool, lanes, text = _Pool(), _Lanes(), {}
     for block in blocks:
         pool.reset()
-        text[id(block.statements)] = [ast.parse(line).body[0] for line in block.emit(pool)]
+        text[id(block.statements)] = [ast.parse(line).body[0] for line in block.emit(pool, lanes)]
     new_body = []
     for item in items:
         if isinstance(item, list):
@@ -292,9 +420,10 @@ def pooled(source: str, function: str, floats, ufuncs: dict, namespace: dict, fi
                 item.body = text[id(item.body)]
             new_body.append(item)
     if pool.count:
-        row = ", ".join(f"_b{i}" for i in range(pool.count))
-        new_body.insert(0, ast.parse(f"{row}, = _buffers({inner.args.args[0].arg}[0])").body[0])
-        make.body.insert(0, ast.parse(f"_buffers = _buffers_of({pool.count})").body[0])
+        rows = [f"_b{i}" for i in range(pool.count)] + list(lanes.rows.values())
+        constants = {pool.count + i: value for i, value in lanes.constants.items()}
+        new_body.insert(0, ast.parse(f"{', '.join(rows)}, = _buffers({inner.args.args[0].arg}[0])").body[0])
+        make.body.insert(0, ast.parse(f"_buffers = _buffers_of({len(rows)}, {constants!r})").body[0])
     inner.body = new_body
     ns = dict(namespace, _buffers_of=_buffers_of, **UFUNCS)
     made = compile_source(ast.unparse(ast.fix_missing_locations(tree)), make.name, filename, ns)
