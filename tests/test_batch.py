@@ -3,6 +3,8 @@ four scenarios with constant, profiled and jittered delays and on parameters of 
 component, with the remedies of issue 12 and over packet networks; a failure that stays in
 its own case and is the one the FMU reports; what it refuses."""
 
+import math
+
 import numpy as np
 import pytest
 
@@ -339,6 +341,21 @@ def test_wrench_equations_on_arrays_are_the_methods_on_floats():
         on = models.constant_wrench(times, pose, twist, models.ConstantWrench(1.0, 0.0, 0.0, 0.0, 2.0), ARRAY_OPS)
         assert list(on[0]) == [1.0 if 0.0 <= t < 2.0 else 0.0 for t in times]
 
+
+
+def test_a_field_with_one_value_in_every_case_is_that_float_and_the_others_arrays():
+    """What the wrench equations get: a field all cases share as the float the scalar engine
+    has (its equation then does its work once), one that differs, or that is 0.0 in some
+    cases and −0.0 in others (equal, but apart to atan2), as the cases' array; nested
+    fields alike. The cases' runs are run_python's either way (the tests above)."""
+    from sysdesc.run.batch import _fields
+    pushes = [models.ConstantWrench(fx=5.0, m=-0.0), models.ConstantWrench(fx=5.0, fy=1.0, m=0.0)]
+    p = _fields(pushes)
+    assert type(p.fx) is float and p.fx == 5.0 and type(p.t_off) is float
+    assert list(p.fy) == [0.0, 1.0] and [np.signbit(v) for v in p.m] == [True, False]
+    hands = _fields([models.Hand(k=600.0), models.Hand(k=700.0)])
+    assert type(hands.trajectory.r) is float and list(hands.k) == [600.0, 700.0]
+    assert np.isnan(_fields([models.ConstantWrench(fx=math.nan)] * 2).fx).all()      # NaN: not one value
 
 
 def test_cases_that_differ_in_the_channels_own_modes_run_apart():

@@ -67,7 +67,7 @@ ENGINE = "batch"
 def _elementwise(function):
     """A math function of two floats applied element by element, as floats."""
     ufunc = np.frompyfunc(function, 2, 1)
-    return lambda x, y: ufunc(x, y).astype(float)
+    return lambda x, y: np.asarray(ufunc(x, y), dtype=float)
 
 
 # numpy's sin and cos are the C library's, as math's are: the same bits. Its arctan2 and
@@ -181,11 +181,21 @@ def _batched_make_ext(port, out):
 
 
 def _fields(models):
-    """The fields of same-typed dataclass models as arrays, nested dataclasses as namespaces."""
+    """The fields of same-typed dataclass models as arrays, nested dataclasses as namespaces;
+    a field with one value in every model as that float, as the scalar engine has it (an
+    equation then does its work once, not on every lane)."""
     out = {}
     for f in dataclasses.fields(models[0]):
         values = [getattr(m, f.name) for m in models]
-        out[f.name] = _fields(values) if dataclasses.is_dataclass(values[0]) else np.array(values, dtype=float)
+        if dataclasses.is_dataclass(values[0]):
+            out[f.name] = _fields(values)
+            continue
+        column = np.array(values, dtype=float)
+        # one value: equal everywhere and of one sign (−0.0 == 0.0, and they reach atan2 apart)
+        if np.all(column == column[0]) and np.all(np.signbit(column) == np.signbit(column[0])):
+            out[f.name] = float(column[0])
+        else:
+            out[f.name] = column
     return types.SimpleNamespace(**out)
 
 
@@ -275,6 +285,7 @@ class _Lines(_TwoWay):
         # a line that is not passive (power coupling) hands its samples out as they are
         self.passive = passive
         self.steady = False
+        self.read = None                               # in the shift: where each lane's sample out sits
         self.cap = 0
         self.ring = np.zeros((3, 0, lanes))
         self.ring_e = np.zeros((0, lanes))
@@ -339,8 +350,12 @@ class _Lines(_TwoWay):
             # every lane a constant delay, live and caught up, its credit 0 and r̂ 1: the
             # rules below then pass exactly one sample a lane, credit its energy e and debit
             # the same e for delivering it whole (√1 and a paid delivery scale by 1.0), so
-            # the line is the shift they compute, bit for bit
-            self.out = self.current = self.flat[:, ((j - self.fixed) % self.cap) * len(self.lane) + self.lane]
+            # the line is the shift they compute, bit for bit: each lane's next sample, one
+            # slot on (np.take gathers them faster than an index does)
+            read, end = self.read, self.flat.shape[1]
+            np.add(read, len(self.lane), out=read)
+            np.subtract(read, end, out=read, where=read >= end)
+            self.out = self.current = np.take(self.flat, read, axis=1)
             return self.out
         d = self.fixed
         if len(self.varying):
@@ -363,6 +378,8 @@ class _Lines(_TwoWay):
         self.delay_now = np.where(live, j - last, d)
         self.steady = (self.passive and not len(self.varying) and bool(np.all(last == j - d))
                        and not self.credit.any() and bool(np.all(self.rate == 1.0)))
+        if self.steady:
+            self.read = (last % self.cap) * len(self.lane) + self.lane
         return self.out
 
 
@@ -700,7 +717,6 @@ class _Batch:
             self.lines = _Lines([p.config for p in physics], h, t0, n_steps,
                                 passive=physics[0].line_modes[1], payloads=self._compensated)
         self.zero = np.zeros(2 * n)
-        self.swap = np.concatenate((np.arange(n, 2 * n), np.arange(n)))
         self.failed = {}                                  # case -> (role, time)
         self.payload = None                               # what the master sends with its waves
         if self.features:
@@ -763,7 +779,9 @@ class _Batch:
         taking the waves (and the master's payloads) sent at t_{k−1}; returns the new waves
         and deliveries."""
         t = self.t0 + (k - 1) * self.h
-        s_in = tuple(line_out[:, self.swap])           # to_master feeds the master, to_slave the slave
+        n = self.n
+        # to_master (the lines' lanes N..2N−1) feeds the master, to_slave the slave
+        s_in = tuple(np.concatenate((line_out[:, n:], line_out[:, :n]), axis=1))
         if self.features:
             sent = self._step_features(t, s_in)
         else:
