@@ -186,14 +186,18 @@ def small_batches(stop, runs):
 
 def numpy_floor(n, repeat=2000):
     """A lower bound on the batch's time per run-step [µs] at n cases: only the sin and cos
-    calls and the arithmetic operations of the generated step (one substep, as free_space
-    takes), each timed alone on 2n lanes (an operation into a buffer, as the pooled step
-    writes it), nothing else (wrenches, lines, records, checks).
+    calls and the arithmetic operations of the step the batch runs (one substep, as
+    free_space takes; the pooled step, which does an operation repeated on the same values
+    once, and fills the rows that hold its floats), each timed alone on 2n lanes (an
+    operation into a buffer, as the pooled step writes it), nothing else (wrenches, lines,
+    records, checks).
     Returns (µs a run-step, sin and cos calls, operations, µs a trig call, µs an operation)."""
-    advance = next(f for f in ast.walk(ast.parse(inspect.getsource(generate_3r())))
+    advance = next(f for f in ast.walk(ast.parse(inspect.getsource(batch_module._batched_make())))
                    if isinstance(f, ast.FunctionDef) and f.name == "advance")
-    trig = sum(isinstance(e, ast.Call) and getattr(e.func, "id", "") in ("sin", "cos") for e in ast.walk(advance))
+    calls = [getattr(e.func, "id", getattr(e.func, "attr", "")) for e in ast.walk(advance) if isinstance(e, ast.Call)]
+    trig = sum(c in ("sin", "cos") for c in calls)
     ops = sum(isinstance(e, (ast.BinOp, ast.UnaryOp)) for e in ast.walk(advance))
+    ops += sum(c in ("_add", "_sub", "_mul", "_div", "_neg", "fill") for c in calls)
     rng = np.random.default_rng(1)
     a, b = rng.uniform(-np.pi, np.pi, 2 * n), rng.uniform(-np.pi, np.pi, 2 * n)
 
