@@ -343,6 +343,27 @@ def test_wrench_equations_on_arrays_are_the_methods_on_floats():
 
 
 
+def test_a_case_built_from_the_batchs_base_system_is_teleop_systems_and_leaves_the_base_alone():
+    """run_batch binds the scenario's and the remedies' parameters once (scenario_system) and
+    each case's on a copy: the same System as teleop_system's, remedies switched on by a
+    case included (their connections and columns), the same refusal, and the base as made."""
+    from sysdesc.description.system import scenario_system, teleop_system
+    for features in ({}, {"wave_sampling": "average"}):
+        base = scenario_system("obstacle", **features)
+        fresh = scenario_system("obstacle", **features)
+        for case in ({"channel.delay": 0.1}, {"slave.drift_compensation": 1, "master.wave_sampling": 1,
+                                              "slave.wave_sampling": 1}, {"slave.wall_k": 3e3}, {}):
+            got = case_physics("obstacle", case, 1e-3, base=base).system
+            assert got == teleop_system("obstacle", start_values=case, **features), (features, case)
+        assert base == fresh
+    bad = {"slave.wall_k": -1.0}
+    with pytest.raises(ParameterError) as plain:
+        case_physics("obstacle", bad, 1e-3)
+    with pytest.raises(ParameterError) as based:
+        case_physics("obstacle", bad, 1e-3, base=scenario_system("obstacle"))
+    assert str(based.value) == str(plain.value) and "wall_k" in str(plain.value)
+
+
 def test_a_field_with_one_value_in_every_case_is_that_float_and_the_others_arrays():
     """What the wrench equations get: a field all cases share as the float the scalar engine
     has (its equation then does its work once), one that differs, or that is 0.0 in some

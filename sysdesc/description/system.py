@@ -9,7 +9,7 @@ import math
 import numbers
 import os
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from channel import ChannelConfig, NetworkConfig
@@ -86,6 +86,11 @@ class System:
             if c.name == name:
                 return c
         raise KeyError(f"no component {name!r} in system {self.name!r}")
+
+    def copy(self) -> "System":
+        """A copy whose parameters, connections and outputs change apart from this one's."""
+        return replace(self, components=[replace(c, parameters=dict(c.parameters)) for c in self.components],
+                       connections=list(self.connections), outputs=dict(self.outputs))
 
     def with_start_values(self, start_values: dict | None) -> "System":
         """This system, changed in place, with ``start_values`` ({"component.parameter":
@@ -368,6 +373,19 @@ def teleop_system(scenario: Scenario | str, fmus: dict[str, Path] | None = None,
     >>> [c.name for c in s.components], s.component("slave").parameters["wall_k"]
     (['master', 'channel', 'slave'], 20000.0)
     """
+    system = scenario_system(scenario, fmus, channel, network=network, wave_sampling=wave_sampling,
+                             drift_compensation=drift_compensation, coupling=coupling)
+    system.with_start_values(start_values)
+    complete_remedies(system)
+    return system
+
+
+def scenario_system(scenario: Scenario | str, fmus: dict[str, Path] | None = None,
+                    channel: ChannelConfig | None = None, *, network: NetworkConfig | None = None,
+                    wave_sampling: str = "end", drift_compensation=None, coupling: str = "wave") -> System:
+    """:func:`teleop_system` before its start values and :func:`complete_remedies`: the
+    scenario's and the remedies' parameters bound and checked. Many systems that differ only
+    in their start values are each a :meth:`System.copy` of one, those bound, then completed."""
     scenario = get_scenario(scenario)
     fmus = _fmu_paths(fmus)
 
@@ -391,8 +409,6 @@ def teleop_system(scenario: Scenario | str, fmus: dict[str, Path] | None = None,
                               for name, value in c.parameters.items()})
     system.with_start_values({f"{role}.{name}": value for role, values in remedies.items()
                               for name, value in values.items()})
-    system.with_start_values(start_values)
-    complete_remedies(system)
     return system
 
 

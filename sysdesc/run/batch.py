@@ -56,7 +56,8 @@ from master_slave.side import _bind, feature_functions, generate_3r, generate_3r
 
 from ..description.scenarios import Scenario, get_scenario
 from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, SLAVE, channel_config,
-                                  effective_parameters, feature_columns, remedies_of, teleop_system)
+                                  System, complete_remedies, effective_parameters, feature_columns, remedies_of,
+                                  scenario_system, teleop_system)
 from ..errors import InputError, NotBatchable, ParameterError, RunFailure
 from .pooled import pooled
 from .results import Result
@@ -109,13 +110,15 @@ class CasePhysics:
 
 
 def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0: float = 0.0,
-                 **features) -> CasePhysics:
+                 base: System | None = None, **features) -> CasePhysics:
     """The physics of one case of ``scenario`` with ``parameters`` ({"component.parameter":
     value}, FMU names) set, for a step h [s], built from every parameter's value as
     ``run_python`` and the FMUs build theirs (``fmus.parameters``), the remedies included.
 
     features: run_python's ``network``, ``wave_sampling``, ``drift_compensation`` and
-    ``coupling``, for the case.
+    ``coupling``, for the case. base: ``scenario_system`` of the scenario and features (which
+    are then the base's), of which the case's system is a copy: many cases then bind and
+    check only their own values.
 
     Raises
     ------
@@ -125,7 +128,10 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
     """
     scenario = get_scenario(scenario)
     try:
-        system = teleop_system(scenario, start_values=parameters, **features)
+        if base is None:
+            system = teleop_system(scenario, start_values=parameters, **features)
+        else:
+            system = complete_remedies(base.copy().with_start_values(parameters))
         values = {role: effective_parameters(system.component(role)) for role in (MASTER, CHANNEL, SLAVE)}
         master, slave = (_side_of(role, tuple(sorted((k, v, repr(v)) for k, v in values[role].items())), h, t0)
                          for role in (MASTER, SLAVE))
@@ -944,7 +950,8 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     cases = _cases(cases)
     rows = len(range(0, n + 1, every)) + (n % every != 0)
     _check_memory(len(cases), rows, len(cases) * len(COLUMNS))         # before building anything
-    physics = [_case_at(i, cases, scenario, h, features) for i in range(len(cases))]
+    base = _named(0, len(cases), _base_system, scenario, features)
+    physics = [_case_at(i, cases, scenario, h, base) for i in range(len(cases))]
     for i, p in enumerate(physics):
         for name, side in (("master", p.master), ("slave", p.slave)):
             _named(i, len(cases), check_substeps, name, n, side.substeps, max_steps)
@@ -961,9 +968,19 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
     return outcomes
 
 
-def _case_at(i: int, cases: list, scenario, h: float, features: dict) -> CasePhysics:
+def _base_system(scenario, features: dict) -> System:
+    """``scenario_system`` of the cases' scenario and features, refused in run_python's words."""
+    try:
+        return scenario_system(scenario, **features)
+    except (TypeError, ValueError) as e:
+        if isinstance(e, ParameterError):
+            raise
+        raise ParameterError(str(e)) from None
+
+
+def _case_at(i: int, cases: list, scenario, h: float, base: System) -> CasePhysics:
     """case_physics of case i; a refusal of one of several names the case."""
-    return _named(i, len(cases), case_physics, scenario, cases[i], h, **features)
+    return _named(i, len(cases), case_physics, scenario, cases[i], h, base=base)
 
 
 def _named(i: int, count: int, fn, *args, **kwargs):
