@@ -377,6 +377,9 @@ def test_a_field_with_one_value_in_every_case_is_that_float_and_the_others_array
     hands = _fields([models.Hand(k=600.0), models.Hand(k=700.0)])
     assert type(hands.trajectory.r) is float and list(hands.k) == [600.0, 700.0]
     assert np.isnan(_fields([models.ConstantWrench(fx=math.nan)] * 2).fx).all()      # NaN: not one value
+    # a branch on what every lane shares (the time, such a field) is picked once, as run_python picks it
+    assert type(ARRAY_OPS.where(np.bool_(False), 2.0, -1.0)) is float and ARRAY_OPS.where(True, 2.0, 0.0) == 2.0
+    assert list(ARRAY_OPS.where(np.array([True, False]), 1.0, 0.0)) == [1.0, 0.0]
 
 
 def test_cases_that_differ_in_the_channels_own_modes_run_apart():

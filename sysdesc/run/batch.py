@@ -71,10 +71,18 @@ def _elementwise(function):
     return lambda x, y: np.asarray(ufunc(x, y), dtype=float)
 
 
+def _where(condition, a, b):
+    """numpy's where; for a condition of all the lanes at once (of the time and the fields
+    every case shares), the branch it picks, as the scalar engine's select does."""
+    if isinstance(condition, (bool, np.bool_)):
+        return a if condition else b
+    return np.where(condition, a, b)
+
+
 # numpy's sin and cos are the C library's, as math's are: the same bits. Its arctan2 and
 # hypot are its own and differ from math's in the last bit now and then (atan2 in about
 # one case in twelve): those two go through math, element by element (only the handle uses them).
-ARRAY_OPS = types.SimpleNamespace(where=np.where, sin=np.sin, cos=np.cos, atan2=_elementwise(math.atan2),
+ARRAY_OPS = types.SimpleNamespace(where=_where, sin=np.sin, cos=np.cos, atan2=_elementwise(math.atan2),
                                   hypot=_elementwise(math.hypot))
 OBSERVED = len(Side.OBSERVED)               # columns of a side in a result
 PAYLOAD = len(PAYLOAD_SUFFIXES) - 1         # the values of Side.payload(): time, p_n, ∫f dt
