@@ -266,12 +266,11 @@ class _Block:
             pool.free({value.buffer}, later=True)
         return value.buffer
 
-
     def _lane_row(self, node, text: str) -> str:
         """An operand as an array: a float's row of lanes in its place (numpy takes a Python
         float operand slower than an array; the float in every lane gives the same result)."""
         if isinstance(node, ast.Constant) and type(node.value) is float and math.isfinite(node.value):
-            return self.lanes.row(("constant", node.value))
+            return self.lanes.row(("constant", repr(node.value)))      # repr: 0.0 and -0.0 apart
         if isinstance(node, ast.Name) and not self.reads[id(node)].array:
             row = self.lanes.row(("float", node.id))
             if self.filled.get(node.id) is not self.reads[id(node)]:      # bound since its last fill
@@ -293,7 +292,7 @@ class _Lanes:
 
     @property
     def constants(self) -> dict:
-        return {int(name[2:]): key[1] for key, name in self.rows.items() if key[0] == "constant"}
+        return {int(name[2:]): float(key[1]) for key, name in self.rows.items() if key[0] == "constant"}
 
 
 def _expression(node, operands) -> str:
