@@ -385,7 +385,18 @@ def scenario_system(scenario: Scenario | str, fmus: dict[str, Path] | None = Non
                     wave_sampling: str = "end", drift_compensation=None, coupling: str = "wave") -> System:
     """:func:`teleop_system` before its start values and :func:`complete_remedies`: the
     scenario's and the remedies' parameters bound and checked. Many systems that differ only
-    in their start values are each a :meth:`System.copy` of one, those bound, then completed."""
+    in their start values are each a :meth:`System.copy` of one, those bound, then completed.
+
+    Parameters
+    ----------
+    scenario, fmus, channel, network, wave_sampling, drift_compensation, coupling
+        As :func:`teleop_system`'s.
+
+    Returns
+    -------
+    System
+        ``teleop_system(...)`` is ``complete_remedies(scenario_system(...).with_start_values(start_values))``.
+    """
     scenario = get_scenario(scenario)
     fmus = _fmu_paths(fmus)
 
