@@ -33,6 +33,7 @@ its outcome is the error its FMU reports (``master_slave.side.not_finite``).
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import dataclasses
 import functools
@@ -117,6 +118,18 @@ class CasePhysics:
     line_modes: tuple = (False, True)   # the channel's own (average, passive): fmus.parameters.line_modes
 
 
+@contextlib.contextmanager
+def _in_run_pythons_words():
+    """A TypeError or ValueError of building a case as a ParameterError of its message:
+    run_python's words, which a sweep's row gives."""
+    try:
+        yield
+    except (TypeError, ValueError) as e:
+        if isinstance(e, ParameterError):
+            raise
+        raise ParameterError(str(e)) from None
+
+
 def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0: float = 0.0,
                  base: System | None = None, **features) -> CasePhysics:
     """The physics of one case of ``scenario`` with ``parameters`` ({"component.parameter":
@@ -135,7 +148,7 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
         for what the batched engine cannot run yet (it names it).
     """
     scenario = get_scenario(scenario)
-    try:
+    with _in_run_pythons_words():
         if base is None:
             system = teleop_system(scenario, start_values=parameters, **features)
         else:
@@ -149,10 +162,6 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
             network = build_channel(values[CHANNEL], h, t0)
         config = channel_config(values[CHANNEL])
         modes = line_modes(values[CHANNEL])
-    except (TypeError, ValueError) as e:
-        if isinstance(e, ParameterError):
-            raise
-        raise ParameterError(str(e)) from None       # run_python's words: a sweep's row gives them
     for side in (master, slave):
         if type(side.model) not in WRENCH_EQUATIONS or side.arm.n != 3:
             raise NotBatchable(f"the batched engine cannot run the {side.role} side's "
@@ -978,12 +987,8 @@ def run_batch(scenario: Scenario | str, cases, *, step_size: float = DEFAULT_STE
 
 def _base_system(scenario, features: dict) -> System:
     """``scenario_system`` of the cases' scenario and features, refused in run_python's words."""
-    try:
+    with _in_run_pythons_words():
         return scenario_system(scenario, **features)
-    except (TypeError, ValueError) as e:
-        if isinstance(e, ParameterError):
-            raise
-        raise ParameterError(str(e)) from None
 
 
 def _case_at(i: int, cases: list, scenario, h: float, base: System) -> CasePhysics:
