@@ -219,3 +219,11 @@ def test_a_float_operand_is_a_row_of_lanes_filled_where_it_is_bound():
     for dt, substeps in ((0.1, 1), (0.3, 1), (0.2, 4)):
         y = [rng.normal(size=LANES)]
         assert same(step(y, 0.0, dt, substeps, None, None), namespace["make"](c)(y, 0.0, dt, substeps, None, None))
+
+
+def test_what_it_does_not_take_in_a_loop_it_refuses_too():
+    """A loop's body is checked as the function's is (it raised AttributeError, not NotPooled)."""
+    source = ("def make():\n    def advance(y, t, dt, substeps, s_in, w_in):\n        a, b = y\n"
+              "        for j in range(substeps):\n            a += b\n        return a\n    return advance\n")
+    with pytest.raises(NotPooled, match=r"a \+= b"):
+        pooled(source, "advance", FLOATS, {"sin": np.sin}, {"sin": np.sin}, "<refused in a loop>")

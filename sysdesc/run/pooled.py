@@ -155,9 +155,6 @@ class _Block:
     where each is read last, :meth:`emit` writes the statements."""
 
     def __init__(self, statements, names: dict, ufuncs):
-        for stmt in statements:
-            if not (isinstance(stmt, ast.Assign) and len(stmt.targets) == 1):
-                raise NotPooled(ast.unparse(stmt))
         self.statements, self.names, self.ufuncs = statements, names, ufuncs
         self.values: dict[int, _Value] = {}              # id(operation node) -> its value
         self.reads: dict[int, _Value] = {}               # id(name node read) -> its value then
@@ -330,27 +327,36 @@ class _Pool:
         self.pending = []
 
 
+def _assignments(statements) -> list:
+    """``statements``, each an assignment to one target, or NotPooled."""
+    for stmt in statements:
+        if not (isinstance(stmt, ast.Assign) and len(stmt.targets) == 1):
+            raise NotPooled(ast.unparse(stmt)[:80])
+    return statements
+
+
 def _blocks(body):
     """The function body's runs of assignments, as (statements, the loop whose body they
-    are or None, names read after them), and the body with each run as one item."""
+    are or None, names read after them), and the body with each run as one item; NotPooled
+    for any other statement."""
     runs, items, current = [], [], []
     for i, stmt in enumerate(body):
         if isinstance(stmt, ast.Assign):
             current.append(stmt)
             continue
         if current:
-            runs.append((current, None, _reads(body[i:])))
+            runs.append((_assignments(current), None, _reads(body[i:])))
             items.append(current)
             current = []
         if isinstance(stmt, ast.For):
             if stmt.orelse or not isinstance(stmt.target, ast.Name):
                 raise NotPooled(ast.unparse(stmt)[:80])
-            runs.append((stmt.body, stmt, _reads(body[i + 1:]) | _exposed(stmt.body)))
+            runs.append((_assignments(stmt.body), stmt, _reads(body[i + 1:]) | _exposed(stmt.body)))
         elif not isinstance(stmt, ast.Return):
             raise NotPooled(ast.unparse(stmt)[:80])
         items.append(stmt)
     if current:
-        runs.append((current, None, set()))
+        runs.append((_assignments(current), None, set()))
         items.append(current)
     return runs, items
 
@@ -397,12 +403,10 @@ def pooled(source: str, function: str, floats, ufuncs: dict, namespace: dict, fi
     names.update({k: _Value(None, False) for k, v in namespace.items() if isinstance(v, (int, float))})
     runs, items = _blocks(inner.body)
     blocks = []
-    shared = 0
-    for statements, loop, later in runs:
+    for number, (statements, loop, later) in enumerate(runs):
         if loop is not None:
             names[loop.target.id] = _Value(None, False)    # the substep's number
-        statements[:] = _shared(statements, ufuncs, f"_s{shared}_")
-        shared += 1
+        statements[:] = _shared(statements, ufuncs, f"_s{number}_")
         block = _Block(statements, names, ufuncs)
         block.scan(later)
         blocks.append(block)
