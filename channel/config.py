@@ -14,7 +14,8 @@ from .line import DelayLine, WaveChannel, delay_steps
 
 def _non_negative(name: str, value: float) -> None:
     # numbers.Real: numpy's scalars too (an np.int64 0 was refused as no number)
-    if isinstance(value, bool) or not (isinstance(value, numbers.Real) and finite(value) and value >= 0.0):
+    real = type(value) is float or (not isinstance(value, bool) and isinstance(value, numbers.Real))
+    if not (real and finite(value) and value >= 0.0):
         raise ValueError(f"channel {name} must be a non-negative number of seconds, not {shown(value)}")
 
 

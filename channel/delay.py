@@ -190,7 +190,8 @@ MAX_SEED = 2**31 - 1        # the seeds every engine takes: the Channel FMU's, a
 def checked_seed(value, what: str = "seed") -> int:
     """``value`` as a seed, a whole number from 0 to MAX_SEED (numpy's integers too);
     ValueError otherwise: the in-process engine ran seeds the FMU refused (−1, 2⁷⁰)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Integral) or not 0 <= value <= MAX_SEED:
+    integral = type(value) is int or (not isinstance(value, bool) and isinstance(value, numbers.Integral))
+    if not (integral and 0 <= value <= MAX_SEED):
         raise ValueError(f"{what} = {shown(value)} is outside its range: a whole number from 0 to {MAX_SEED}")
     return int(value)
 

@@ -415,9 +415,13 @@ def generate_remedy_steps() -> None:
             master_slave.side.generate_3r_ext(*master_slave.side.feature_functions(coupling, role))
 
 
+_ABSENT = object()
+
+
 def _value(fmu: str, values: Mapping, name: str):
     """A parameter's value, its default when ``values`` lacks it (an FMU built before it)."""
-    return values.get(name, parameter(fmu, name).default)
+    value = values.get(name, _ABSENT)
+    return parameter(fmu, name).default if value is _ABSENT else value
 
 
 def _choice(fmu: str, values: Mapping, name: str) -> str:
@@ -428,14 +432,40 @@ def _choice(fmu: str, values: Mapping, name: str) -> str:
 def side_options(role: str, values: Mapping) -> dict:
     """The remedies of a side (``Side``'s keyword arguments wave_sampling, coupling and, for
     the slave, compensation) from its FMU parameter values."""
+    # a batch asks this of every case, and its cases mostly share these few values: the
+    # options are made once for each set of them (by repr, which tells 0.0 from -0.0)
+    read = {name: values[name] for name in _SIDE_READS[role] if name in values}
+    return dict(made_once(_SIDE_MADE, (role,), read, lambda: _side_options(role, read)))
+
+
+def made_once(cache: dict, key: tuple, values: Mapping, make):
+    """``make()``, a pure function of ``values`` (and of what ``key`` holds), made once for
+    each set of them and kept in ``cache`` (a few hundred at most). The values are told
+    apart by their repr, which sets 0.0 apart from -0.0 and 1 from 1.0; what ``make``
+    raises is not kept."""
+    key = key + tuple((name, repr(v)) for name, v in values.items())
+    made = cache.get(key, _ABSENT)
+    if made is _ABSENT:
+        made = make()
+        if len(cache) >= 256:
+            cache.clear()
+        cache[key] = made
+    return made
+
+
+_DRIFT_FIELDS = tuple((f.name, DRIFT_RENAME.get(f.name, "drift_" + f.name)) for f in dataclasses.fields(DriftCompensation))
+_SIDE_READS = {"master": (*SIDE_CHOICES, "send_payload"), "slave": (*SIDE_CHOICES, *(p for _, p in _DRIFT_FIELDS))}
+_SIDE_MADE: dict = {}
+
+
+def _side_options(role: str, values: Mapping) -> dict:
     fmu = "MasterSide" if role == "master" else "SlaveSide"
     options = {name: _choice(fmu, values, name) for name in SIDE_CHOICES}
     if role == "master":
         options["sends_payload"] = bool(_value(fmu, values, "send_payload"))
     if role == "slave":
         options["compensation"] = DriftCompensation(**{
-            f.name: (bool if f.name == "enabled" else float)(_value(fmu, values, DRIFT_RENAME.get(f.name, "drift_" + f.name)))
-            for f in dataclasses.fields(DriftCompensation)})
+            name: (bool if name == "enabled" else float)(_value(fmu, values, parameter)) for name, parameter in _DRIFT_FIELDS})
     return options
 
 

@@ -75,7 +75,7 @@ class DriftCompensation:
 def _finite_non_negative(value) -> bool:
     """Whether ``value`` is a real number (no bool), finite and ≥ 0: numpy's integers are,
     and an int past a double's range is not finite (math.isfinite raised OverflowError)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+    if type(value) is not float and (isinstance(value, bool) or not isinstance(value, numbers.Real)):
         return False
     try:
         return math.isfinite(value) and value >= 0.0

@@ -46,9 +46,10 @@ def test_each_case_is_the_scalar_engines_run(scenario):
 
 
 def test_constant_delays_settle_into_the_shift_bit_for_bit(monkeypatch):
-    """Once every line is live with a constant delay, the batch takes the shift the rules
-    reduce to (one sample a step, credit 0, r̂ 1): each case is still run_python's, to the
-    bit, and the shortcut is taken (it is never taken beside a varying delay)."""
+    """With every line's delay constant, the batch takes the shift the rules reduce to (one
+    sample a step once a line's first is due, nothing before, credit 0, r̂ 1) from the first
+    step's end: each case is still run_python's, to the bit, and the shortcut is taken (it
+    is never taken beside a varying delay, nor beside a delay longer than the run)."""
     from sysdesc.run import batch
     taken = []
     advance = batch._Lines.advance
@@ -64,11 +65,17 @@ def test_constant_delays_settle_into_the_shift_bit_for_bit(monkeypatch):
         for case, result in zip(cases, run_batch(scenario, cases, stop_time=0.4, output_interval=EVERY)):
             ref = sysdesc.run_python(scenario, stop_time=0.4, output_interval=EVERY, start_values=case)
             assert largest_difference(result, ref) == 0.0, case
-        # the longest delay is 50 steps: its first sample arrives at step 50, so from the
-        # 50th call on (index 49) one sample a step passes on every line
-        assert taken[:49] == [False] * 49 and all(taken[49:]), taken.index(True)
+        # the first step runs the rules, which find every line caught up or not yet due
+        assert taken[0] is False and all(taken[1:]), taken.count(False)
     taken.clear()
     run_batch("obstacle", cases + [{"channel.jitter": 0.01}], stop_time=0.3)
+    assert not any(taken)
+    # a sample delayed past the run's end is never due: the ring holds the run, not the delay
+    long = [{"channel.delay": 0.01}, {"channel.delay": 1.0}]
+    taken.clear()
+    for case, result in zip(long, run_batch("obstacle", long, stop_time=0.3, output_interval=EVERY)):
+        ref = sysdesc.run_python("obstacle", stop_time=0.3, output_interval=EVERY, start_values=case)
+        assert largest_difference(result, ref) == 0.0, case
     assert not any(taken)
 
 

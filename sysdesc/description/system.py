@@ -16,7 +16,7 @@ from channel import ChannelConfig, NetworkConfig
 from channel.delay import finite, shown
 from fmus.parameters import (CHANNEL_COUNTS, NETWORK_ONLY, PARAMETERS, PAYLOAD_SUFFIXES, SAME_DELAY, SIDE_CHOICES,
                              build_side, check_parameter, compensation_parameters, delay_back_of, format_profile,
-                             model_parameters, network_config, network_parameters, number_text, parameter,
+                             made_once, model_parameters, network_config, network_parameters, number_text, parameter,
                              parse_profile, side_options)
 from master_slave.remedies import COUPLINGS, WAVE_SAMPLINGS, as_compensation
 from master_slave.side import substeps_of
@@ -222,6 +222,15 @@ def channel_parameters(config: ChannelConfig) -> dict:
 
 def channel_config(parameters: dict) -> ChannelConfig:
     """The channel configuration a Channel component's parameters describe."""
+    read = {name: parameters[name] for name in _CHANNEL_READS if name in parameters}
+    return made_once(_CONFIGS, (), read, lambda: _channel_config(read))
+
+
+_CHANNEL_READS = ("delay", "delay_profile", "jitter", "seed", "delay_back")
+_CONFIGS: dict = {}             # made_once's (a batch asks for every case's several times)
+
+
+def _channel_config(parameters: dict) -> ChannelConfig:
     defaults = ChannelConfig()
     profile = parameters.get("delay_profile") or None
     return ChannelConfig(delay=float(parameters.get("delay", defaults.delay)),

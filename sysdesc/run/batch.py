@@ -34,7 +34,6 @@ its outcome is the error its FMU reports (``master_slave.side.not_finite``).
 from __future__ import annotations
 
 import contextlib
-import copy
 import dataclasses
 import functools
 import math
@@ -62,7 +61,8 @@ from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, S
 from ..errors import InputError, NotBatchable, ParameterError, RunFailure
 from .pooled import pooled
 from .results import Result
-from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, check_substeps, observed,
+from .scaffold import (MAX_MEMORY_BYTES, MAX_STEPS, Progress, check_non_negative, check_positive, check_substeps,
+                       connection_delays, observed,
                        recording_stride, run_record, steps_within, summary_of, versions)
 
 ENGINE = "batch"
@@ -154,7 +154,8 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
         else:
             system = complete_remedies(base.copy().with_start_values(parameters))
         values = {role: effective_parameters(system.component(role)) for role in (MASTER, CHANNEL, SLAVE)}
-        master, slave = (_side_of(role, tuple(sorted((k, v, repr(v)) for k, v in values[role].items())), h, t0)
+        # in the declarations' order, which every case's values keep (effective_parameters)
+        master, slave = (_side_of(role, tuple((k, v, repr(v)) for k, v in values[role].items()), h, t0)
                          for role in (MASTER, SLAVE))
         remedies = remedies_of(system)
         network = None
@@ -365,13 +366,15 @@ class _Lines(_TwoWay):
         self.energy_in = self.energy_in + e
         self.energy_out = self.energy_out + sample_energy(o[0], o[1], o[2], h)
         self.ring[:, k % self.cap] = s
-        self.ring_e[k % self.cap] = e
+        if not self.steady:                     # the shift credits no energy (below): it never reads them
+            self.ring_e[k % self.cap] = e
         if payload is not None:
             self.payloads[:, k % self.cap] = payload
         j = self.k = k + 1
         if self.steady:
-            # every lane a constant delay, live and caught up, its credit 0 and r̂ 1: the
-            # rules below then pass exactly one sample a lane, credit its energy e and debit
+            # every lane a constant delay, caught up or its first sample not yet due, its
+            # credit 0 and r̂ 1: the rules below then pass one sample a lane (none before the
+            # first is due), credit its energy e and debit
             # the same e for delivering it whole (√1 and a paid delivery scale by 1.0), so
             # the line is the shift they compute, bit for bit: each lane's next sample, one
             # slot on (np.take gathers them faster than an index does)
@@ -399,10 +402,13 @@ class _Lines(_TwoWay):
         live = last >= 0
         _deliver(self, live)
         self.delay_now = np.where(live, j - last, d)
-        self.steady = (self.passive and not len(self.varying) and bool(np.all(last == j - d))
-                       and not self.credit.any() and bool(np.all(self.rate == 1.0)))
+        # a lane whose first sample is not due yet (j − d < 0) hands out 0, as the shift does
+        # from its slot of sample j − d, not yet written (+0.0) while d < cap: so the shift
+        # can start at the first step
+        self.steady = (self.passive and not len(self.varying) and bool(np.all(last == np.maximum(j - d, -1)))
+                       and bool(np.all(d < self.cap)) and not self.credit.any() and bool(np.all(self.rate == 1.0)))
         if self.steady:
-            self.read = (last % self.cap) * len(self.lane) + self.lane
+            self.read = ((j - d) % self.cap) * len(self.lane) + self.lane
         return self.out
 
 
@@ -740,6 +746,7 @@ class _Batch:
             self.lines = _Lines([p.config for p in physics], h, t0, n_steps,
                                 passive=physics[0].line_modes[1], payloads=self._compensated)
         self.zero = np.zeros(2 * n)
+        self.total = np.empty(2 * n)                      # _check's
         self.failed = {}                                  # case -> (role, time)
         self.payload = None                               # what the master sends with its waves
         if self.features:
@@ -855,7 +862,12 @@ class _Batch:
         return out
 
     def _check(self, k: int):
-        bad = ~np.isfinite(functools.reduce(np.add, self.y))
+        # the scalar engine's test: the sum of the states, in their order, is not finite
+        y, total = self.y, self.total
+        np.add(y[0], y[1], out=total)
+        for state in y[2:]:
+            np.add(total, state, out=total)
+        bad = ~np.isfinite(total)
         if bad.any():
             for lane in np.flatnonzero(bad):
                 case = int(lane) % self.n
@@ -1047,19 +1059,31 @@ def _run_group(physics, cases, scenario, h, n, every, progress):
                 bar.update(k)
     bar.close()
     wall = _time.perf_counter() - started
-    common = {"versions": versions(fmi=False)}
-    return [_outcome(batch, i, data[i], columns, case, p.system, scenario, h, n, every, wall, common)
+    found = versions(fmi=False)                   # names to strings: each case gets a copy
+    # the cases' systems are copies of one, wired alike: their connections' delays found once
+    first = physics[0].system
+    wired = (first, connection_delays(first, h, "jacobi"))
+    return [_outcome(batch, i, data[i], columns, case, p.system, scenario, h, n, every, wall, found, wired)
             for i, (case, p) in enumerate(zip(cases, physics))]
 
 
-def _outcome(batch, i, data, columns, case, system, scenario, h, n, every, wall, common):
+def _wired_alike(a: System, b: System) -> bool:
+    """Whether two systems hold the same connections (the very objects) between components
+    of the same names, order and steps: what connection_delays reads."""
+    return (len(a.connections) == len(b.connections) and all(x is y for x, y in zip(a.connections, b.connections))
+            and [(c.name, c.step_multiple) for c in a.components] == [(c.name, c.step_multiple) for c in b.components])
+
+
+def _outcome(batch, i, data, columns, case, system, scenario, h, n, every, wall, found, wired):
     if i in batch.failed:
         role, t = batch.failed[i]
         return RunFailure(str(not_finite(role, t)))
-    meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm="jacobi", h=h),
+    connections = [dict(c) for c in wired[1]] if _wired_alike(system, wired[0]) else None
+    meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm="jacobi", h=h,
+                                                    connections=connections),
             "start_values": dict(case), "batch_size": batch.n, "step": h, "steps": n, "start_time": 0.0,
             "stop_time": n * h, "output_interval": every * h, "rows": len(data),
             "wall_time": wall / batch.n, "batch_wall_time": wall,
-            "real_time_factor": n * h * batch.n / wall if wall > 0 else None, **copy.deepcopy(common)}
+            "real_time_factor": n * h * batch.n / wall if wall > 0 else None, "versions": dict(found)}
     return Result(columns, data, observed(meta, columns, data[-1], summary_of(columns, data)))
 

@@ -546,9 +546,12 @@ def channel_record(system: System, h: float) -> dict | None:
 
 
 def run_record(system: System, *, engine: str, algorithm: str, h: float,
-               step_multiples: dict | None = None, fmus: dict | None = None) -> dict:
-    """The part of the metadata that says what ran, the same keys for both engines."""
-    connections = connection_delays(system, h, algorithm)
+               step_multiples: dict | None = None, fmus: dict | None = None, connections: list | None = None) -> dict:
+    """The part of the metadata that says what ran, the same keys for both engines.
+    ``connections``: ``connection_delays(system, h, algorithm)``, when the caller has them
+    (a batch, of systems wired alike), kept as given."""
+    if connections is None:
+        connections = connection_delays(system, h, algorithm)
     return {"engine": engine, "algorithm": algorithm, "system": system.name,
             "parameters": {c.name: _all_parameters(c) for c in system.components},
             "step_multiples": step_multiples or {c.name: c.step_multiple for c in system.components},
