@@ -123,7 +123,7 @@ def as_written():
     """The batch's ``make`` without its buffers (sysdesc/run/pooled.py): generate_3r's own
     code on numpy's sin and cos, each operation making a new array, as before issue 13's
     third round."""
-    make = generate_3r()
+    make = generate_3r(observed=True)
     written = types.FunctionType(make.__code__, dict(make.__globals__, sin=np.sin, cos=np.cos), make.__name__)
     written.constants = make.constants
     return written

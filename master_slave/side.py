@@ -548,17 +548,21 @@ INLINED = (_arm.arm3_pose, _arm.arm3_twist, _arm.arm3_mass_matrix, _arm.arm3_cor
 
 
 @functools.cache
-def generate_3r():
+def generate_3r(observed: bool = False):
     """``make(wrench, **constants) -> (advance, observe)``: the 3R side's
     :meth:`Side._advance_readable` and :meth:`Side._observe_readable` with every call of
     :mod:`.equations` inlined (:mod:`.codegen`), generated once per process.
-    ``make.constants`` names the constants it takes, ``make.source`` is its source."""
+    ``make.constants`` names the constants it takes, ``make.source`` is its source.
+
+    With ``observed``, make returns a third function, ``advance_observed``: advance, which
+    also returns what observe gives of the state it starts from (its first substep unrolled
+    after observe's lines, which then compute once what both do: the batch's rows)."""
     inl = Inliner(INLINED)
     variables = {"t", *STATE_3R, "sx", "sy", "sm", "ix", "iy", "iz", "wrench", "sin", "cos"}
     params = {f: list(inspect.signature(f).parameters) for f in (eq.rates_3r, eq.observables_3r, eq.sent_wave)}
     constants = sorted({p for ps in params.values() for p in ps} - variables)
     generated = {"y", "dt", "substeps", "s_in", "w_in", "half", "sixth", "j", "ts", "t_half", "t_end",
-                 "nextafter", "inf"}
+                 "nextafter", "inf", "P15", "P16", "P17"}
     if generated & set(constants):
         raise RuntimeError(f"constants named like the generated step's own variables: {generated & set(constants)}")
 
@@ -582,17 +586,21 @@ def generate_3r():
     loop += [f"{z} = {y} + dt * {k}" for z, y, k in zip(Z, Y, K[2])]
     loop += call(eq.rates_3r, "t_end", Z, K[3])
     loop += [f"{y} = {y} + sixth * ({k1} + 2.0 * ({k2} + {k3}) + {k4})" for y, k1, k2, k3, k4 in zip(Y, *K)]
-    adv += ["    " + line for line in loop]
-    adv += call(eq.sent_wave, "t", Y, ["O0", "O1", "O2"])
-    adv += [f"return [{', '.join(Y)}], (O0, O1, O2)"]
-    obs = ["ix, iy, iz = w_in", f"{', '.join(Y)} = y"]
-    obs += call(eq.observables_3r, "t", Y, [f"R{i}" for i in range(7)])
+    sent = call(eq.sent_wave, "t", Y, ["O0", "O1", "O2"]) + [f"return [{', '.join(Y)}], (O0, O1, O2)"]
+    observables = call(eq.observables_3r, "t", Y, [f"R{i}" for i in range(7)])
+    obs = ["ix, iy, iz = w_in", f"{', '.join(Y)} = y"] + observables
     obs += ["return (R0, R1, R2, R3, R4, R5, R6, Y17, Y16, Y15)"]
-    source = "\n".join(
-        [f"def make(wrench, {', '.join(constants)}):",
-         "    def advance(y, t, dt, substeps, s_in, w_in):"] + ["        " + line for line in adv]
-        + ["    def observe(y, t, w_in):"] + ["        " + line for line in obs]
-        + ["    return advance, observe", ""])
+    functions = [("advance(y, t, dt, substeps, s_in, w_in)", adv + ["    " + line for line in loop] + sent),
+                 ("observe(y, t, w_in)", obs)]
+    if observed:
+        first = adv[:-1] + observables + ["P15 = Y15", "P16 = Y16", "P17 = Y17", "j = 0"] + loop
+        again = ["for j in range(1, substeps):"] + ["    " + line for line in loop]
+        functions.append(("advance_observed(y, t, dt, substeps, s_in, w_in)", first + again + sent[:-1] + [
+            sent[-1] + ", (R0, R1, R2, R3, R4, R5, R6, P17, P16, P15)"]))
+    source = "\n".join([f"def make(wrench, {', '.join(constants)}):"]
+                       + [line for head, body in functions
+                          for line in [f"    def {head}:"] + ["        " + b for b in body]]
+                       + [f"    return {', '.join(head.split('(')[0] for head, _ in functions)}", ""])
     namespace = dict(inl.namespace, sin=math.sin, cos=math.cos, nextafter=math.nextafter, inf=math.inf)
     make = compile_source(source, "make", f"<generated {__name__}.generate_3r>", namespace)
     make.constants = tuple(constants)

@@ -103,6 +103,7 @@ def test_a_delay_longer_than_the_run_takes_no_more_memory_than_the_run():
     import tracemalloc
     cases = [{"channel.delay": 1e5}, {**NETWORK, "channel.delay": 1e5},
              {**NETWORK, "channel.receiver": 1, "channel.playout_delay": 1e5}]
+    run_batch("free_space", cases, stop_time=0.002)      # the generated steps, compiled once a process
     tracemalloc.start()            # it slows numpy's allocations down: a short run
     out = run_batch("free_space", cases, stop_time=0.03, output_interval=EVERY)
     peak = tracemalloc.get_traced_memory()[1]
@@ -416,3 +417,28 @@ def test_delays_beyond_any_run_are_the_scalar_engines_too():
         ref = sysdesc.run_python("free_space", stop_time=0.2, output_interval=EVERY, start_values=case)
         assert largest_difference(result, ref) == 0.0, case
         assert (result["channel.delay_to_slave"] >= 0).all()
+
+
+def test_rows_observed_by_the_next_step_are_the_scalar_engines(monkeypatch):
+    """Without the remedies, a row is made by the step after it (advance_observed) from what
+    the lines held at its time; the last row by observe. Recorded every step and every 7,
+    with three substeps on both sides (one part): each case is run_python's, bit for bit."""
+    from sysdesc.run import batch
+    observed = []
+    step = batch._Batch.step
+
+    def watched(self, k, wave, line_out, observe=False):
+        observed.append(observe)
+        return step(self, k, wave, line_out, observe)
+    monkeypatch.setattr(batch._Batch, "step", watched)
+    cases = [{"channel.delay": 0.004}, {"master.max_internal_step": 4e-4, "slave.max_internal_step": 4e-4,
+                                        "channel.delay": 0.02}]
+    for every in (None, 0.007):
+        observed.clear()
+        for case, result in zip(cases[:1], run_batch("obstacle", cases[:1], stop_time=0.1, output_interval=every)):
+            ref = sysdesc.run_python("obstacle", stop_time=0.1, output_interval=every, start_values=case)
+            assert largest_difference(result, ref) == 0.0, (case, every)
+        assert observed.count(True) == (100 if every is None else 15)      # rows 0 … of all but the last
+    result = run_batch("obstacle", cases[1:], stop_time=0.1, output_interval=0.007)[0]
+    ref = sysdesc.run_python("obstacle", stop_time=0.1, output_interval=0.007, start_values=cases[1])
+    assert largest_difference(result, ref) == 0.0

@@ -227,3 +227,88 @@ def test_what_it_does_not_take_in_a_loop_it_refuses_too():
               "        for j in range(substeps):\n            a += b\n        return a\n    return advance\n")
     with pytest.raises(NotPooled, match=r"a \+= b"):
         pooled(source, "advance", FLOATS, {"sin": np.sin}, {"sin": np.sin}, "<refused in a loop>")
+
+
+NAMED_TWICE = """
+def make(c):
+    def advance(y, t, dt, substeps, s_in, w_in):
+        a, b = y
+        p = a + b
+        q = a + b
+        r = sin(p) * c + sin(q)
+        return [r, b]
+    return advance
+"""
+
+
+def test_two_names_bound_to_one_operation_are_one_value():
+    """p and q are both a + b: sin(p) and sin(q) are the same operation on the same value,
+    done once (the inlined equations name an angle's sum, q₁ + q₂, once in each)."""
+    namespace = {"sin": np.sin}
+    exec(compile(NAMED_TWICE, "<named twice>", "exec"), namespace)
+    made, text = pooled_source(NAMED_TWICE, "<named twice pooled>")
+    assert text.count("sin(") == 1 and text.count("_add(") + text.count(" + ") == 2      # a + b, · c + sin
+    rng = np.random.default_rng(11)
+    c = rng.normal(size=LANES)
+    y = [rng.normal(size=LANES), rng.normal(size=LANES)]
+    assert same(made(c)(y, 0.0, 0.1, 1, None, None), namespace["make"](c)(y, 0.0, 0.1, 1, None, None))
+
+
+BEFORE_A_LOOP = """
+def make(c):
+    def advance(y, t, dt, substeps, s_in, w_in):
+        a, b = y
+        u = a * c
+        v = u + b
+        for j in range(1, substeps):
+            u = v * c
+            v = u + b
+        return [v, b]
+    return advance
+"""
+
+
+def test_a_value_a_later_loop_binds_before_reading_stays_in_a_buffer():
+    """u before the loop is read there only after the loop binds it again: it lives into
+    nothing after its block and takes a buffer (the substep unrolled before the loop, as
+    advance_observed has it); v lives into the loop, which may run no time, and after it."""
+    namespace = {}
+    exec(compile(BEFORE_A_LOOP, "<before a loop>", "exec"), namespace)
+    made, text = pooled_source(BEFORE_A_LOOP, "<before a loop pooled>")
+    assert made.buffers == 1 and "_mul(a, c, _b0)" in text
+    rng = np.random.default_rng(13)
+    c = rng.normal(size=LANES)
+    for substeps in (1, 2, 4):
+        y = [rng.normal(size=LANES), rng.normal(size=LANES)]
+        assert same(made(c)(y, 0.0, 0.1, substeps, None, None), namespace["make"](c)(y, 0.0, 0.1, substeps, None, None))
+
+
+@pytest.mark.parametrize("substeps", [1, 3])
+def test_advance_observed_is_observe_then_advance_bit_for_bit(substeps):
+    """generate_3r(observed=True)'s third function returns what advance returns and what
+    observe gives of the state it starts from, to the bit: on floats (math), and on arrays
+    with its temporaries in buffers against advance and observe as written."""
+    import math
+    rng = np.random.default_rng(17)
+    make = generate_3r(observed=True)
+    assert "advance_observed" not in generate_3r().source          # the scalar engine's is as it was
+    constants = {c: float(rng.uniform(0.5, 2.0)) for c in make.constants}
+
+    def scalar_wrench(t, pose, twist):
+        return math.sin(pose[0]) * 3.0 + twist[1] * t, pose[1] * 0.5 - twist[0], math.cos(pose[2]) + twist[2]
+    advance, observe, fused = make(scalar_wrench, **constants)
+    y = [float(v) for v in rng.normal(size=18)]
+    args = (0.25, 1e-3, substeps, tuple(rng.normal(size=3)), (0.1, -0.2, 0.3))
+    new, sent, seen = fused(y, *args)
+    assert (new, sent, seen) == (*advance(y, *args), observe(y, args[0], args[-1]))
+    names = dict(sin=np.sin, cos=np.cos)
+    arrays = {c: rng.uniform(0.5, 2.0, LANES) for c in make.constants}
+    written = as_written(make, **names)(wrench, **arrays)
+    fast = batch._batched_make()(wrench, **arrays)
+    for _ in range(2):                                   # the buffers written once more
+        y = [rng.normal(size=LANES) for _ in range(18)]
+        args = (0.25, 1e-3, substeps, tuple(rng.normal(size=LANES) for _ in range(3)), (0.0, 0.0, 0.0))
+        new, sent, seen = fast[2](y, *args)
+        ref_new, ref_sent = written[0](y, *args)
+        assert same(new, ref_new) and same(sent, ref_sent)
+        assert same(np.broadcast_arrays(*seen), np.broadcast_arrays(*written[1](y, args[0], args[-1])))

@@ -174,15 +174,15 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
 
 # -- the arrays ---------------------------------------------------------------------------------
 
-def _on_arrays(function, **names):
+def _on_arrays(function, steps=("advance",), **names):
     """A generated ``make`` run on arrays: the same code with numpy's functions for the
-    names given (sin and cos, min and max) in its namespace, its step's temporaries kept in
-    buffers (:mod:`.pooled`)."""
+    names given (sin and cos, min and max) in its namespace, the temporaries of its
+    ``steps`` kept in buffers (:mod:`.pooled`)."""
     namespace = function.__globals__
     if not set(names) <= set(namespace):
         raise RuntimeError(f"the generated step no longer takes {', '.join(set(names) - set(namespace))} "
                            "from its namespace")
-    batched = pooled(function.source, "advance", {"t", "dt", "substeps", "w_in"}, names,
+    batched = pooled(function.source, steps, {"t", "dt", "substeps", "w_in"}, names,
                      dict(namespace, **names), f"<pooled {function.__code__.co_filename.strip('<>')}>")
     batched.constants = function.constants
     return batched
@@ -190,9 +190,9 @@ def _on_arrays(function, **names):
 
 @functools.cache
 def _batched_make():
-    """The side's generated 3R step (``generate_3r``), compiled with numpy's sin and cos: the
-    same statements, on arrays."""
-    return _on_arrays(generate_3r(), sin=np.sin, cos=np.cos)
+    """The side's generated 3R step (``generate_3r``, with advance_observed), compiled with
+    numpy's sin and cos: the same statements, on arrays."""
+    return _on_arrays(generate_3r(observed=True), ("advance", "advance_observed"), sin=np.sin, cos=np.cos)
 
 
 @functools.cache
@@ -701,6 +701,8 @@ class _Part:
         self.lanes, self.substeps = lanes, side.substeps
         step = make(_lanes_wrench(wrench_groups, lanes.stop - lanes.start), **{p: k[p] for p in make.constants})
         self.advance = step if features else step[0]
+        # without the remedies: advance, which also observes the state it starts from
+        self.advance_observed = None if features else step[2]
         port, out = feature_functions(side.coupling, side.role)
         self.port, self.out = _bind(port, k, sin=np.sin), _bind(out, k)
 
@@ -727,7 +729,7 @@ class _Batch:
         consts = [s._constants() for s in sides]
         constants = {name: np.array([c[name] for c in consts]) for name in consts[0]}
         plain = _batched_make()
-        _, self.observe = plain(_stacked_wrench(ops, envs), **{p: constants[p] for p in plain.constants})
+        self.observe = plain(_stacked_wrench(ops, envs), **{p: constants[p] for p in plain.constants})[1]
         if self.features:
             makes = [_batched_make_ext(*feature_functions(s.coupling, s.role)) for s in (masters[0], slaves[0])]
         else:
@@ -804,23 +806,28 @@ class _Batch:
         """The waves both sides send at t0 (nothing received yet), as ``Side.wave_out``."""
         return np.array(self.output_at(self.y, (self.zero, self.zero, self.zero)))
 
-    def step(self, k: int, wave, line_out):
+    def step(self, k: int, wave, line_out, observe: bool = False):
         """Step k: both sides from t_{k−1} holding what the lines delivered, the lines
         taking the waves (and the master's payloads) sent at t_{k−1}; returns the new waves
-        and deliveries."""
+        and deliveries, and with ``observe`` (when :attr:`fused`) what observe gives of the
+        states at t_{k−1}, found by the step as it goes."""
         t = self.t0 + (k - 1) * self.h
         n = self.n
         # to_master (the lines' lanes N..2N−1) feeds the master, to_slave the slave
         s_in = tuple(np.concatenate((line_out[:, n:], line_out[:, :n]), axis=1))
         if self.features:
             sent = self._step_features(t, s_in)
+        elif observe:
+            part = self.parts[0]
+            self.y, sent, observed = part.advance_observed(self.y, t, self.h / part.substeps, part.substeps, s_in,
+                                                           (0.0, 0.0, 0.0))
         else:
             self.y, sent = self._advance(self.y, t, s_in, (0.0, 0.0, 0.0))
         out = self.lines.advance(wave, self.payload)
         if self.payload is not None:
             self.payload = self.master_payload(k)
         self._check(k)
-        return np.array(sent), out
+        return (np.array(sent), out, observed) if observe else (np.array(sent), out)
 
     def _step_features(self, t, u):
         """``Side._step_features`` on every lane: the drift reference from the payload the
@@ -875,22 +882,33 @@ class _Batch:
                     role = MASTER if lane < self.n else SLAVE
                     self.failed[case] = (role, self.t0 + k * self.h)
 
-    def row(self, k: int):
+    @property
+    def fused(self) -> bool:
+        """Whether a step can observe the states it starts from (``advance_observed``): one
+        part, without the remedies. The row of t_k is then made at step k + 1, from what
+        the lines held at t_k (:meth:`taken`)."""
+        return len(self.parts) == 1 and self.parts[0].advance_observed is not None and self.remedies is None
+
+    def taken(self):
+        """What a row takes of the lines: the energy in transit [J] and each way's delay [s]."""
+        lines, n = self.lines, self.n
+        return lines.energy_in_transit, lines.delay_now[:n] * self.h, lines.delay_now[n:] * self.h
+
+    def row(self, k: int, observed=None, taken=None):
         """The result columns of every case at t_k, as (columns, N): those of COLUMNS, then
-        the remedies' (``feature_columns``)."""
+        the remedies' (``feature_columns``). ``observed`` and ``taken``: what observe gives
+        of the states at t_k and what :meth:`taken` gave at t_k, for a row made later."""
         n, lines = self.n, self.lines
         t = self.t0 + k * self.h
         y = self.y
-        obs = np.array(np.broadcast_arrays(*self.observe(y[:18], t, (0.0, 0.0, 0.0))))
+        obs = np.array(np.broadcast_arrays(*(observed or self.observe(y[:18], t, (0.0, 0.0, 0.0)))))
         remedies = self.remedies
         if self.features:
             obs[6] = obs[6] + y[24]                      # the tank's energy is stored too
+        energy, to_slave, to_master = taken or self.taken()
         if remedies is not None and remedies["coupling"] == "power":
             energy = obs[8][:n] + obs[8][n:]              # ∫(P_master + P_slave) dt
-        else:
-            energy = lines.energy_in_transit
-        rows = [np.full((1, n), t), obs[:, :n], obs[:, n:], energy[None],
-                (lines.delay_now[:n] * self.h)[None], (lines.delay_now[n:] * self.h)[None]]
+        rows = [np.full((1, n), t), obs[:, :n], obs[:, n:], energy[None], to_slave[None], to_master[None]]
         if remedies is not None:
             if remedies["drift_compensation"] is not None:
                 rows.append(y[24][n:][None])
@@ -1048,13 +1066,26 @@ def _run_group(physics, cases, scenario, h, n, every, progress):
     bar = Progress(n, progress)
     wave = batch.first_waves()
     out = batch.lines.out
-    data[:, 0] = batch.row(0).T
+    fused = batch.fused
+    pending = None                    # (row, step, what the lines held) of a row the next step observes
+    if fused:
+        pending = (0, 0, batch.taken())
+    else:
+        data[:, 0] = batch.row(0).T
     r = 1
     with np.errstate(all="ignore"):               # a failing case's lanes go NaN, alone
         for k in range(1, n + 1):
-            wave, out = batch.step(k, wave, out)
+            if pending is not None:
+                wave, out, observed = batch.step(k, wave, out, observe=True)
+                data[:, pending[0]] = batch.row(pending[1], observed, pending[2]).T
+                pending = None
+            else:
+                wave, out = batch.step(k, wave, out)
             if r < len(recorded) and recorded[r] == k:
-                data[:, r] = batch.row(k).T
+                if fused and k < n:
+                    pending = (r, k, batch.taken())
+                else:
+                    data[:, r] = batch.row(k).T
                 r += 1
                 bar.update(k)
     bar.close()

@@ -67,10 +67,11 @@ def _exposed(statements) -> set[str]:
 
 class _Keys:
     """What the operations of a block compute: a key per operation, equal for two that
-    perform the same operation on the same values. A name's key is its binding (a copy
-    ``a = b`` gives ``a`` the key of ``b``); an operation's is its operator's and its
-    operands' keys, numbered, so that it hashes in constant time; None for what the
-    rewriting does not know (an unknown call, a tuple)."""
+    perform the same operation on the same values. A name's key is that of the value bound
+    to it (a copy ``a = b`` gives ``a`` the key of ``b``, ``a = b + c`` that of ``b + c``),
+    or its binding for a value the rewriting does not know (an unknown call's, a tuple's);
+    an operation's is its operator's and its operands' keys, numbered, so that it hashes in
+    constant time; None for what the rewriting does not know."""
 
     def __init__(self, ufuncs):
         self.ufuncs, self.names, self.numbers, self.bound = ufuncs, {}, {}, 0
@@ -106,8 +107,10 @@ class _Keys:
                 if isinstance(node, (ast.BinOp, ast.UnaryOp, ast.Call)) and self.of(node, memo) is not None:
                     found.append((id(node), memo[id(node)]))
             target = stmt.targets[0]
-            if isinstance(target, ast.Name) and isinstance(stmt.value, ast.Name):
-                self.names[target.id] = self.of(stmt.value, memo)        # a copy: the same value
+            if isinstance(target, ast.Name) and self.of(stmt.value, memo) is not None:
+                # a copy, or a known operation: the name holds that value (two names bound
+                # to one operation on the same values read as one)
+                self.names[target.id] = self.of(stmt.value, memo)
                 continue
             for n in ast.walk(target):
                 if isinstance(n, ast.Name):
@@ -335,6 +338,21 @@ def _assignments(statements) -> list:
     return statements
 
 
+def _live(statements) -> set[str]:
+    """Names that ``statements`` may read before they bind them: those whose values live
+    into them. A loop may run no time, so what its body binds is bound for none after it."""
+    bound, live = set(), set()
+    for stmt in statements:
+        if isinstance(stmt, ast.For):
+            live |= (_exposed(_assignments(stmt.body)) | _reads([stmt.iter])) - bound
+        elif isinstance(stmt, ast.Assign):
+            live |= _reads([stmt.value]) - bound
+            bound |= {n.id for n in ast.walk(stmt.targets[0]) if isinstance(n, ast.Name)}
+        else:
+            live |= _reads([stmt]) - bound
+    return live
+
+
 def _blocks(body):
     """The function body's runs of assignments, as (statements, the loop whose body they
     are or None, names read after them), and the body with each run as one item; NotPooled
@@ -345,13 +363,13 @@ def _blocks(body):
             current.append(stmt)
             continue
         if current:
-            runs.append((_assignments(current), None, _reads(body[i:])))
+            runs.append((_assignments(current), None, _live(body[i:])))
             items.append(current)
             current = []
         if isinstance(stmt, ast.For):
             if stmt.orelse or not isinstance(stmt.target, ast.Name):
                 raise NotPooled(ast.unparse(stmt)[:80])
-            runs.append((_assignments(stmt.body), stmt, _reads(body[i + 1:]) | _exposed(stmt.body)))
+            runs.append((_assignments(stmt.body), stmt, _live(body[i + 1:]) | _exposed(stmt.body)))
         elif not isinstance(stmt, ast.Return):
             raise NotPooled(ast.unparse(stmt)[:80])
         items.append(stmt)
@@ -375,7 +393,7 @@ def _buffers_of(count: int, constants: dict | None = None):
     return buffers
 
 
-def pooled(source: str, function: str, floats, ufuncs: dict, namespace: dict, filename: str):
+def pooled(source: str, function, floats, ufuncs: dict, namespace: dict, filename: str):
     """The ``make`` of a generated step's ``source`` with its inner ``function`` rewritten
     to keep its temporaries in buffers (the module's docstring).
 
@@ -384,12 +402,19 @@ def pooled(source: str, function: str, floats, ufuncs: dict, namespace: dict, fi
     source : str
         The source of ``make(...)``, which defines ``function`` (its first parameter the
         list of state arrays, whose first sets the buffers' shape) and returns it.
+    function : str or tuple of str
+        The inner function, or functions, to rewrite (each with buffers of its own).
     floats : set of str
         The parameters of ``function`` that are floats or tuples of floats (time, step).
     ufuncs : dict
         The names the source calls that are numpy ufuncs in ``namespace`` (sin, cos, …).
     namespace, filename
         What the source runs in, and the name its lines are kept under.
+
+    Returns
+    -------
+    function
+        ``make``; its ``buffers`` the count of buffers of the (first) function rewritten.
 
     Raises
     ------
@@ -398,6 +423,16 @@ def pooled(source: str, function: str, floats, ufuncs: dict, namespace: dict, fi
     """
     tree = ast.parse(source)
     make = tree.body[0]
+    counts = [_rewrite(make, name, floats, ufuncs, namespace)
+              for name in ((function,) if isinstance(function, str) else function)]
+    ns = dict(namespace, _buffers_of=_buffers_of, **UFUNCS)
+    made = compile_source(ast.unparse(ast.fix_missing_locations(tree)), make.name, filename, ns)
+    made.buffers = counts[0]
+    return made
+
+
+def _rewrite(make, function: str, floats, ufuncs: dict, namespace: dict) -> int:
+    """Rewrite ``make``'s inner ``function`` in place (:func:`pooled`); its buffers' count."""
     inner = next(s for s in make.body if isinstance(s, ast.FunctionDef) and s.name == function)
     names = {p.arg: _Value(None, p.arg not in floats) for p in inner.args.args}
     names.update({k: _Value(None, False) for k, v in namespace.items() if isinstance(v, (int, float))})
@@ -425,11 +460,8 @@ def pooled(source: str, function: str, floats, ufuncs: dict, namespace: dict, fi
     if pool.count:
         rows = [f"_b{i}" for i in range(pool.count)] + list(lanes.rows.values())
         constants = {pool.count + i: value for i, value in lanes.constants.items()}
-        new_body.insert(0, ast.parse(f"{', '.join(rows)}, = _buffers({inner.args.args[0].arg}[0])").body[0])
-        make.body.insert(0, ast.parse(f"_buffers = _buffers_of({len(rows)}, {constants!r})").body[0])
+        made = f"_buffers_{function}"
+        new_body.insert(0, ast.parse(f"{', '.join(rows)}, = {made}({inner.args.args[0].arg}[0])").body[0])
+        make.body.insert(0, ast.parse(f"{made} = _buffers_of({len(rows)}, {constants!r})").body[0])
     inner.body = new_body
-    ns = dict(namespace, _buffers_of=_buffers_of, **UFUNCS)
-    made = compile_source(ast.unparse(ast.fix_missing_locations(tree)), make.name, filename, ns)
-    made.buffers = pool.count
-    return made
-
+    return pool.count
