@@ -442,3 +442,28 @@ def test_rows_observed_by_the_next_step_are_the_scalar_engines(monkeypatch):
     result = run_batch("obstacle", cases[1:], stop_time=0.1, output_interval=0.007)[0]
     ref = sysdesc.run_python("obstacle", stop_time=0.1, output_interval=0.007, start_values=cases[1])
     assert largest_difference(result, ref) == 0.0
+
+
+def test_each_cases_metadata_is_the_scalar_engines():
+    """Everything a case's metadata says but the engine's own (its name, the batch, its
+    times, the case's start values) is what run_python records for the same run: constant,
+    profiled and jittered delays, −0.0 s, a side's parameter and the remedies, some cases
+    sharing the settings the batch makes once for all (sides, channel configurations)."""
+    own = {"engine", "batch_size", "batch_wall_time", "wall_time", "real_time_factor", "start_values"}
+    cases = [{"channel.delay": 0.05}, {"channel.delay": -0.0, "master.b": 3.0, "slave.b": 3.0},
+             {"channel.delay": 0.0, "master.b": 3.0, "slave.b": 3.0}, {"channel.delay": 0.05, "master.b": 3},
+             {"channel.delay_profile": "0 0.05; 0.1 0.02"}, {"channel.jitter": 0.02, "channel.seed": 3}]
+    for features in ({}, {"drift_compensation": True}):
+        for case, result in zip(cases, run_batch("obstacle", cases, stop_time=0.2, output_interval=EVERY, **features)):
+            ref = sysdesc.run_python("obstacle", stop_time=0.2, output_interval=EVERY, start_values=case, **features)
+            assert {k: v for k, v in result.meta.items() if k not in own} == \
+                {k: v for k, v in ref.meta.items() if k not in own}, (case, features)
+            assert largest_difference(result, ref) == 0.0
+    assert repr(run_batch("obstacle", cases[1:2], stop_time=0.01)[0].meta["parameters"]["channel"]["delay"]) == "-0.0"
+
+
+def test_a_sides_key_tells_apart_what_builds_another_side():
+    """Values equal under == yet not the same side's: −0.0 and 0.0, 1 and 1.0 and True."""
+    from sysdesc.run.batch import _values_key
+    keys = {_values_key({"x": v, "y": 2.0}) for v in (0.0, -0.0, 1, 1.0, True)}
+    assert len(keys) == 5 and _values_key({"x": -0.0}) == _values_key({"x": -0.0})

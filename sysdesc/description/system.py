@@ -444,9 +444,15 @@ def complete_remedies(system: System) -> System:
     ParameterError
         For sides that disagree, or settings each in range that the physics refuses together.
     """
+    return completed_remedies(system)[0]
+
+
+def completed_remedies(system: System) -> tuple[System, dict | None]:
+    """:func:`complete_remedies` of ``system``, and the remedies it then runs with
+    (``remedies_of``; None when all are off, or for a system that is no teleoperator)."""
     names = {c.name for c in system.components}
     if not {MASTER, CHANNEL, SLAVE} <= names:
-        return system
+        return system, None
     values = {name: effective_parameters(system.component(name)) for name in (MASTER, SLAVE)}
     for choice in SIDE_CHOICES:
         if values[MASTER].get(choice, 0) != values[SLAVE].get(choice, 0):
@@ -466,14 +472,14 @@ def complete_remedies(system: System) -> System:
     except ValueError as err:
         raise ParameterError(str(err)) from None
     if on is None:
-        return system
+        return system, None
     if on["drift_compensation"] is not None:
         system.component(MASTER).parameters["send_payload"] = 1
         system.component(CHANNEL).parameters["drift_compensation"] = 1
         present = set(system.connections)
         system.connections += [c for c in payload_connections() if c not in present]
     system.outputs.update((name, tuple(name.split(".", 1))) for name in feature_columns(on))
-    return system
+    return system, remedies_of(system)
 
 
 def _check_network_only(values: dict) -> None:

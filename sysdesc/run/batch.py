@@ -56,7 +56,7 @@ from master_slave.side import _bind, feature_functions, generate_3r, generate_3r
 
 from ..description.scenarios import Scenario, get_scenario
 from ..description.system import (CHANNEL, COLUMNS, DEFAULT_STEP_SIZE, MASTER, SLAVE, channel_config,
-                                  System, complete_remedies, effective_parameters, feature_columns, remedies_of,
+                                  System, completed_remedies, effective_parameters, feature_columns, remedies_of,
                                   scenario_system, teleop_system)
 from ..errors import InputError, NotBatchable, ParameterError, RunFailure
 from .pooled import pooled
@@ -96,11 +96,19 @@ FEATURE_DEFAULTS = {"network": None, "wave_sampling": "end", "drift_compensation
 
 
 @functools.lru_cache(maxsize=4096)
-def _side_of(role: str, items: tuple, h: float, t0: float) -> Side:
-    """The Side of these (name, value, repr of the value) items, built once for all the cases
-    that share it (the batch only reads it: constants, initial state, model, substeps). The
-    repr tells −0.0 from 0.0, which compare and hash alike and reach atan2 apart."""
-    return build_side(role, {name: value for name, value, _ in items}, h, t0)
+def _side_of(role: str, key: tuple, h: float, t0: float) -> Side:
+    """The Side of the values of this key (:func:`_values_key`), built once for all the cases
+    that share it (the batch only reads it: constants, initial state, model, substeps)."""
+    return build_side(role, dict(key[0]), h, t0)
+
+
+def _values_key(values: dict) -> tuple:
+    """A side's parameter values as a key that tells apart values that compare and hash
+    alike yet build another side: by their types (1, 1.0, True), and the names holding
+    −0.0, not 0.0 (they reach atan2 apart). In the declarations' order, which every case's
+    values keep (``effective_parameters``)."""
+    items = tuple(values.items())
+    return items, tuple(map(type, values.values())), tuple(k for k, v in items if v == 0 and math.copysign(1.0, v) < 0)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -151,13 +159,11 @@ def case_physics(scenario: Scenario | str, parameters: dict | None, h: float, t0
     with _in_run_pythons_words():
         if base is None:
             system = teleop_system(scenario, start_values=parameters, **features)
+            remedies = remedies_of(system)
         else:
-            system = complete_remedies(base.copy().with_start_values(parameters))
+            system, remedies = completed_remedies(base.copy().with_start_values(parameters))
         values = {role: effective_parameters(system.component(role)) for role in (MASTER, CHANNEL, SLAVE)}
-        # in the declarations' order, which every case's values keep (effective_parameters)
-        master, slave = (_side_of(role, tuple((k, v, repr(v)) for k, v in values[role].items()), h, t0)
-                         for role in (MASTER, SLAVE))
-        remedies = remedies_of(system)
+        master, slave = (_side_of(role, _values_key(values[role]), h, t0) for role in (MASTER, SLAVE))
         network = None
         if remedies is not None and remedies["network"] is not None:
             network = build_channel(values[CHANNEL], h, t0)
@@ -1094,7 +1100,7 @@ def _run_group(physics, cases, scenario, h, n, every, progress):
     # the cases' systems are copies of one, wired alike: their connections' delays found once
     first = physics[0].system
     wired = (first, connection_delays(first, h, "jacobi"))
-    return [_outcome(batch, i, data[i], columns, case, p.system, scenario, h, n, every, wall, found, wired)
+    return [_outcome(batch, i, data[i], columns, case, p, scenario, h, n, every, wall, found, wired)
             for i, (case, p) in enumerate(zip(cases, physics))]
 
 
@@ -1105,16 +1111,19 @@ def _wired_alike(a: System, b: System) -> bool:
             and [(c.name, c.step_multiple) for c in a.components] == [(c.name, c.step_multiple) for c in b.components])
 
 
-def _outcome(batch, i, data, columns, case, system, scenario, h, n, every, wall, found, wired):
+def _outcome(batch, i, data, columns, case, physics, scenario, h, n, every, wall, found, wired):
+    system = physics.system
     if i in batch.failed:
         role, t = batch.failed[i]
         return RunFailure(str(not_finite(role, t)))
     connections = [dict(c) for c in wired[1]] if _wired_alike(system, wired[0]) else None
     meta = {"scenario": scenario.name, **run_record(system, engine=ENGINE, algorithm="jacobi", h=h,
-                                                    connections=connections),
+                                                    connections=connections, remedies=physics.remedies),
             "start_values": dict(case), "batch_size": batch.n, "step": h, "steps": n, "start_time": 0.0,
             "stop_time": n * h, "output_interval": every * h, "rows": len(data),
             "wall_time": wall / batch.n, "batch_wall_time": wall,
             "real_time_factor": n * h * batch.n / wall if wall > 0 else None, "versions": dict(found)}
-    return Result(columns, data, observed(meta, columns, data[-1], summary_of(columns, data)))
+    # what the delay columns saw: observed reads it only when the delay was not constant
+    summary = summary_of(columns, data) if meta["end_to_end_delay"] is None else {}
+    return Result(columns, data, observed(meta, columns, data[-1], summary))
 

@@ -514,7 +514,10 @@ def _network_record(network) -> dict:
     return record
 
 
-def channel_record(system: System, h: float) -> dict | None:
+_FIND = object()         # an argument that the function finds itself when not given
+
+
+def channel_record(system: System, h: float, remedies=_FIND) -> dict | None:
     """The channel's delay model and its settings (``kind`` constant, profile, jitter or
     network) and the remedies a teleop system runs with, from its parameters — what either
     engine ran; None for a system without a channel whose parameters can be read."""
@@ -525,7 +528,8 @@ def channel_record(system: System, h: float) -> dict | None:
     from ..description.system import channel_config, effective_parameters, remedies_of
     try:
         config = channel_config(system.component("channel").parameters)
-        remedies = remedies_of(system)
+        if remedies is _FIND:
+            remedies = remedies_of(system)
         average, passive = line_modes(effective_parameters(system.component("channel")))
     except (KeyError, TypeError, ValueError):
         return None
@@ -546,14 +550,15 @@ def channel_record(system: System, h: float) -> dict | None:
 
 
 def run_record(system: System, *, engine: str, algorithm: str, h: float,
-               step_multiples: dict | None = None, fmus: dict | None = None, connections: list | None = None) -> dict:
+               step_multiples: dict | None = None, fmus: dict | None = None, connections: list | None = None,
+               remedies=_FIND) -> dict:
     """The part of the metadata that says what ran, the same keys for both engines.
-    ``connections``: ``connection_delays(system, h, algorithm)``, when the caller has them
-    (a batch, of systems wired alike), kept as given."""
+    ``connections`` (``connection_delays(system, h, algorithm)``) and ``remedies``
+    (``remedies_of(system)``), when the caller has them (a batch), are taken as given."""
     if connections is None:
         connections = connection_delays(system, h, algorithm)
     return {"engine": engine, "algorithm": algorithm, "system": system.name,
             "parameters": {c.name: _all_parameters(c) for c in system.components},
             "step_multiples": step_multiples or {c.name: c.step_multiple for c in system.components},
             "connections": connections, "end_to_end_delay": end_to_end_delay(system, connections, h),
-            "channel": channel_record(system, h), "fmus": fmus or {}}
+            "channel": channel_record(system, h, remedies), "fmus": fmus or {}}
