@@ -467,3 +467,24 @@ def test_a_sides_key_tells_apart_what_builds_another_side():
     from sysdesc.run.batch import _values_key
     keys = {_values_key({"x": v, "y": 2.0}) for v in (0.0, -0.0, 1, 1.0, True)}
     assert len(keys) == 5 and _values_key({"x": -0.0}) == _values_key({"x": -0.0})
+
+
+def test_a_wrench_of_the_same_floats_is_the_same_lanes_and_no_other():
+    """The stacked wrench hands the same lanes again while every group's wrench is the same
+    floats (a constant push, no contact), and new ones when it changes, −0.0 to 0.0 included:
+    each lane is its model's own wrench, sign of zero too."""
+    from master_slave.models import ConstantWrench, NoContact
+    from sysdesc.run.batch import _lanes_wrench
+    ops = [ConstantWrench(fx=-0.0, fy=2.0, t_on=0.1, t_off=0.3)] * 2
+    wrench = _lanes_wrench([(slice(0, 2), ops), (slice(2, 4), [NoContact()] * 2)], 4)
+    pose = twist = [np.zeros(4)] * 3
+    seen = []
+    for t in (0.0, 0.05, 0.2, 0.25, 0.3):
+        got = wrench(t, pose, twist)
+        seen.append(got)
+        expected = [ops[0].wrench(t, None, None)] * 2 + [NoContact().wrench(t, None, None)] * 2
+        for lane, w in enumerate(expected):
+            assert [float(c[lane]) for c in got] == list(w)
+            assert [np.signbit(c[lane]) for c in got] == [np.signbit(v) for v in w]
+    assert seen[1] is seen[0] and seen[3] is seen[2] and seen[2] is not seen[1] and seen[4] is not seen[3]
+    assert np.signbit(seen[2][0][0]) and not np.signbit(seen[4][0][0])      # −0.0 pushed, +0.0 after

@@ -234,13 +234,20 @@ def _lanes_wrench(groups, lanes: int):
     from its models' own equations on arrays (the operator's on master lanes, the
     environment's on slave lanes)."""
     parts = [(sl, WRENCH_EQUATIONS[type(models[0])], _fields(models)) for sl, models in groups]
+    last = [None, None]         # (floats, arrays): the wrench of every group a float, and its lanes
 
     def wrench(t, pose, twist):
+        found = [equation(t, [c[sl] for c in pose], [c[sl] for c in twist], p, ARRAY_OPS) for sl, equation, p in parts]
+        # a wrench the same floats as the last (a constant force, no contact) is the same
+        # lanes: the step only reads them. By value and sign, which tells −0.0 from 0.0
+        floats = tuple((c, math.copysign(1.0, c)) if isinstance(c, float) else None for w in found for c in w)
+        if None not in floats and floats == last[0]:
+            return last[1]
         out = np.empty((3, lanes))
-        for sl, equation, p in parts:
-            w = equation(t, [c[sl] for c in pose], [c[sl] for c in twist], p, ARRAY_OPS)
+        for (sl, _, _), w in zip(parts, found):
             out[0, sl], out[1, sl], out[2, sl] = w        # a component may be a float
-        return out[0], out[1], out[2]
+        last[:] = floats, (out[0], out[1], out[2])
+        return last[1]
     return wrench
 
 
