@@ -387,10 +387,10 @@ class _Lines(_TwoWay):
         if self.steady:
             # every lane a constant delay, caught up or its first sample not yet due, its
             # credit 0 and r̂ 1: the rules below then pass one sample a lane (none before the
-            # first is due), credit its energy e and debit
-            # the same e for delivering it whole (√1 and a paid delivery scale by 1.0), so
-            # the line is the shift they compute, bit for bit: each lane's next sample, one
-            # slot on (np.take gathers them faster than an index does)
+            # first is due), credit its energy e and debit the same e for delivering it whole
+            # (√1 and a paid delivery scale by 1.0), so the line is the shift they compute,
+            # bit for bit: each lane's next sample, one slot on (np.take gathers them faster
+            # than an index does)
             read, end = self.read, self.flat.shape[1]
             np.add(read, len(self.lane), out=read)
             np.subtract(read, end, out=read, where=read >= end)
