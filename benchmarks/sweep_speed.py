@@ -188,9 +188,9 @@ def numpy_floor(n, repeat=2000):
     """A lower bound on the batch's time per run-step [µs] at n cases: only the sin and cos
     calls and the arithmetic operations of the step the batch runs (one substep, as
     free_space takes; the pooled step, which does an operation repeated on the same values
-    once, and fills the rows that hold its floats), each timed alone on 2n lanes (an
-    operation into a buffer, as the pooled step writes it), nothing else (wrenches, lines,
-    records, checks).
+    once, and fills the rows that hold its floats), each timed alone on 2n lanes (into a
+    buffer, as the pooled step writes them, called as it calls them: ten calls a pass of a
+    loop, with no lambda between), nothing else (wrenches, lines, records, checks).
     Returns (µs a run-step, sin and cos calls, operations, µs a trig call, µs an operation)."""
     advance = next(f for f in ast.walk(ast.parse(inspect.getsource(batch_module._batched_make())))
                    if isinstance(f, ast.FunctionDef) and f.name == "advance")
@@ -199,16 +199,20 @@ def numpy_floor(n, repeat=2000):
     ops = sum(isinstance(e, (ast.BinOp, ast.UnaryOp)) for e in ast.walk(advance))
     ops += sum(c in ("_add", "_sub", "_mul", "_div", "_neg", "fill") for c in calls)
     rng = np.random.default_rng(1)
-    a, b = rng.uniform(-np.pi, np.pi, 2 * n), rng.uniform(-np.pi, np.pi, 2 * n)
+    names = dict(a=rng.uniform(-np.pi, np.pi, 2 * n), b=rng.uniform(-np.pi, np.pi, 2 * n), out=np.empty(2 * n),
+                 sin=np.sin, cos=np.cos, mul=np.multiply)
 
-    def each(f):
+    def each(call: str) -> float:
+        # ten calls a pass of a loop in a function of its own, as the generated step makes
+        # them (a name looked up, no lambda between): µs a call
+        namespace = dict(names)
+        exec("def run(n):\n    for _ in range(n):\n" + f"        {call}\n" * 10, namespace)
         start = time.perf_counter()
-        for _ in range(repeat):
-            f()
-        return (time.perf_counter() - start) / repeat * 1e6
-    t_trig = min(0.5 * (each(lambda: np.sin(a)) + each(lambda: np.cos(a))) for _ in range(3))
-    out = np.empty_like(a)
-    t_op = min(each(lambda: np.multiply(a, b, out)) for _ in range(3))       # into a buffer, as the step does
+        namespace["run"](repeat)
+        return (time.perf_counter() - start) / (10 * repeat) * 1e6
+    # into a buffer, as the pooled step writes them
+    t_trig = min(0.5 * (each("sin(a, out=out)") + each("cos(a, out=out)")) for _ in range(3))
+    t_op = min(each("mul(a, b, out)") for _ in range(3))
     return (trig * t_trig + ops * t_op) / n, trig, ops, t_trig, t_op
 
 
