@@ -65,6 +65,19 @@ def _exposed(statements) -> set[str]:
     return exposed
 
 
+def _operation(node, ufuncs):
+    """(the operation's name, its operand nodes) of an operation the rewriting takes (an
+    arithmetic operator, a call of one of ``ufuncs`` by position), or None."""
+    if isinstance(node, ast.BinOp) and type(node.op) in BINARY:
+        return BINARY[type(node.op)][1], [node.left, node.right]
+    if isinstance(node, ast.UnaryOp) and type(node.op) in UNARY:
+        return UNARY[type(node.op)][1], [node.operand]
+    if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in ufuncs \
+            and not node.keywords and not any(isinstance(a, ast.Starred) for a in node.args):
+        return node.func.id, list(node.args)
+    return None
+
+
 class _Keys:
     """What the operations of a block compute: a key per operation, equal for two that
     perform the same operation on the same values. A name's key is that of the value bound
@@ -87,15 +100,10 @@ class _Keys:
             return self.names.get(node.id, ("name", node.id))
         if isinstance(node, ast.Constant):
             return ("constant", type(node.value).__name__, repr(node.value))
-        if isinstance(node, ast.BinOp) and type(node.op) in BINARY:
-            key = (BINARY[type(node.op)][1], self.of(node.left, memo), self.of(node.right, memo))
-        elif isinstance(node, ast.UnaryOp) and type(node.op) in UNARY:
-            key = (UNARY[type(node.op)][1], self.of(node.operand, memo))
-        elif isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in self.ufuncs \
-                and not node.keywords and not any(isinstance(a, ast.Starred) for a in node.args):
-            key = (node.func.id, *(self.of(a, memo) for a in node.args))
-        else:
+        found = _operation(node, self.ufuncs)
+        if found is None:
             return None
+        key = (found[0], *(self.of(a, memo) for a in found[1]))
         return None if None in key else self.numbers.setdefault(key, ("operation", len(self.numbers)))
 
     def operations(self, statements) -> list:
@@ -199,30 +207,19 @@ class _Block:
         self.clock += 1                                    # numbered after its operands
         for v in values:
             v.last = self.clock
-        value = self.values[id(node)] = _Value(self._op(node), any(v.array for v in values))
+        value = self.values[id(node)] = _Value(_operation(node, self.ufuncs)[0], any(v.array for v in values))
         return value
 
     def _operands(self, node):
         """The operand nodes of an operation the rewriting takes, or None."""
-        if isinstance(node, ast.BinOp) and type(node.op) in BINARY:
-            return [node.left, node.right]
-        if isinstance(node, ast.UnaryOp) and type(node.op) in UNARY:
-            return [node.operand]
+        found = _operation(node, self.ufuncs)
+        if found is not None:
+            return found[1]
         if isinstance(node, ast.Call) and isinstance(node.func, ast.Name) and node.func.id in self.ufuncs:
-            if node.keywords or any(isinstance(a, ast.Starred) for a in node.args):
-                raise NotPooled(ast.unparse(node))
-            return list(node.args)
+            raise NotPooled(ast.unparse(node))            # by keyword, or starred
         if isinstance(node, (ast.Call, ast.Tuple)):
             return None
         raise NotPooled(ast.unparse(node))
-
-    @staticmethod
-    def _op(node) -> str:
-        if isinstance(node, ast.BinOp):
-            return BINARY[type(node.op)][1]
-        if isinstance(node, ast.UnaryOp):
-            return UNARY[type(node.op)][1]
-        return node.func.id
 
     # -- the second pass ------------------------------------------------------------------
     def emit(self, pool: "_Pool", lanes: _Lanes) -> list[str]:
@@ -292,7 +289,8 @@ class _Lanes:
 
     @property
     def constants(self) -> dict:
-        return {int(name[2:]): float(key[1]) for key, name in self.rows.items() if key[0] == "constant"}
+        """{row's number: value} of the constants' rows (numbered as made, in order)."""
+        return {i: float(key[1]) for i, key in enumerate(self.rows) if key[0] == "constant"}
 
 
 def _expression(node, operands) -> str:
