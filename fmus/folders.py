@@ -53,13 +53,27 @@ def held_folder(prefix: str, dir: str | os.PathLike | None = None) -> tuple[str,
     return folder, fd
 
 
-def is_temporary(path: str | os.PathLike) -> bool:
-    """Whether ``path`` is a folder :func:`held_folder` made: its name a prefix of
-    :data:`TEMPORARY_FOLDERS` and mkdtemp's 8 characters, and it holds :data:`MARK`."""
+def _named_as_ours(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is named as :func:`held_folder` names its folders: a prefix of
+    :data:`TEMPORARY_FOLDERS` and mkdtemp's 8 characters; not a link."""
     name = os.path.basename(os.fspath(path))
     prefix = next((p for p in TEMPORARY_FOLDERS if name.startswith(p)), None)
-    return (prefix is not None and _MKDTEMP.fullmatch(name[len(prefix):]) is not None
-            and os.path.isfile(os.path.join(path, MARK)) and not os.path.islink(path))
+    return prefix is not None and _MKDTEMP.fullmatch(name[len(prefix):]) is not None and not os.path.islink(path)
+
+
+def is_temporary(path: str | os.PathLike) -> bool:
+    """Whether ``path`` is a folder :func:`held_folder` made: named as it names them
+    (:data:`TEMPORARY_FOLDERS`, mkdtemp's 8 characters), and holding :data:`MARK`."""
+    return _named_as_ours(path) and os.path.isfile(os.path.join(path, MARK))
+
+
+def _unmarked(path: str) -> bool:
+    """An empty folder named as ours: what a process killed between mkdtemp and writing
+    :data:`MARK` leaves (an empty folder, so removing it loses nothing, whoever made it)."""
+    try:
+        return _named_as_ours(path) and os.path.isdir(path) and not os.listdir(path)
+    except OSError:
+        return False
 
 
 def release_folder(folder: str | os.PathLike, fd: int) -> None:
@@ -74,18 +88,21 @@ def remove_abandoned(place: str | os.PathLike) -> list[str]:
     """Remove the folders :func:`held_folder` made in ``place`` (:func:`is_temporary`) that no
     process holds and that are older than :data:`STALE_AFTER`: left by a process killed
     (SIGKILL, the OOM killer) while it ran. A folder this user cannot open is left alone, and
-    so is any other, whatever its name. Returns what it removed."""
+    so is any other, whatever its name, but an empty one named as ours (:func:`_unmarked`).
+    Returns what it removed."""
     try:
-        entries = [e.path for e in os.scandir(place) if is_temporary(e.path)]
+        entries = [(e.path, is_temporary(e.path)) for e in os.scandir(place)]
     except OSError:
         return []
     # a younger one may be one its process has made and not yet locked
-    return [path for path in entries if remove_unheld(path, older_than=STALE_AFTER)]
+    return [path for path, ours in entries if (ours or _unmarked(path))
+            and remove_unheld(path, older_than=STALE_AFTER, empty_only=not ours)]
 
 
-def remove_unheld(folder: str | os.PathLike, older_than: float = 0.0) -> bool:
+def remove_unheld(folder: str | os.PathLike, older_than: float = 0.0, empty_only: bool = False) -> bool:
     """Remove ``folder`` unless a process holds a lock on it (flock) or it was changed less
-    than ``older_than`` seconds ago; whether it was removed."""
+    than ``older_than`` seconds ago (with ``empty_only``, only while it is empty); whether
+    it was removed."""
     try:
         fd = os.open(folder, os.O_RDONLY | os.O_DIRECTORY | os.O_NOFOLLOW)
     except OSError:
@@ -94,7 +111,10 @@ def remove_unheld(folder: str | os.PathLike, older_than: float = 0.0) -> bool:
         if time.time() - os.fstat(fd).st_mtime < older_than:
             return False
         fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)    # refused while a process holds it
-        shutil.rmtree(folder, ignore_errors=True)
+        if empty_only:
+            os.rmdir(folder)                               # refused unless it is still empty
+        else:
+            shutil.rmtree(folder, ignore_errors=True)
         return True
     except OSError:
         return False

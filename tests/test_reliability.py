@@ -172,6 +172,40 @@ def test_a_temporary_folder_a_process_holds_is_never_taken_for_abandoned(tmp_pat
     assert list(tmp_path.iterdir()) == []
 
 
+def test_a_process_killed_before_it_marked_its_folder_leaves_it_for_the_next_to_remove(tmp_path):
+    """Killed between mkdtemp and writing the mark (a build killed the moment its folder
+    appeared, as the test above may catch it), a process left an empty folder that nothing
+    took for its own, ever. An empty folder named as ours, an hour old and held by no
+    process, is now removed by the next one made beside it; a young one is left (its
+    process may be about to lock it), and so is one that is not empty (the user's)."""
+    code = f"""
+import os, signal, tempfile
+real = tempfile.mkdtemp
+def killed(*args, **kwargs):
+    real(*args, **kwargs)
+    os.kill(os.getpid(), signal.SIGKILL)
+tempfile.mkdtemp = killed
+from sysdesc.files import held_folder
+held_folder("teleop_build_", {str(tmp_path)!r})
+"""
+    died = subprocess.run([sys.executable, "-c", code], cwd=Path(__file__).parents[1])
+    assert died.returncode == -signal.SIGKILL
+    (left,) = tmp_path.iterdir()
+    assert left.name.startswith("teleop_build_") and list(left.iterdir()) == []
+    from sysdesc.files import held_folder, release_folder
+    young = tmp_path / "teleop_run_abcd1234"
+    young.mkdir()
+    theirs = tmp_path / "teleop_run_wxyz6789"
+    theirs.mkdir()
+    (theirs / "notes.txt").write_text("kept\n")
+    old = time.time() - 3600
+    for folder in (left, theirs):
+        os.utime(folder, (old, old))
+    folder, fd = held_folder("teleop_cosim_", tmp_path)
+    release_folder(folder, fd)
+    assert sorted(tmp_path.iterdir()) == [young, theirs] and (theirs / "notes.txt").read_text() == "kept\n"
+
+
 def test_a_users_folder_named_like_a_temporary_one_is_never_removed(tmp_path):
     """Folders of the user's own beside the temporary ones, old and held by no process, whose
     names begin as ours do (and one of mkdtemp's length): a new temporary folder made beside
