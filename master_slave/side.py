@@ -554,9 +554,11 @@ def generate_3r(observed: bool = False):
     :mod:`.equations` inlined (:mod:`.codegen`), generated once per process.
     ``make.constants`` names the constants it takes, ``make.source`` is its source.
 
-    With ``observed``, make returns a third function, ``advance_observed``: advance, which
-    also returns what observe gives of the state it starts from (its first substep unrolled
-    after observe's lines, which then compute once what both do: the batch's rows)."""
+    With ``observed`` (the batch's), make returns a third function, ``advance_observed``:
+    advance, which also returns what observe gives of the state it starts from (its first
+    substep unrolled after observe's lines, which then compute once what both do: the
+    batch's rows). Both then return last the sum of the new state's values, in their order,
+    whose finiteness is :meth:`Side.step`'s test (``sum(y)``), made while they are at hand."""
     inl = Inliner(INLINED)
     variables = {"t", *STATE_3R, "sx", "sy", "sm", "ix", "iy", "iz", "wrench", "sin", "cos"}
     params = {f: list(inspect.signature(f).parameters) for f in (eq.rates_3r, eq.observables_3r, eq.sent_wave)}
@@ -587,6 +589,10 @@ def generate_3r(observed: bool = False):
     loop += call(eq.rates_3r, "t_end", Z, K[3])
     loop += [f"{y} = {y} + sixth * ({k1} + 2.0 * ({k2} + {k3}) + {k4})" for y, k1, k2, k3, k4 in zip(Y, *K)]
     sent = call(eq.sent_wave, "t", Y, ["O0", "O1", "O2"]) + [f"return [{', '.join(Y)}], (O0, O1, O2)"]
+    total = ""
+    if observed:
+        sent.insert(-1, f"total = {' + '.join(Y)}")
+        sent[-1], total = sent[-1] + ", total", ", total"
     observables = call(eq.observables_3r, "t", Y, [f"R{i}" for i in range(7)])
     obs = ["ix, iy, iz = w_in", f"{', '.join(Y)} = y"] + observables
     obs += ["return (R0, R1, R2, R3, R4, R5, R6, Y17, Y16, Y15)"]
@@ -595,8 +601,8 @@ def generate_3r(observed: bool = False):
     if observed:
         first = adv[:-1] + observables + ["P15 = Y15", "P16 = Y16", "P17 = Y17", "j = 0"] + loop
         again = ["for j in range(1, substeps):"] + ["    " + line for line in loop]
-        functions.append(("advance_observed(y, t, dt, substeps, s_in, w_in)", first + again + sent[:-1] + [
-            sent[-1] + ", (R0, R1, R2, R3, R4, R5, R6, P17, P16, P15)"]))
+        ret = f"return [{', '.join(Y)}], (O0, O1, O2), (R0, R1, R2, R3, R4, R5, R6, P17, P16, P15){total}"
+        functions.append(("advance_observed(y, t, dt, substeps, s_in, w_in)", first + again + sent[:-1] + [ret]))
     source = "\n".join([f"def make(wrench, {', '.join(constants)}):"]
                        + [line for head, body in functions
                           for line in [f"    def {head}:"] + ["        " + b for b in body]]

@@ -287,7 +287,9 @@ def test_a_value_a_later_loop_binds_before_reading_stays_in_a_buffer():
 def test_advance_observed_is_observe_then_advance_bit_for_bit(substeps):
     """generate_3r(observed=True)'s third function returns what advance returns and what
     observe gives of the state it starts from, to the bit: on floats (math), and on arrays
-    with its temporaries in buffers against advance and observe as written."""
+    with its temporaries in buffers against advance and observe as written. Both return
+    last the sum of the new state, Side.step's test of it: sum() on floats, the states
+    added one after the other on arrays."""
     import math
     rng = np.random.default_rng(17)
     make = generate_3r(observed=True)
@@ -299,8 +301,9 @@ def test_advance_observed_is_observe_then_advance_bit_for_bit(substeps):
     advance, observe, fused = make(scalar_wrench, **constants)
     y = [float(v) for v in rng.normal(size=18)]
     args = (0.25, 1e-3, substeps, tuple(rng.normal(size=3)), (0.1, -0.2, 0.3))
-    new, sent, seen = fused(y, *args)
-    assert (new, sent, seen) == (*advance(y, *args), observe(y, args[0], args[-1]))
+    new, sent, seen, total = fused(y, *args)
+    assert (new, sent, seen, total) == (*advance(y, *args)[:2], observe(y, args[0], args[-1]), sum(new))
+    assert advance(y, *args)[2] == sum(new)
     names = dict(sin=np.sin, cos=np.cos)
     arrays = {c: rng.uniform(0.5, 2.0, LANES) for c in make.constants}
     written = as_written(make, **names)(wrench, **arrays)
@@ -308,7 +311,11 @@ def test_advance_observed_is_observe_then_advance_bit_for_bit(substeps):
     for _ in range(2):                                   # the buffers written once more
         y = [rng.normal(size=LANES) for _ in range(18)]
         args = (0.25, 1e-3, substeps, tuple(rng.normal(size=LANES) for _ in range(3)), (0.0, 0.0, 0.0))
-        new, sent, seen = fast[2](y, *args)
-        ref_new, ref_sent = written[0](y, *args)
+        new, sent, seen, total = fast[2](y, *args)
+        ref_new, ref_sent, _ = written[0](y, *args)
         assert same(new, ref_new) and same(sent, ref_sent)
+        added = new[0].copy()
+        for state in new[1:]:
+            added += state
+        assert same([total, fast[0](y, *args)[2]], [added, added])
         assert same(np.broadcast_arrays(*seen), np.broadcast_arrays(*written[1](y, args[0], args[-1])))

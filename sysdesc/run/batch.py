@@ -794,7 +794,7 @@ class _Batch:
 
     def _advance(self, y, t, *args):
         """The generated step of every part on its lanes; the lanes' new states (and, without
-        the remedies, the waves they send)."""
+        the remedies, the waves they send and the sum of each lane's new states)."""
         if len(self.parts) == 1:
             part = self.parts[0]
             return part.advance(y, t, self.h / part.substeps, part.substeps, *args)
@@ -805,8 +805,8 @@ class _Batch:
             outs.append(part.advance([c[sl] for c in y], t, self.h / part.substeps, part.substeps, *local))
         if self.features:
             return [np.concatenate(c) for c in zip(*outs)]
-        return [np.concatenate(c) for c in zip(*(o[0] for o in outs))], \
-            [np.concatenate(c) for c in zip(*(o[1] for o in outs))]
+        return ([np.concatenate(c) for c in zip(*(o[0] for o in outs))],
+                [np.concatenate(c) for c in zip(*(o[1] for o in outs))], np.concatenate([o[2] for o in outs]))
 
     def output_at(self, y, u):
         """What every lane sends from states y holding samples u (``Side._output_at``)."""
@@ -828,18 +828,19 @@ class _Batch:
         n = self.n
         # to_master (the lines' lanes N..2N−1) feeds the master, to_slave the slave
         s_in = tuple(np.concatenate((line_out[:, n:], line_out[:, :n]), axis=1))
+        total = None                  # the plain step sums its new state (Side.step's test) itself
         if self.features:
             sent = self._step_features(t, s_in)
         elif observe:
             part = self.parts[0]
-            self.y, sent, observed = part.advance_observed(self.y, t, self.h / part.substeps, part.substeps, s_in,
-                                                           (0.0, 0.0, 0.0))
+            self.y, sent, observed, total = part.advance_observed(self.y, t, self.h / part.substeps, part.substeps,
+                                                                  s_in, (0.0, 0.0, 0.0))
         else:
-            self.y, sent = self._advance(self.y, t, s_in, (0.0, 0.0, 0.0))
+            self.y, sent, total = self._advance(self.y, t, s_in, (0.0, 0.0, 0.0))
         out = self.lines.advance(wave, self.payload)
         if self.payload is not None:
             self.payload = self.master_payload(k)
-        self._check(k)
+        self._check(k, total)
         return (np.array(sent), out, observed) if observe else (np.array(sent), out)
 
     def _step_features(self, t, u):
@@ -881,12 +882,13 @@ class _Batch:
         self.y = y
         return out
 
-    def _check(self, k: int):
+    def _check(self, k: int, total=None):
         # the scalar engine's test: the sum of the states, in their order, is not finite
-        y, total = self.y, self.total
-        np.add(y[0], y[1], out=total)
-        for state in y[2:]:
-            np.add(total, state, out=total)
+        if total is None:
+            y, total = self.y, self.total
+            np.add(y[0], y[1], out=total)
+            for state in y[2:]:
+                np.add(total, state, out=total)
         bad = ~np.isfinite(total)
         if bad.any():
             for lane in np.flatnonzero(bad):
