@@ -67,11 +67,10 @@ def is_temporary(path: str | os.PathLike) -> bool:
     return _named_as_ours(path) and os.path.isfile(os.path.join(path, MARK))
 
 
-def _unmarked(path: str) -> bool:
-    """An empty folder named as ours: what a process killed between mkdtemp and writing
-    :data:`MARK` leaves (an empty folder, so removing it loses nothing, whoever made it)."""
+def _empty(path: str) -> bool:
+    """Whether ``path`` is an empty folder."""
     try:
-        return _named_as_ours(path) and os.path.isdir(path) and not os.listdir(path)
+        return os.path.isdir(path) and not os.listdir(path)
     except OSError:
         return False
 
@@ -88,15 +87,20 @@ def remove_abandoned(place: str | os.PathLike) -> list[str]:
     """Remove the folders :func:`held_folder` made in ``place`` (:func:`is_temporary`) that no
     process holds and that are older than :data:`STALE_AFTER`: left by a process killed
     (SIGKILL, the OOM killer) while it ran. A folder this user cannot open is left alone, and
-    so is any other, whatever its name, but an empty one named as ours (:func:`_unmarked`).
-    Returns what it removed."""
+    so is any other, whatever its name, but an empty one named as ours: what a process killed
+    between mkdtemp and writing :data:`MARK` leaves (removing it loses nothing, whoever made
+    it). Returns what it removed."""
     try:
-        entries = [(e.path, is_temporary(e.path)) for e in os.scandir(place)]
+        entries = [e.path for e in os.scandir(place) if _named_as_ours(e.path)]
     except OSError:
         return []
-    # a younger one may be one its process has made and not yet locked
-    return [path for path, ours in entries if (ours or _unmarked(path))
-            and remove_unheld(path, older_than=STALE_AFTER, empty_only=not ours)]
+    removed = []
+    for path in entries:
+        marked = os.path.isfile(os.path.join(path, MARK))
+        # a younger one may be one its process has made and not yet locked
+        if (marked or _empty(path)) and remove_unheld(path, older_than=STALE_AFTER, empty_only=not marked):
+            removed.append(path)
+    return removed
 
 
 def remove_unheld(folder: str | os.PathLike, older_than: float = 0.0, empty_only: bool = False) -> bool:

@@ -588,21 +588,20 @@ def generate_3r(observed: bool = False):
     loop += [f"{z} = {y} + dt * {k}" for z, y, k in zip(Z, Y, K[2])]
     loop += call(eq.rates_3r, "t_end", Z, K[3])
     loop += [f"{y} = {y} + sixth * ({k1} + 2.0 * ({k2} + {k3}) + {k4})" for y, k1, k2, k3, k4 in zip(Y, *K)]
-    sent = call(eq.sent_wave, "t", Y, ["O0", "O1", "O2"]) + [f"return [{', '.join(Y)}], (O0, O1, O2)"]
-    total = ""
-    if observed:
-        sent.insert(-1, f"total = {' + '.join(Y)}")
-        sent[-1], total = sent[-1] + ", total", ", total"
+    # the batch's steps also hand on the sum of the new state (observed)
+    sent = call(eq.sent_wave, "t", Y, ["O0", "O1", "O2"]) + ([f"total = {' + '.join(Y)}"] if observed else [])
+    state, total = f"[{', '.join(Y)}], (O0, O1, O2)", ", total" if observed else ""
     observables = call(eq.observables_3r, "t", Y, [f"R{i}" for i in range(7)])
     obs = ["ix, iy, iz = w_in", f"{', '.join(Y)} = y"] + observables
     obs += ["return (R0, R1, R2, R3, R4, R5, R6, Y17, Y16, Y15)"]
-    functions = [("advance(y, t, dt, substeps, s_in, w_in)", adv + ["    " + line for line in loop] + sent),
+    functions = [("advance(y, t, dt, substeps, s_in, w_in)",
+                  adv + ["    " + line for line in loop] + sent + [f"return {state}{total}"]),
                  ("observe(y, t, w_in)", obs)]
     if observed:
         first = adv[:-1] + observables + ["P15 = Y15", "P16 = Y16", "P17 = Y17", "j = 0"] + loop
         again = ["for j in range(1, substeps):"] + ["    " + line for line in loop]
-        ret = f"return [{', '.join(Y)}], (O0, O1, O2), (R0, R1, R2, R3, R4, R5, R6, P17, P16, P15){total}"
-        functions.append(("advance_observed(y, t, dt, substeps, s_in, w_in)", first + again + sent[:-1] + [ret]))
+        ret = f"return {state}, (R0, R1, R2, R3, R4, R5, R6, P17, P16, P15){total}"
+        functions.append(("advance_observed(y, t, dt, substeps, s_in, w_in)", first + again + sent + [ret]))
     source = "\n".join([f"def make(wrench, {', '.join(constants)}):"]
                        + [line for head, body in functions
                           for line in [f"    def {head}:"] + ["        " + b for b in body]]
